@@ -1,0 +1,1 @@
+"""The paper's imitation-learning plug-in: encoders, each-layer-input LSTM, training, evaluation."""

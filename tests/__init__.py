@@ -1,0 +1,1 @@
+"""Test suite: real MuJoCo physics, Pinocchio dynamics, HDF5 files and python-can buses."""
