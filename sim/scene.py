@@ -34,6 +34,13 @@ CONTROL_PERIOD = 0.002  # s, 500 Hz
 LIFT_HEIGHT = 0.02  # m, the paper's success criterion: the object rises off the table
 
 
+_CONTACT_TYPES = (
+    mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS,
+    mujoco.mjtConstraint.mjCNSTR_CONTACT_PYRAMIDAL,
+    mujoco.mjtConstraint.mjCNSTR_CONTACT_ELLIPTIC,
+)
+
+
 class PositionError(ValueError):
     """An object position outside the paper's grid range, or not a number."""
 
@@ -351,6 +358,24 @@ class Scene:
         return bool(
             dist <= self.config.target_radius and resting and not self.object_in_hand_contact()
         )
+
+    def contact_joint_torque(self) -> np.ndarray:
+        """(2, 8) joint torque that contacts exert on each arm [Nm] (exact; tests only).
+
+        Sum of J^T f over the contact constraint rows; the mimic finger's share goes to the
+        gripper coordinate.
+        """
+        d = self.data
+        rows = np.isin(d.efc_type, _CONTACT_TYPES)
+        out = np.zeros((2, spec.N_JOINTS))
+        if not rows.any():
+            return out
+        jac = d.efc_J.reshape(d.nefc, self.model.nv)[rows]
+        qfrc = jac.T @ d.efc_force[rows]
+        for k, arm in enumerate(self.arms):
+            out[k] = qfrc[arm.dof]
+            out[k, spec.GRIPPER] += qfrc[arm.mimic_dof]
+        return out
 
     def tcp_position(self, arm: int) -> np.ndarray:
         """World position of an arm's tool centre point [m]."""

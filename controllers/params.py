@@ -1,0 +1,194 @@
+"""Controller parameters: one dataclass, reference defaults, TOML round trip, validation.
+
+Defaults are the lab's CRANE-X7 values (``../shared/reference/bilateral_control.md``, "Default
+parameters"), indexed 0-7 as in the paper (7 = gripper). Every array has one entry per joint.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from robot_model import spec
+
+
+class ParameterError(ValueError):
+    """A controller parameter has the wrong length, sign or a non-finite value."""
+
+
+def _arr(values) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+# fmt: off
+_J = (0.012258, 0.11299, 0.012028, 0.04, 0.005676, 0.0066, 0.006281, 0.006891)  # kg m^2
+_D = (0.0501, 0.0, 0.242, 0.0, 0.040, 0.0391, 0.05, 0.021)  # Nm s/rad
+_KP = (256, 196, 961, 144, 289, 324, 144, 324)  # 1/s^2 (= wn^2)
+_KD = (40, 28, 66, 24, 34, 36, 24, 36)  # 1/s (~ 2 wn)
+_KF = (0.7, 0.7, 1.0, 1.0, 0.8, 1.0, 0.8, 1.0)
+_G = (15, 15, 20, 20, 20, 20, 20, 20)  # rad/s, DOB/RFOB/pseudo-derivative cutoff
+_VLIM = (6, 6, 2, 6, 8, 8, 20, 20)  # rad/s, velocity abort limit
+# fmt: on
+
+#: Gains the simulated arms need to meet the tracking bounds of the test suite. The simulated
+#: servos carry the URDF's 0.2 Nm Coulomb friction; with the reference gains the position
+#: stiffness (J/2) Kp is only 0.45 Nm/rad on the wrist roll, so stick-slip limit cycles of ~0.02
+#: rad remain at rest (tools/analyze_bilateral.py reports the compliance of each joint).
+#: Doubling wn (Kp x4, Kd x2), a stiffer lock on joint 2, and faster observers (g 40-80 rad/s,
+#: lower on the heavy joint 1 where encoder quantisation noise, amplified by g J, dominates) bring
+#: the free-motion error below 0.002 rad.
+SIMULATION_GAINS = {
+    "Kp": (1024.0, 784.0, 7744.0, 576.0, 1156.0, 1296.0, 576.0, 1296.0),
+    "Kd": (80.0, 56.0, 176.0, 48.0, 68.0, 72.0, 48.0, 72.0),
+    "g": (60.0, 40.0, 80.0, 50.0, 60.0, 60.0, 60.0, 60.0),
+}
+PRESETS = ("reference", "simulation")
+
+#: Array fields (one value per joint) and their meaning, in the order they are saved.
+ARRAY_FIELDS = {
+    "J": "nominal inertia [kg m^2]",
+    "D": "viscous friction [Nm s/rad]",
+    "Kp": "position gain [1/s^2]",
+    "Kd": "velocity gain [1/s]",
+    "Kf": "force gain [-]",
+    "g": "observer and pseudo-derivative cutoff [rad/s]",
+    "velocity_limit": "velocity abort limit [rad/s]",
+    "torque_clip": "servo torque clip [Nm]",
+    "coulomb": "modelled Coulomb friction [Nm]",
+}
+
+
+@dataclass
+class ControllerParams:
+    """Gains and limits of the position/force hybrid controller of one arm (8 joints).
+
+    ``Kp`` and ``Kd`` act on acceleration: the position part of the law is
+    ``(J / 2) (Kp e + Kd de)`` [Nm]. ``coulomb`` and ``D`` are the friction the reaction-force
+    observer subtracts (the simulated servos carry the same, see robot_model.spec).
+    """
+
+    J: np.ndarray = field(default_factory=lambda: _arr(_J))
+    D: np.ndarray = field(default_factory=lambda: _arr(_D))
+    Kp: np.ndarray = field(default_factory=lambda: _arr(_KP))
+    Kd: np.ndarray = field(default_factory=lambda: _arr(_KD))
+    Kf: np.ndarray = field(default_factory=lambda: _arr(_KF))
+    g: np.ndarray = field(default_factory=lambda: _arr(_G))
+    velocity_limit: np.ndarray = field(default_factory=lambda: _arr(_VLIM))
+    torque_clip: np.ndarray = field(default_factory=lambda: spec.TORQUE_CLIP.copy())
+    coulomb: np.ndarray = field(default_factory=lambda: spec.COULOMB_FRICTION.copy())
+    #: Control period [s] (500 Hz).
+    Ts: float = 0.002
+    #: Discretisation of the first-order filters: "euler" (forward Euler, the lab code's
+    #: recursion; exact slope on sampled ramps) or "zoh" (exact for inputs held over Ts, but it
+    #: overestimates a sampled ramp's slope by ~g Ts / 2). Both are checked against scipy.
+    discretisation: str = "euler"
+    #: Velocity scale of the smooth Coulomb-friction sign, tanh(omega / scale) [rad/s].
+    coulomb_velocity: float = 0.05
+    #: Which model terms the reaction-force observer subtracts from the DOB estimate. Each one
+    #: makes tau^res a better estimate of the external torque in fast free motion (measured in
+    #: tests/test_bilateral_physics.py); the inertia term uses the pseudo-derivative of omega.
+    rfob_gravity: bool = True
+    rfob_friction: bool = True
+    rfob_coriolis: bool = True
+    rfob_inertia: bool = True
+    #: Damping of the safe-state hold, as a multiple of J [1/s].
+    safe_damping: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ARRAY_FIELDS:
+            setattr(self, name, np.array(getattr(self, name), dtype=float))
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`ParameterError` naming the first bad field."""
+        for name, meaning in ARRAY_FIELDS.items():
+            value = getattr(self, name)
+            if value.shape != (spec.N_JOINTS,):
+                raise ParameterError(
+                    f"{name} ({meaning}) must have {spec.N_JOINTS} values, got shape {value.shape}"
+                )
+            if not np.all(np.isfinite(value)):
+                raise ParameterError(f"{name} ({meaning}) contains NaN or Inf: {value.tolist()}")
+            if np.any(value < 0):
+                raise ParameterError(f"{name} ({meaning}) must be >= 0, got {value.tolist()}")
+        for name in ("J", "g", "velocity_limit", "torque_clip"):
+            if np.any(getattr(self, name) <= 0):
+                raise ParameterError(
+                    f"{name} ({ARRAY_FIELDS[name]}) must be > 0, got {getattr(self, name).tolist()}"
+                )
+        for name in ("Ts", "coulomb_velocity", "safe_damping"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"{name} must be a positive number, got {value!r}")
+        if self.discretisation not in ("zoh", "euler"):
+            raise ParameterError(
+                f"discretisation must be 'zoh' or 'euler', got {self.discretisation!r}"
+            )
+        if self.discretisation == "euler" and np.any(self.g * self.Ts >= 1.0):
+            raise ParameterError(
+                f"forward Euler needs g * Ts < 1; g = {self.g.tolist()}, Ts = {self.Ts}"
+            )
+
+    # ------------------------------------------------------------------------------ TOML
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
+        return out
+
+    def to_toml(self) -> str:
+        """TOML text of every field (one array per joint-indexed field)."""
+        lines = ["# Position/force hybrid controller parameters, joints 0-7 (7 = gripper)."]
+        for key, value in self.to_dict().items():
+            if key in ARRAY_FIELDS:
+                lines.append(f"# {ARRAY_FIELDS[key]}")
+                lines.append(f"{key} = [{', '.join(repr(float(v)) for v in value)}]")
+            elif isinstance(value, bool):
+                lines.append(f"{key} = {'true' if value else 'false'}")
+            elif isinstance(value, str):
+                lines.append(f'{key} = "{value}"')
+            else:
+                lines.append(f"{key} = {float(value)!r}")
+        return "\n".join(lines) + "\n"
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_toml())
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "parameters") -> ControllerParams:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ParameterError(f"{source}: unknown field(s) {unknown}; known: {sorted(known)}")
+        try:
+            return cls(**data)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{source}: {exc}") from None
+
+    @classmethod
+    def preset(cls, name: str) -> ControllerParams:
+        """Named parameter sets: ``reference`` (the lab's gains) or ``simulation`` (see below)."""
+        if name == "reference":
+            return cls()
+        if name == "simulation":
+            return cls(**SIMULATION_GAINS)
+        raise ParameterError(f"unknown controller preset {name!r}; expected one of {PRESETS}")
+
+    @classmethod
+    def load(cls, path: str | Path) -> ControllerParams:
+        """Parameters from a TOML file; missing fields keep their reference defaults."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ParameterError(f"{path}: no such file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+        return cls.from_dict(data, source=str(path))

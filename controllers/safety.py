@@ -1,0 +1,100 @@
+"""The safety layer: one implementation used by teleoperation, replay and autonomous mode.
+
+Checks every tick, vectorised over arms and joints:
+
+- NaN/Inf in a measurement or a command,
+- joint velocity beyond the per-joint abort limit,
+- torque beyond the servo clip (clipped, counted).
+
+An arm that trips goes to its safe state (damped position hold, zero force command: see
+:class:`controllers.hybrid.HybridController`) and stays there until re-armed. Every intervention
+is counted by kind, and trips are recorded as events with the tick, arm, reason and joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Reasons an arm is put into its safe state.
+NONFINITE_MEASUREMENT = "non-finite measurement"
+NONFINITE_COMMAND = "non-finite command"
+VELOCITY_LIMIT = "velocity limit"
+EMERGENCY_STOP = "emergency stop"
+#: Interventions that do not trip the arm.
+TORQUE_CLIPPED = "torque clipped"
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    tick: int
+    arm: int
+    reason: str
+    joints: tuple[int, ...]
+
+    def as_dict(self) -> dict:
+        return {
+            "tick": self.tick,
+            "arm": self.arm,
+            "reason": self.reason,
+            "joints": list(self.joints),
+        }
+
+
+class SafetyLayer:
+    """Guards for ``n_arms`` arms of 8 joints. ``safe[i]`` is True while arm i is in safe state."""
+
+    def __init__(self, n_arms: int, velocity_limit: np.ndarray, torque_clip: np.ndarray) -> None:
+        self.velocity_limit = np.asarray(velocity_limit, dtype=float)
+        self.torque_clip = np.asarray(torque_clip, dtype=float)
+        self.safe = np.zeros(n_arms, dtype=bool)
+        self.events: list[SafetyEvent] = []
+        self.counts: dict[str, int] = {}
+        self._over = np.zeros((n_arms, self.torque_clip.size), dtype=bool)
+
+    def reset(self) -> None:
+        self.safe[:] = False
+        self.events.clear()
+        self.counts.clear()
+
+    def trip(self, arm: int, reason: str, tick: int, joints=()) -> None:
+        """Put ``arm`` into its safe state (once per fault; repeated trips are not re-recorded)."""
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        if not self.safe[arm]:
+            self.safe[arm] = True
+            self.events.append(SafetyEvent(tick, arm, reason, tuple(int(j) for j in joints)))
+
+    def rearm(self, arm: int | None = None) -> None:
+        """Leave the safe state (all arms when ``arm`` is None)."""
+        if arm is None:
+            self.safe[:] = False
+        else:
+            self.safe[arm] = False
+
+    def emergency_stop(self, tick: int) -> None:
+        for arm in range(self.safe.size):
+            self.trip(arm, EMERGENCY_STOP, tick)
+
+    def check_finite(self, values: np.ndarray, tick: int, reason: str) -> np.ndarray | None:
+        """Per-arm mask of rows with NaN/Inf (None when all finite: the common, cheap case)."""
+        if np.isfinite(values).all():
+            return None
+        bad = ~np.isfinite(values)
+        rows = bad.any(axis=1)
+        for arm in np.flatnonzero(rows):
+            self.trip(int(arm), reason, tick, np.flatnonzero(bad[arm]))
+        return rows
+
+    def check_velocity(self, omega: np.ndarray, tick: int) -> None:
+        over = np.abs(omega) > self.velocity_limit
+        if over.any():
+            for arm in np.flatnonzero(over.any(axis=1)):
+                self.trip(int(arm), VELOCITY_LIMIT, tick, np.flatnonzero(over[arm]))
+
+    def clip(self, tau: np.ndarray) -> None:
+        """Clip ``tau`` in place at the servo limit, counting clipped ticks."""
+        np.greater(np.abs(tau), self.torque_clip, out=self._over)
+        if self._over.any():
+            self.counts[TORQUE_CLIPPED] = self.counts.get(TORQUE_CLIPPED, 0) + 1
+            np.clip(tau, -self.torque_clip, self.torque_clip, out=tau)

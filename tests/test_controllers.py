@@ -1,0 +1,191 @@
+"""Controllers as pure code: parameters, filters against scipy, guards, and no NaN ever out."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from controllers.filters import LowPass, PseudoDifferentiator
+from controllers.hybrid import FourChannelBilateral, HybridController
+from controllers.params import ControllerParams, ParameterError
+from controllers.safety import NONFINITE_COMMAND, NONFINITE_MEASUREMENT, VELOCITY_LIMIT
+from robot_model import spec
+from robot_model.kinematics import READY_POSE
+
+TS = 0.002
+
+
+def test_reference_defaults():
+    p = ControllerParams()
+    assert p.J[1] == pytest.approx(0.11299) and p.Kp[2] == 961 and p.g[0] == 15
+    np.testing.assert_allclose(p.torque_clip[[0, 1, 7]], [3.28, 8.47, 3.28])
+
+
+def test_toml_round_trip(tmp_path):
+    p = ControllerParams.preset("simulation")
+    p.discretisation = "euler"
+    path = tmp_path / "gains.toml"
+    p.save(path)
+    q = ControllerParams.load(path)
+    for name, value in p.to_dict().items():
+        assert np.all(np.asarray(getattr(q, name)) == np.asarray(value)), name
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("Kp = [1.0, 2.0]", "Kp .* must have 8 values"),
+        ("g = [15, 15, 20, 20, -20, 20, 20, 20]", "g .* must be >= 0"),
+        ("Kd = [nan, 1, 1, 1, 1, 1, 1, 1]", "Kd .* NaN"),
+        ("Ts = -0.002", "Ts must be a positive number"),
+        ("discretisation = 'tustin'", "discretisation must be"),
+        ("gains = 3", "unknown field"),
+        ("Kp = [", "not valid TOML"),
+    ],
+)
+def test_bad_parameter_files_name_the_field(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(ParameterError, match=match) as info:
+        ControllerParams.load(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_parameter_file(tmp_path):
+    with pytest.raises(ParameterError, match="no such file"):
+        ControllerParams.load(tmp_path / "absent.toml")
+
+
+def _ss(a, b, c, d):
+    return tuple(np.array([[x]], dtype=float) for x in (a, b, c, d))
+
+
+@pytest.mark.parametrize("method", ["zoh", "euler"])
+def test_lowpass_equals_scipy_discretisation(method):
+    g = np.array([15.0, 20.0, 80.0])
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(400, 3))
+    lp = LowPass(g, TS, method)
+    ours = np.empty_like(u)
+    for k in range(len(u)):
+        ours[k] = lp.output
+        lp.update(u[k])
+    for j, gj in enumerate(g):
+        disc = signal.cont2discrete(_ss(-gj, gj, 1.0, 0.0), TS, method=method)
+        _, y, _ = signal.dlsim(disc[:4] + (TS,), u[:, j])
+        np.testing.assert_allclose(ours[:, j], y[:, 0], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["zoh", "euler"])
+def test_pseudo_derivative_equals_scipy_discretisation(method):
+    g = np.array([15.0, 60.0])
+    rng = np.random.default_rng(2)
+    theta = np.cumsum(rng.normal(scale=1e-3, size=(400, 2)), axis=0)
+    diff = PseudoDifferentiator(g, TS, method)
+    ours = np.array([diff.step(theta[k]).copy() for k in range(len(theta))])
+    for j, gj in enumerate(g):
+        # g s / (s + g) = g - g^2 / (s + g): A = -g, B = g, C = -g, D = g (state = Q theta)
+        disc = signal.cont2discrete(_ss(-gj, gj, -gj, gj), TS, method=method)
+        _, y, _ = signal.dlsim(disc[:4] + (TS,), theta[:, j])
+        np.testing.assert_allclose(ours[:, j], y[:, 0], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["zoh", "euler"])
+def test_pseudo_derivative_slope_on_a_ramp(method):
+    g = 60.0
+    diff = PseudoDifferentiator(np.full(8, g), TS, method)
+    diff.reset(np.zeros(8))
+    for k in range(1000):
+        omega = diff.step(np.full(8, 0.5 * k * TS))
+    # Forward Euler is exact on sampled ramps; ZOH (which assumes held inputs) overestimates
+    # the slope by g Ts / (1 - exp(-g Ts)), about 6 % at g = 60 rad/s.
+    gain = 1.0 if method == "euler" else g * TS / (1.0 - np.exp(-g * TS))
+    np.testing.assert_allclose(omega, 0.5 * gain, rtol=1e-6)
+
+
+def _controller(dyn_pair=None):
+    ctl = FourChannelBilateral(ControllerParams.preset("simulation"))
+    q = np.stack([READY_POSE, READY_POSE])
+    ctl.reset(q)
+    return ctl, q
+
+
+def test_at_rest_under_gravity_the_reaction_estimate_is_zero():
+    ctl, q = _controller()
+    for _ in range(200):
+        tau = ctl.step(q)
+    np.testing.assert_allclose(ctl.controller.tau_res, 0.0, atol=1e-9)
+    # The torque is exactly the model gravity: nothing to correct.
+    gravity = ctl.controller.dynamics[0].gravity(READY_POSE)
+    np.testing.assert_allclose(tau[0], gravity, atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nonfinite_measurement_gives_finite_torque_and_safe_state(bad):
+    ctl, q = _controller()
+    for _ in range(20):
+        ctl.step(q)
+    corrupted = q.copy()
+    corrupted[1, 3] = bad
+    for _ in range(50):
+        tau = ctl.step(corrupted)
+        assert np.all(np.isfinite(tau))
+        assert np.all(np.abs(tau) <= ctl.controller.params.torque_clip + 1e-12)
+    safety = ctl.controller.safety
+    assert safety.safe[1] and not safety.safe[0]
+    assert safety.events[0].reason == NONFINITE_MEASUREMENT and safety.events[0].joints == (3,)
+    # Safe state: a hold at the last good angles, gravity from the model, no force term.
+    hold = ctl.controller.dynamics[1].gravity(q[1])
+    np.testing.assert_allclose(tau[1], hold, atol=1e-6)
+
+
+def test_nonfinite_command_never_reaches_the_motors():
+    ctl = HybridController(ControllerParams.preset("simulation"))
+    q = READY_POSE[None, :]
+    ctl.reset(q)
+    ctl.observe(q)
+    cmd = q.copy()
+    cmd[0, 5] = np.nan
+    tau = ctl.control(cmd, np.zeros((1, 8)), np.zeros((1, 8)))
+    assert np.all(np.isfinite(tau)) and ctl.safety.safe[0]
+    assert ctl.safety.events[0].reason == NONFINITE_COMMAND
+
+
+def test_velocity_guard_trips_and_rearms():
+    ctl, q = _controller()
+    limit = ctl.controller.params.velocity_limit
+    moving = q.copy()
+    for _ in range(5):  # a jump of 1 rad/tick on joint 4 of the leader: 500 rad/s
+        moving[0, 4] += 1.0
+        ctl.step(moving)
+    assert ctl.controller.safety.safe[0]
+    assert ctl.controller.safety.events[0].reason == VELOCITY_LIMIT
+    assert ctl.controller.safety.events[0].joints == (4,)
+    assert np.abs(ctl.controller.omega[0, 4]) > limit[4]
+    ctl.controller.rearm()
+    assert not ctl.controller.safety.safe.any()
+
+
+def test_torque_is_clipped_at_the_servo_limit():
+    ctl = HybridController(ControllerParams.preset("simulation"))
+    q = READY_POSE[None, :]
+    ctl.reset(q)
+    ctl.observe(q)
+    tau = ctl.control(q + 1.0, np.zeros((1, 8)), np.zeros((1, 8)))
+    np.testing.assert_allclose(np.abs(tau[0, [0, 1, 3]]), spec.TORQUE_CLIP[[0, 1, 3]])
+    assert ctl.safety.counts["torque clipped"] == 1
+
+
+def test_locked_joint_ignores_its_command():
+    ctl = HybridController(ControllerParams.preset("simulation"))
+    q = READY_POSE[None, :]
+    ctl.reset(q)
+    ctl.observe(q)
+    cmd_theta = q.copy()
+    cmd_tau = np.zeros((1, 8))
+    tau_a = ctl.control(cmd_theta, np.zeros((1, 8)), cmd_tau).copy()
+    ctl.reset(q)
+    ctl.observe(q)
+    cmd_theta[0, 2] = 0.7
+    cmd_tau[0, 2] = 2.0
+    tau_b = ctl.control(cmd_theta, np.zeros((1, 8)), cmd_tau)
+    np.testing.assert_array_equal(tau_a, tau_b)
