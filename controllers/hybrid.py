@@ -27,11 +27,12 @@ they tripped, gravity from the model, and no force term.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.filters import LowPass, PseudoDifferentiator
+from controllers.filters import FilterBank
 from controllers.params import ControllerParams
 from controllers.safety import NONFINITE_COMMAND, NONFINITE_MEASUREMENT, SafetyLayer
 from robot_model import spec
@@ -48,7 +49,19 @@ class Response:
 
 
 class HybridController:
-    """Hybrid position/force controllers for ``n_arms`` CRANE-X7 arms (see module docstring)."""
+    """Hybrid position/force controllers for ``n_arms`` CRANE-X7 arms (see module docstring).
+
+    Every signal of a tick lives once, as a row of one (9, n_arms, 8) buffer::
+
+        0 theta^cmd  1 omega^cmd  2 tau^cmd  3 tau^res  4 tau^dis  5 theta  6 omega
+        7 dob input (tau^ref + g J omega)  8 tau^model
+
+    The law is a weighted sum of rows 0-6; the four filters (Q theta for omega, Q omega for the
+    acceleration, the DOB and the RFOB's model filter) advance together on rows 5-8. A tick is a
+    few dozen small numpy operations and one Pinocchio RNEA per arm, with no loop over joints.
+    """
+
+    THETA_CMD, OMEGA_CMD, TAU_CMD, TAU_RES, TAU_DIS, THETA, OMEGA, DOB_IN, MODEL = range(9)
 
     def __init__(
         self,
@@ -63,81 +76,101 @@ class HybridController:
         if len(self.dynamics) != n_arms:
             raise ValueError(f"need {n_arms} ArmDynamics, got {len(self.dynamics)}")
         self.safety = SafetyLayer(n_arms, p.velocity_limit, p.torque_clip)
-        self._velocity = PseudoDifferentiator(p.g, p.Ts, p.discretisation, shape)
-        self._acceleration = PseudoDifferentiator(p.g, p.Ts, p.discretisation, shape)
-        self._dob = LowPass(p.g, p.Ts, p.discretisation, shape)
-        self._model_filter = LowPass(p.g, p.Ts, p.discretisation, shape)
+        self.signals = np.zeros((9, *shape))
+        sig = self.signals
+        self.theta, self.omega = sig[self.THETA], sig[self.OMEGA]
+        self.tau_res, self.tau_dis = sig[self.TAU_RES], sig[self.TAU_DIS]
+        self.tau_model = sig[self.MODEL]
+        self._commands = sig[: self.TAU_CMD + 1]
+        self._law_rows = sig[: self.OMEGA + 1]
+        # Filter states, aligned with rows 5-8: Q theta, Q omega, DOB, Q tau^model.
+        self._filters = FilterBank(p.g, p.Ts, p.discretisation, (4, *shape))
+        self._q_theta, self._q_omega, self._dob, self._q_model = self._filters.state
+        self.g = p.g
         self.gJ = p.g * p.J
-        self.kp = 0.5 * p.J * p.Kp
-        self.kd = 0.5 * p.J * p.Kd
-        self.kf = 0.5 * p.Kf
-        self.kf[spec.LOCKED_JOINT] = 0.0  # the locked twist is position-controlled only
+        # Weights of rows 0-6. Joint 2 (locked) ignores its command and has no force term:
+        # tau_2 = -(J/2) Kp theta_2 - (J/2) Kd omega_2 + tau^dis_2.
+        kp, kd, kf = 0.5 * p.J * p.Kp, 0.5 * p.J * p.Kd, 0.5 * p.Kf
+        weights = np.stack([kp, kd, -kf, -kf, np.ones(spec.N_JOINTS), -kp, -kd])
+        weights[[self.THETA_CMD, self.OMEGA_CMD, self.TAU_CMD, self.TAU_RES], spec.LOCKED_JOINT] = (
+            0.0
+        )
+        self._weights = weights[:, None, :]
+        self.kp = kp
         self.safe_kd = p.safe_damping * p.J
-        # Per-tick buffers (no allocation in the hot path beyond numpy temporaries).
-        self.theta = np.zeros(shape)
-        self.tau_dis = np.zeros(shape)
-        self.tau_res = np.zeros(shape)
-        self.tau_model = np.zeros(shape)
+        self._inv_coulomb_velocity = 1.0 / p.coulomb_velocity
+        self._model_on = p.rfob_gravity or p.rfob_coriolis or p.rfob_inertia
         self.tau_ref = np.zeros(shape)
-        self._alpha = np.zeros(shape)
-        self._drive = np.zeros(shape)
-        self._hold = np.zeros(shape)
+        self.alpha = np.zeros(shape)
+        self._terms = np.zeros_like(self._law_rows)
+        self._tmp = np.zeros(shape)
         self._zeros = np.zeros(shape)
+        self._hold = np.zeros(shape)
         self._hold_set = np.zeros(n_arms, dtype=bool)
+        self.response = Response(self.theta, self.omega, self.tau_res)
         self.tick = 0
-
-    @property
-    def omega(self) -> np.ndarray:
-        return self._velocity.output
 
     def reset(self, theta: np.ndarray) -> None:
         """Start at rest at ``theta`` (n_arms, 8): filters primed so tau^res starts at 0."""
         theta = np.asarray(theta, dtype=float).reshape(self.n_arms, spec.N_JOINTS)
+        self.signals[:] = 0.0
+        self._filters.state[:] = 0.0
         self.theta[:] = theta
-        self._velocity.reset(theta)
-        self._acceleration.reset(0.0)
-        self._acceleration._filtered.reset(0.0)
+        self._q_theta[:] = theta
         for arm, dyn in enumerate(self.dynamics):
             self.tau_model[arm] = dyn.gravity(theta[arm])
-        self._dob.reset(self.tau_model)
-        self._model_filter.reset(self.tau_model)
+        self._dob[:] = self.tau_model
+        self._q_model[:] = self.tau_model
         self.tau_dis[:] = self.tau_model
-        self.tau_res[:] = 0.0
+        self.signals[self.DOB_IN] = self.tau_model
         self.tau_ref[:] = self.tau_model
+        self.alpha[:] = 0.0
         self.safety.reset()
         self._hold_set[:] = False
         self.tick = 0
 
     # --------------------------------------------------------------------- measurement side
     def observe(self, theta: np.ndarray) -> Response:
-        """Velocity, disturbance and reaction-torque estimates from the measured angles [rad]."""
+        """Velocity, disturbance and reaction-torque estimates from the measured angles [rad].
+
+        Returns :attr:`response`, whose arrays are overwritten by the next call.
+        """
         p = self.params
-        bad = self.safety.check_finite(theta, self.tick, NONFINITE_MEASUREMENT)
-        if bad is None:
-            self.theta[:] = theta
+        if math.isfinite(theta.sum()) or np.isfinite(theta).all():  # cheap test first
+            np.copyto(self.theta, theta)
         else:  # keep the last good angles of the faulty arm; its safe state holds it there
+            bad = self.safety.check_finite(theta, self.tick, NONFINITE_MEASUREMENT)
             self.theta[~bad] = theta[~bad]
-        omega = self._velocity.step(self.theta)
+        omega, tmp, model = self.omega, self._tmp, self.tau_model
+        np.subtract(self.theta, self._q_theta, out=omega)  # omega = g (theta - Q theta)
+        omega *= self.g
         self.safety.check_velocity(omega, self.tick)
-        alpha = self._acceleration.step(omega) if p.rfob_inertia else self._zeros
-        velocity = omega if p.rfob_coriolis else self._zeros
-        if p.rfob_gravity or p.rfob_coriolis or p.rfob_inertia:
+        if self._model_on:
+            if p.rfob_inertia:
+                np.subtract(omega, self._q_omega, out=self.alpha)
+                self.alpha *= self.g
+            velocity = omega if p.rfob_coriolis else self._zeros
             for arm, dyn in enumerate(self.dynamics):  # one RNEA per arm: M a + C v + g
-                q = self.theta[arm]
-                self.tau_model[arm] = dyn.rnea(q, velocity[arm], alpha[arm])
+                model[arm] = dyn.rnea(self.theta[arm], velocity[arm], self.alpha[arm])
                 if not p.rfob_gravity:
-                    self.tau_model[arm] -= dyn.gravity(q)
+                    model[arm] -= dyn.gravity(self.theta[arm])
+            if p.rfob_inertia:  # the nominal J alpha is the DOB's own model
+                np.multiply(self.alpha, p.J, out=tmp)
+                model -= tmp
         else:
-            self.tau_model[:] = 0.0
-        if p.rfob_inertia:
-            np.multiply(alpha, p.J, out=self._alpha)
-            self.tau_model -= self._alpha  # the nominal J a is the DOB's own model
-        if p.rfob_friction:
-            self.tau_model += p.D * omega + p.coulomb * np.tanh(omega / p.coulomb_velocity)
-        np.multiply(omega, self.gJ, out=self._drive)
-        np.subtract(self._dob.output, self._drive, out=self.tau_dis)
-        np.subtract(self.tau_dis, self._model_filter.output, out=self.tau_res)
-        return Response(self.theta, omega, self.tau_res)
+            model[:] = 0.0
+        if p.rfob_friction:  # D omega + Fc tanh(omega / w_c)
+            np.multiply(omega, self._inv_coulomb_velocity, out=tmp)
+            np.tanh(tmp, out=tmp)
+            tmp *= p.coulomb
+            model += tmp
+            np.multiply(omega, p.D, out=tmp)
+            model += tmp
+        drive = self.signals[self.DOB_IN]
+        np.multiply(omega, self.gJ, out=drive)  # g J omega; the torque is added in control()
+        np.subtract(self._dob, drive, out=self.tau_dis)
+        np.subtract(self.tau_dis, self._q_model, out=self.tau_res)
+        return self.response
 
     # ------------------------------------------------------------------------- command side
     def control(
@@ -145,36 +178,25 @@ class HybridController:
     ) -> np.ndarray:
         """Torque reference (n_arms, 8) [Nm] for the command (theta, omega, tau^res)^cmd.
 
-        Call after :meth:`observe` in the same tick. Advances the observers with the torque that
-        is actually sent (after the clip).
+        Call after :meth:`observe` in the same tick. Advances the filters with the torque that
+        is actually sent (after the clip). The returned array is overwritten by the next call.
         """
-        bad = self.safety.check_finite(theta_cmd, self.tick, NONFINITE_COMMAND)
-        bad2 = self.safety.check_finite(omega_cmd, self.tick, NONFINITE_COMMAND)
-        bad3 = self.safety.check_finite(tau_cmd, self.tick, NONFINITE_COMMAND)
-        if bad is not None or bad2 is not None or bad3 is not None:
-            theta_cmd = np.nan_to_num(theta_cmd)
-            omega_cmd = np.nan_to_num(omega_cmd)
-            tau_cmd = np.nan_to_num(tau_cmd)
-        omega = self._velocity.output
+        sig = self.signals
+        np.copyto(sig[self.THETA_CMD], theta_cmd)
+        np.copyto(sig[self.OMEGA_CMD], omega_cmd)
+        np.copyto(sig[self.TAU_CMD], tau_cmd)
+        if not (math.isfinite(self._commands.sum()) or np.isfinite(self._commands).all()):
+            for row in self._commands:
+                self.safety.check_finite(row, self.tick, NONFINITE_COMMAND)
+            np.nan_to_num(self._commands, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         tau = self.tau_ref
-        np.subtract(theta_cmd, self.theta, out=tau)
-        tau *= self.kp
-        tau += self.kd * (omega_cmd - omega)
-        tau -= self.kf * (tau_cmd + self.tau_res)
-        tau += self.tau_dis
-        # The locked twist: command (0, 0, 0) whatever the other side sends.
-        tau[:, spec.LOCKED_JOINT] = (
-            self.tau_dis[:, spec.LOCKED_JOINT]
-            - self.kp[spec.LOCKED_JOINT] * self.theta[:, spec.LOCKED_JOINT]
-            - self.kd[spec.LOCKED_JOINT] * omega[:, spec.LOCKED_JOINT]
-        )
-        if self.safety.safe.any():
+        np.multiply(self._law_rows, self._weights, out=self._terms)
+        np.add.reduce(self._terms, axis=0, out=tau)
+        if self.safety.any_safe:
             self._safe_hold(tau)
         self.safety.clip(tau)
-        # Observer updates with the applied torque: x <- a x + b (tau + g J omega).
-        self._drive += tau
-        self._dob.update(self._drive)
-        self._model_filter.update(self.tau_model)
+        sig[self.DOB_IN] += tau  # the DOB sees the applied torque
+        self._filters.update(sig[self.THETA :])
         self.tick += 1
         return tau
 
@@ -184,11 +206,10 @@ class HybridController:
             if not self._hold_set[arm]:
                 self._hold[arm] = self.theta[arm]
                 self._hold_set[arm] = True
-            dyn = self.dynamics[arm]
             tau[arm] = (
-                dyn.gravity(self._hold[arm])
+                self.dynamics[arm].gravity(self._hold[arm])
                 + self.kp * (self._hold[arm] - self.theta[arm])
-                - self.safe_kd * self._velocity.output[arm]
+                - self.safe_kd * self.omega[arm]
             )
 
     def rearm(self, arm: int | None = None) -> None:

@@ -13,6 +13,7 @@ is counted by kind, and trips are recorded as events with the tick, arm, reason 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,12 +50,16 @@ class SafetyLayer:
         self.velocity_limit = np.asarray(velocity_limit, dtype=float)
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
+        self.any_safe = False  # mirrors safe.any(), read every tick
         self.events: list[SafetyEvent] = []
         self.counts: dict[str, int] = {}
-        self._over = np.zeros((n_arms, self.torque_clip.size), dtype=bool)
+        self._ratio = np.zeros((n_arms, self.torque_clip.size))
+        self._inv_velocity_limit = 1.0 / self.velocity_limit
+        self._inv_torque_clip = 1.0 / self.torque_clip
 
     def reset(self) -> None:
         self.safe[:] = False
+        self.any_safe = False
         self.events.clear()
         self.counts.clear()
 
@@ -63,6 +68,7 @@ class SafetyLayer:
         self.counts[reason] = self.counts.get(reason, 0) + 1
         if not self.safe[arm]:
             self.safe[arm] = True
+            self.any_safe = True
             self.events.append(SafetyEvent(tick, arm, reason, tuple(int(j) for j in joints)))
 
     def rearm(self, arm: int | None = None) -> None:
@@ -71,6 +77,7 @@ class SafetyLayer:
             self.safe[:] = False
         else:
             self.safe[arm] = False
+        self.any_safe = bool(self.safe.any())
 
     def emergency_stop(self, tick: int) -> None:
         for arm in range(self.safe.size):
@@ -78,7 +85,7 @@ class SafetyLayer:
 
     def check_finite(self, values: np.ndarray, tick: int, reason: str) -> np.ndarray | None:
         """Per-arm mask of rows with NaN/Inf (None when all finite: the common, cheap case)."""
-        if np.isfinite(values).all():
+        if math.isfinite(values.sum()) or np.isfinite(values).all():
             return None
         bad = ~np.isfinite(values)
         rows = bad.any(axis=1)
@@ -87,14 +94,17 @@ class SafetyLayer:
         return rows
 
     def check_velocity(self, omega: np.ndarray, tick: int) -> None:
-        over = np.abs(omega) > self.velocity_limit
-        if over.any():
+        np.multiply(omega, self._inv_velocity_limit, out=self._ratio)
+        np.abs(self._ratio, out=self._ratio)
+        if np.maximum.reduce(self._ratio, axis=None) > 1.0:
+            over = np.abs(omega) > self.velocity_limit
             for arm in np.flatnonzero(over.any(axis=1)):
                 self.trip(int(arm), VELOCITY_LIMIT, tick, np.flatnonzero(over[arm]))
 
     def clip(self, tau: np.ndarray) -> None:
         """Clip ``tau`` in place at the servo limit, counting clipped ticks."""
-        np.greater(np.abs(tau), self.torque_clip, out=self._over)
-        if self._over.any():
+        np.multiply(tau, self._inv_torque_clip, out=self._ratio)
+        np.abs(self._ratio, out=self._ratio)
+        if np.maximum.reduce(self._ratio, axis=None) > 1.0:
             self.counts[TORQUE_CLIPPED] = self.counts.get(TORQUE_CLIPPED, 0) + 1
             np.clip(tau, -self.torque_clip, self.torque_clip, out=tau)

@@ -56,24 +56,29 @@ class ArmDynamics:
         self.coupling = coupling_matrix(self.model)
         self._coupling_t = np.ascontiguousarray(self.coupling.T)
         self.tcp_frame = self.model.getFrameId(urdf.TCP_LINK)
-        self._zero_full = np.zeros(self.model.nv)
+        # Index forms of G and G^T for the 500 Hz path (cheaper than the matrix products).
+        self._expand = np.argmax(self.coupling, axis=1)  # full index -> controlled index
+        self._take = np.argmax(self.coupling, axis=0)  # controlled index -> one full index
+        self._mimic = self.model.idx_vs[self.model.getJointId(spec.MIMIC_FINGER.name)]
 
     def full(self, x: np.ndarray) -> np.ndarray:
         """Controlled 8-vector -> Pinocchio's 9-vector (finger_b = finger_a)."""
         return self.coupling @ x
 
+    def _reduce(self, tau_full: np.ndarray) -> np.ndarray:
+        """G^T tau: the mimic finger's torque adds to the gripper coordinate."""
+        tau = tau_full[self._take]
+        tau[spec.GRIPPER] += tau_full[self._mimic]
+        return tau
+
     def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Inverse dynamics M(q) a + C(q, v) v + g(q), armature included [Nm]."""
-        tau = pin.rnea(
-            self.model, self.data, self.coupling @ q, self.coupling @ v, self.coupling @ a
-        )
-        return self._coupling_t @ tau
+        e = self._expand
+        return self._reduce(pin.rnea(self.model, self.data, q[e], v[e], a[e]))
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torque g(q) [Nm]."""
-        return self._coupling_t @ pin.computeGeneralizedGravity(
-            self.model, self.data, self.coupling @ q
-        )
+        return self._reduce(pin.computeGeneralizedGravity(self.model, self.data, q[self._expand]))
 
     def nonlinear(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, v) v + g(q) [Nm]."""

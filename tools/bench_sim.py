@@ -29,7 +29,7 @@ from sim.render import Camera  # noqa: E402
 from sim.scene import CONTROL_PERIOD, Scene  # noqa: E402
 
 
-def bench(seconds: float = 10.0, frames: int = 500, repeats: int = 3) -> dict:
+def bench(seconds: float = 10.0, frames: int = 500, repeats: int = 5) -> dict:
     scene = Scene()
     dyn = ArmDynamics()
     scene.reset(2.0)
