@@ -9,11 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-GL_HELP = (
-    "install the EGL/Mesa libraries (Debian: apt-get install libegl1 libgl1-mesa-dri libgles2), "
-    "or set MUJOCO_GL=osmesa with libosmesa6 installed; MUJOCO_GL must be set before mujoco is "
-    "first imported (import sim first, or export MUJOCO_GL=egl)"
-)
+from sim import GL_HELP
 
 POLICY_SIZE = 64  # pixels, the paper's 64x64x3 image input (Method)
 

@@ -145,3 +145,53 @@ def test_scripted_pick_lifts_the_object(scene, dyn, position):
     assert scene.object_lowest_z() > 0.05
     assert scene.object_in_hand_contact()
     assert not scene.placed()
+
+
+def test_placed_needs_the_target_the_table_and_an_open_hand(scene):
+    from sim.scene import TARGET_XY
+
+    scene.reset(2.0)
+    adr = scene._obj_qpos
+    scene.data.qpos[adr : adr + 2] = TARGET_XY
+    import mujoco
+
+    mujoco.mj_forward(scene.model, scene.data)
+    assert scene.placed() and not scene.lifted()
+    scene.data.qpos[adr] = TARGET_XY[0] + 0.06  # outside the 4 cm disc
+    mujoco.mj_forward(scene.model, scene.data)
+    assert not scene.placed()
+    scene.data.qpos[adr : adr + 3] = (*TARGET_XY, 0.025 + 0.03)  # above the target, in the air
+    mujoco.mj_forward(scene.model, scene.data)
+    assert not scene.placed() and scene.lifted()
+
+
+def test_render_scene_tool(tmp_path):
+    import subprocess
+    import sys
+
+    import imageio.v3 as iio
+
+    out = tmp_path / "view.png"
+    cmd = [sys.executable, "tools/render_scene.py", "--position", "4.5", "--out", str(out)]
+    subprocess.run(cmd + ["--size", "48"], check=True, capture_output=True)
+    assert iio.imread(out).shape == (48, 48, 3)
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode == 2 and "exists" in again.stderr  # never overwrites silently
+    bad = subprocess.run(
+        cmd[:3] + ["7", "--out", str(tmp_path / "x.png")], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "outside the grid" in bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "x.png").exists()
+
+
+def test_missing_gl_backend_is_a_clear_error():
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": "no-such-backend"}
+    result = subprocess.run(
+        [sys.executable, "-c", "import sim"], env=env, capture_output=True, text=True
+    )
+    assert result.returncode != 0
+    assert "apt-get install libegl1" in result.stderr and "no-such-backend" in result.stderr

@@ -5,7 +5,8 @@
 ``controller_us_per_tick``: the 4-channel bilateral update of both arms per 2 ms tick
 (pseudo-derivative, DOB, RFOB with one Pinocchio RNEA per arm, the law, safety), fed with
 recorded angles from a free-motion run. ``bilateral_realtime_factor``: simulated over wall time of
-the whole loop (physics + both controllers + operator), no logging, no rendering. Best of 5 runs (the 2-core machine is noisy).
+the whole loop (physics + both controllers + operator), no logging, no rendering. Best of 5
+runs (the 2-core machine is noisy).
 """
 
 from __future__ import annotations
