@@ -48,14 +48,32 @@ class BilateralSession:
     def time(self) -> float:
         return self.scene.time
 
-    def tick(self, operator=None, follower_external: np.ndarray | None = None) -> np.ndarray:
-        """One 2 ms tick; ``operator`` has ``torque(t, theta_l, omega_l)`` or is None."""
+    def tick(
+        self, operator=None, follower_external: np.ndarray | None = None, recorder=None
+    ) -> np.ndarray:
+        """One 2 ms tick; ``operator`` has ``torque(t, theta_l, omega_l)`` or is None.
+
+        ``recorder`` (an :class:`bilateral.recorder.EpisodeRecorder`) logs the tick's signals,
+        all taken at the tick's start time, before the physics step.
+        """
         scene = self.scene
+        t = scene.time
         self.tau = self.bilateral.step(scene.measured_angles())
         if operator is not None:
             leader_q = scene.true_angles()[0]
             leader_v = scene.true_velocities()[0]
-            self.operator_torque = operator.torque(scene.time, leader_q, leader_v)
+            self.operator_torque = operator.torque(t, leader_q, leader_v)
+        if recorder is not None:
+            ctl = self.controller
+            recorder.record(
+                t,
+                ctl.theta,
+                ctl.omega,
+                ctl.tau_res,
+                self.tau,
+                self.operator_torque,
+                scene.object_qpos,
+            )
         scene.step(self.tau, self.operator_torque, follower_external)
         return self.tau
 

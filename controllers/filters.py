@@ -78,3 +78,43 @@ class PseudoDifferentiator(FilterBank):
         self.output *= self.g
         self.update(theta)
         return self.output
+
+
+class SignalLowPass:
+    """Causal Butterworth low-pass for recorded and live joint signals (500 Hz, C channels).
+
+    One implementation serves the training-set builder (whole episodes, :meth:`filter`) and the
+    autonomous mode (one sample per tick, :meth:`step`): both run scipy's ``sosfilt`` with the
+    carried state, so a signal filtered live equals the same signal filtered offline. The paper
+    low-pass filters before decimating to 50 Hz (Dataset); the default 10 Hz, 2nd order keeps
+    the task's motion and removes content above the 25 Hz Nyquist rate of the 50 Hz sequences.
+    """
+
+    def __init__(
+        self, channels: int, cutoff_hz: float = 10.0, order: int = 2, rate_hz: float = 500.0
+    ) -> None:
+        from scipy import signal
+
+        if not 0 < cutoff_hz < rate_hz / 2:
+            raise ValueError(f"cutoff {cutoff_hz} Hz must be within (0, {rate_hz / 2}) Hz")
+        if order < 1:
+            raise ValueError(f"filter order must be >= 1, got {order}")
+        self.cutoff_hz, self.order, self.rate_hz = float(cutoff_hz), int(order), float(rate_hz)
+        self.sos = signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")
+        self._zi_unit = signal.sosfilt_zi(self.sos)  # (sections, 2) for a unit step
+        self.channels = channels
+        self.state = np.zeros((self.sos.shape[0], 2, channels))
+        self._sosfilt = signal.sosfilt
+
+    def reset(self, initial: np.ndarray) -> None:
+        """Start in steady state at ``initial`` (C,): no start-up transient."""
+        self.state = self._zi_unit[:, :, None] * np.asarray(initial, float)[None, None, :]
+
+    def filter(self, x: np.ndarray) -> np.ndarray:
+        """Filter a block (N, C), continuing from the current state."""
+        y, self.state = self._sosfilt(self.sos, x, axis=0, zi=self.state)
+        return y
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        """Filter one sample (C,)."""
+        return self.filter(np.asarray(x, float)[None, :])[0]

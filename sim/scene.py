@@ -331,6 +331,11 @@ class Scene:
         adr = self._obj_qpos
         return self.data.qpos[adr : adr + 7].copy()
 
+    @property
+    def object_qpos(self) -> np.ndarray:
+        """View of the object's pose in qpos (position, quaternion w first); do not keep it."""
+        return self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
+
     def object_lowest_z(self) -> float:
         """Height of the object's lowest corner above the table top [m]."""
         rot = self.data.xmat[self.model.geom_bodyid[self._obj_geom]].reshape(3, 3)

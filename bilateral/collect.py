@@ -1,0 +1,322 @@
+"""Demonstration collection: the simulated operator performs the task through 4-channel
+bilateral control while the logger records both arms at 500 Hz and the camera at 50 Hz.
+
+``bilateral-collect --out DIR --positions 0 1 2 3 4 --per-position 5 --val-per-position 1``
+is the paper's dataset (4 training + 1 validation demonstration at each of 5 positions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bilateral.operator import JointImpedanceOperator
+from bilateral.recorder import EpisodeRecorder
+from bilateral.session import BilateralSession
+from bilateral.storage import (
+    list_episodes,
+    next_index,
+    write_episode,
+)
+from bilateral.task import START_POSE, Variation, plan_demonstration
+from robot_model import spec
+
+CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
+TAIL_S = 0.4  # recorded after the plan ends, arms at rest
+SUMMARY_FIELDS = (
+    "position",
+    "split",
+    "seed",
+    "success_lifted",
+    "success_placed",
+    "duration_s",
+    "rms_position_error_rad",
+    "rms_force_sum_Nm",
+)
+
+
+@dataclass
+class DemoResult:
+    episode: object
+    metrics: dict
+
+
+def episode_metrics(rec: EpisodeRecorder, lifted: bool, placed: bool) -> dict:
+    """The per-episode figures of summary.json."""
+    n = rec.n
+    theta, tau_res = rec.theta[:n], rec.tau_res[:n]
+    err = theta[:, 0, CONTROLLED] - theta[:, 1, CONTROLLED]
+    force = tau_res[:, 0, CONTROLLED] + tau_res[:, 1, CONTROLLED]
+    return {
+        "success_lifted": bool(lifted),
+        "success_placed": bool(placed),
+        "duration_s": round(n / 500.0, 3),
+        "rms_position_error_rad": float(np.sqrt(np.mean(err**2))),
+        "rms_force_sum_Nm": float(np.sqrt(np.mean(force**2))),
+    }
+
+
+def run_demonstration(
+    session: BilateralSession,
+    camera,
+    recorder: EpisodeRecorder,
+    position: float,
+    seed: int,
+    variation: Variation = Variation(),
+    video=None,
+    stop=None,
+) -> DemoResult | None:
+    """One teleoperated demonstration at grid ``position``; None if ``stop()`` became true.
+
+    ``camera`` None records black frames (for operator-only measurements)."""
+    scene = session.scene
+    session.reset(position, START_POSE, START_POSE, perturbation_seed=seed)
+    plan = plan_demonstration(
+        session.dynamics[0],
+        scene.object_pose()[:3],
+        scene.config.object_half_size[2],
+        np.random.default_rng(seed),
+        variation,
+    )
+    operator = JointImpedanceOperator(plan)
+    n = int(round((plan.duration + TAIL_S) * 500))
+    recorder.reset()
+    lifted = False
+    for k in range(n):
+        if stop is not None and stop():
+            return None
+        if recorder.frame_due():
+            if camera is not None:
+                camera.render(scene.data, out=recorder.frame_slot())
+            recorder.frame_taken(scene.time)
+            lifted = lifted or scene.lifted()
+        if video is not None and k % (500 // 25) == 0:
+            video.add(scene.data)
+        session.tick(operator, recorder=recorder)
+    lifted = lifted or scene.lifted()
+    placed = scene.placed()
+    metrics = episode_metrics(recorder, lifted, placed)
+    attrs = {
+        "object_position": float(position),
+        "object_perturbation_m": scene.object_offset.tolist(),
+        "seed": int(seed),
+        "controller_params": session.params.to_toml(),
+        "safety": {
+            "counts": dict(session.controller.safety.counts),
+            "events": [e.as_dict() for e in session.controller.safety.events],
+        },
+        **metrics,
+    }
+    return DemoResult(recorder.episode(attrs), metrics)
+
+
+def plan_collection(positions, per_position: int, val_per_position: int) -> list[tuple]:
+    """(position, split) for every episode: the last ``val_per_position`` of each position
+    are validation demonstrations."""
+    jobs = []
+    for p in positions:
+        for k in range(per_position):
+            jobs.append((float(p), "val" if k >= per_position - val_per_position else "train"))
+    return jobs
+
+
+def summarise(directory: Path) -> dict:
+    """summary.json content from every finished episode in ``directory/episodes``."""
+    import h5py
+
+    episodes = []
+    for path in list_episodes(directory / "episodes"):
+        with h5py.File(path, "r") as f:
+            row = {"file": f"episodes/{path.name}"}
+            for key in SUMMARY_FIELDS:
+                value = f.attrs.get("object_position" if key == "position" else key)
+                row[key] = value.item() if isinstance(value, np.generic) else value
+            episodes.append(row)
+    by_position = {}
+    for row in episodes:
+        stats = by_position.setdefault(
+            str(row["position"]), {"episodes": 0, "lifted": 0, "placed": 0}
+        )
+        stats["episodes"] += 1
+        stats["lifted"] += int(bool(row["success_lifted"]))
+        stats["placed"] += int(bool(row["success_placed"]))
+    for stats in by_position.values():
+        stats["lift_rate"] = stats["lifted"] / stats["episodes"]
+        stats["place_rate"] = stats["placed"] / stats["episodes"]
+    return {
+        "episodes": episodes,
+        "by_position": by_position,
+        "total": {
+            "episodes": len(episodes),
+            "lifted": sum(int(bool(r["success_lifted"])) for r in episodes),
+            "placed": sum(int(bool(r["success_placed"])) for r in episodes),
+        },
+    }
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def collect(
+    out: Path,
+    positions,
+    per_position: int,
+    val_per_position: int,
+    seed: int = 0,
+    video: bool = False,
+    progress: bool = True,
+    stop=None,
+    session=None,
+) -> dict:
+    """Collect into ``out/episodes``; returns the summary (also written to out/summary.json)."""
+    from tqdm import tqdm
+
+    from sim.render import Camera
+
+    episode_dir = out / "episodes"
+    episode_dir.mkdir(parents=True, exist_ok=True)
+    session = session or BilateralSession()
+    camera = Camera(session.scene.model, "policy", 64)
+    jobs = plan_collection(positions, per_position, val_per_position)
+    first = next_index(episode_dir)
+    max_ticks = int(20.0 * 500)
+    recorder = EpisodeRecorder(max_ticks)
+    bar = tqdm(jobs, desc="collect", unit="demo", disable=not progress, dynamic_ncols=True)
+    lifted = 0
+    for i, (position, split) in enumerate(bar):
+        episode_seed = seed * 1_000_003 + first + i
+        writer = None
+        if video:
+            from bilateral.video import EpisodeVideo
+
+            (out / "videos").mkdir(exist_ok=True)
+            writer = EpisodeVideo(session.scene.model, out / "videos" / f"pending_{i}.mp4")
+        result = run_demonstration(
+            session, camera, recorder, position, episode_seed, video=writer, stop=stop
+        )
+        if result is None:  # stopped: the unfinished episode is dropped, finished ones stay
+            if writer is not None:
+                writer.abort()
+            break
+        result.episode.attrs["split"] = split
+        path = write_episode(episode_dir, result.episode)
+        if writer is not None:
+            writer.finish(out / "videos" / path.with_suffix(".mp4").name)
+        lifted += int(result.metrics["success_lifted"])
+        bar.set_postfix(position=position, lifted=f"{lifted}/{i + 1}")
+    camera.close()
+    summary = summarise(out)
+    write_json_atomic(out / "summary.json", summary)
+    return summary
+
+
+def print_summary(summary: dict, out: Path) -> None:
+    total = summary["total"]
+    print(
+        f"{total['episodes']} episodes in {out / 'episodes'}: lifted {total['lifted']}, "
+        f"placed {total['placed']}"
+    )
+    print(f"{'position':>9} {'episodes':>9} {'lifted':>7} {'placed':>7}")
+    for position, s in sorted(summary["by_position"].items(), key=lambda kv: float(kv[0])):
+        print(
+            f"{float(position):>9.1f} {s['episodes']:>9} {s['lift_rate']:>7.0%} "
+            f"{s['place_rate']:>7.0%}"
+        )
+    rows = summary["episodes"]
+    if rows:
+        err = np.mean([r["rms_position_error_rad"] for r in rows])
+        force = np.mean([r["rms_force_sum_Nm"] for r in rows])
+        print(
+            f"mean RMS |theta_l - theta_f| {err:.4f} rad, mean RMS |tau_l + tau_f| {force:.3f} Nm"
+        )
+    print(f"summary: {out / 'summary.json'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from sim import GRID_POSITIONS
+    from sim.scene import PositionError, grid_to_xy
+
+    parser = argparse.ArgumentParser(
+        prog="bilateral-collect",
+        description="Collect teleoperated pick-and-place demonstrations (4-channel bilateral "
+        "control, simulated operator) into one HDF5 file per episode.",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="dataset directory (episodes/ and summary.json); existing episodes "
+        "are kept and new ones added",
+    )
+    parser.add_argument(
+        "--positions",
+        type=float,
+        nargs="+",
+        default=[0, 1, 2, 3, 4],
+        help=f"object grid positions, within {GRID_POSITIONS[0]}..."
+        f"{GRID_POSITIONS[-1]} (default: the paper's 0 1 2 3 4)",
+    )
+    parser.add_argument(
+        "--per-position", type=int, default=5, help="demonstrations per position (default 5)"
+    )
+    parser.add_argument(
+        "--val-per-position",
+        type=int,
+        default=1,
+        help="of those, how many are validation demonstrations (default 1)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the variation")
+    parser.add_argument(
+        "--video",
+        action="store_true",
+        help="also write videos/episode_NNNNN.mp4 (side view + camera)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        for p in args.positions:
+            grid_to_xy(p)
+    except PositionError as exc:
+        parser.error(f"--positions: {exc}")
+    if args.per_position < 1:
+        parser.error("--per-position must be >= 1")
+    if not 0 <= args.val_per_position <= args.per_position:
+        parser.error("--val-per-position must be between 0 and --per-position")
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out} exists and is not a directory")
+
+    from bilateral.signals import graceful_stop
+
+    with graceful_stop() as stop:
+        summary = collect(
+            args.out,
+            args.positions,
+            args.per_position,
+            args.val_per_position,
+            args.seed,
+            args.video,
+            progress=not args.no_progress,
+            stop=stop,
+        )
+    print_summary(summary, args.out)
+    if stop():
+        print(
+            f"stopped by {stop.signal_name}: finished episodes are intact; the unfinished one "
+            "was discarded",
+            file=sys.stderr,
+        )
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,200 @@
+"""``bilateral-replay``: replay a recorded run and say whether the replay matched it.
+
+The object is placed as recorded; the recorded leader response (theta, omega, tau^res) commands
+the follower's controller tick by tick, exactly as the leader did during teleoperation; the
+leader itself is played back kinematically (it touches nothing). The replay is then compared
+with the recording: RMS difference of the follower's angles and of tau^res per joint, and
+whether the outcome (lifted, placed) was reproduced. No peer's replay makes this check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bilateral.storage import Episode, EpisodeError, read_episode
+from controllers.hybrid import HybridController
+from controllers.params import ControllerParams, ParameterError
+from robot_model import spec
+from robot_model.dynamics import ArmDynamics
+
+
+@dataclass
+class ReplayResult:
+    theta: np.ndarray  # (N, 8) replayed follower angles
+    tau_res: np.ndarray  # (N, 8)
+    lifted: bool
+    placed: bool
+    report: dict
+
+
+def _params(ep: Episode, path) -> ControllerParams:
+    text = ep.attrs.get("controller_params")
+    if not isinstance(text, str):
+        raise EpisodeError(path, "controller_params", "missing attribute")
+    import tomllib
+
+    try:
+        return ControllerParams.from_dict(tomllib.loads(text), source=f"{path}: controller_params")
+    except (tomllib.TOMLDecodeError, ParameterError) as exc:
+        raise EpisodeError(path, "controller_params", str(exc)) from None
+
+
+def replay(ep: Episode, path="episode", video=None) -> ReplayResult:
+    """Replay ``ep`` in a fresh scene (see module docstring)."""
+    from sim.scene import PositionError, Scene
+
+    params = _params(ep, path)
+    scene = Scene()
+    try:
+        position = float(ep.attrs["object_position"])
+        scene.reset(position, ep.theta[0, 0], ep.theta[0, 1])
+    except PositionError as exc:
+        raise EpisodeError(path, "object_position", str(exc)) from None
+    # Place the object exactly as recorded (perturbation included).
+    scene.data.qpos[scene._obj_qpos : scene._obj_qpos + 7] = ep.object_pose[0]
+    import mujoco
+
+    mujoco.mj_forward(scene.model, scene.data)
+    follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
+    follower.reset(scene.measured_angles()[1:])
+    n = ep.n_samples
+    theta = np.zeros((n, 8))
+    tau_res = np.zeros((n, 8))
+    torque = np.zeros((2, 8))
+    leader_qpos = scene.arms[0].qpos
+    leader_mimic = scene.arms[0].mimic_qpos
+    lifted = False
+    for k in range(n):
+        if video is not None and k % 20 == 0:
+            video.add(scene.data)
+        follower.observe(scene.measured_angles()[1:])
+        theta[k] = follower.theta[0]
+        torque[1] = follower.control(
+            ep.theta[k, 0][None], ep.omega[k, 0][None], ep.tau_res[k, 0][None]
+        )[0]
+        tau_res[k] = follower.tau_res[0]
+        scene.data.qpos[leader_qpos] = ep.theta[k, 0]  # kinematic playback of the leader
+        scene.data.qpos[leader_mimic] = ep.theta[k, 0, spec.GRIPPER]
+        scene.data.qvel[scene.arms[0].dof] = 0.0
+        scene.step(torque)
+        if k % 10 == 0:
+            lifted = lifted or scene.lifted()
+    lifted = lifted or scene.lifted()
+    placed = scene.placed()
+    d_theta = np.sqrt(np.mean((theta - ep.theta[:, 1]) ** 2, axis=0))
+    d_tau = np.sqrt(np.mean((tau_res - ep.tau_res[:, 1]) ** 2, axis=0))
+    recorded = {
+        "lifted": bool(ep.attrs.get("success_lifted")),
+        "placed": bool(ep.attrs.get("success_placed")),
+    }
+    controlled = [j for j in range(8) if j != spec.LOCKED_JOINT]
+    report = {
+        "episode": str(path),
+        "samples": n,
+        "rms_theta_diff_rad": dict(zip(spec.JOINT_LABELS, d_theta.tolist(), strict=True)),
+        "rms_tau_res_diff_Nm": dict(zip(spec.JOINT_LABELS, d_tau.tolist(), strict=True)),
+        "max_rms_theta_diff_rad": float(d_theta[controlled].max()),
+        "max_rms_tau_res_diff_Nm": float(d_tau[controlled].max()),
+        "recorded": recorded,
+        "replayed": {"lifted": bool(lifted), "placed": bool(placed)},
+        "outcome_reproduced": recorded == {"lifted": bool(lifted), "placed": bool(placed)},
+        "safety": {
+            "counts": dict(follower.safety.counts),
+            "events": [e.as_dict() for e in follower.safety.events],
+        },
+    }
+    return ReplayResult(theta, tau_res, lifted, placed, report)
+
+
+def plot_replay(ep: Episode, result: ReplayResult, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    joints = [j for j in range(8) if j != spec.LOCKED_JOINT]
+    fig, axes = plt.subplots(len(joints), 2, figsize=(11, 2.0 * len(joints)), sharex=True)
+    t = ep.time
+    for row, j in enumerate(joints):
+        ax = axes[row, 0]
+        ax.plot(t, ep.theta[:, 1, j], label="recorded", lw=1.2)
+        ax.plot(t, result.theta[:, j], "--", label="replayed", lw=1.0)
+        ax.set_ylabel(f"{spec.JOINT_LABELS[j]}\ntheta [rad]", fontsize=8)
+        ax = axes[row, 1]
+        ax.plot(t, ep.tau_res[:, 1, j], lw=1.2)
+        ax.plot(t, result.tau_res[:, j], "--", lw=1.0)
+        ax.set_ylabel("tau_res [Nm]", fontsize=8)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
+    rep = result.report
+    fig.suptitle(
+        f"follower: recorded vs replayed; max RMS dtheta "
+        f"{rep['max_rms_theta_diff_rad']:.4f} rad; outcome reproduced: "
+        f"{rep['outcome_reproduced']}",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _check_output(parser, path: Path | None, force: bool) -> None:
+    if path is not None and path.exists() and not force:
+        parser.exit(2, f"bilateral-replay: error: {path} exists; pass --force to overwrite\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="bilateral-replay",
+        description="Replay a recorded episode: the recorded leader commands the follower, and "
+        "the replay is compared with the recording.",
+    )
+    parser.add_argument("episode", type=Path, help="episode file (episode_NNNNN.h5)")
+    parser.add_argument("--video", type=Path, help="MP4 of the replay (side view + camera)")
+    parser.add_argument("--plot", type=Path, help="PNG overlaying recorded and replayed signals")
+    parser.add_argument("--json", type=Path, help="JSON with the comparison figures")
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    args = parser.parse_args(argv)
+    for out in (args.video, args.plot, args.json):
+        _check_output(parser, out, args.force)
+    try:
+        ep = read_episode(args.episode)
+        video = None
+        if args.video is not None:
+            from bilateral.video import EpisodeVideo
+            from sim.scene import Scene
+
+            video = EpisodeVideo(Scene().model, args.video, overwrite=args.force)
+        result = replay(ep, args.episode, video)
+    except EpisodeError as exc:
+        print(f"bilateral-replay: error: {exc}", file=sys.stderr)
+        return 2
+    if video is not None:
+        video.finish()
+    rep = result.report
+    if args.json is not None:
+        args.json.write_text(json.dumps(rep, indent=1) + "\n")
+    if args.plot is not None:
+        plot_replay(ep, result, args.plot)
+    print(f"replayed {args.episode} ({rep['samples']} samples at 500 Hz)")
+    print(f"  max RMS follower angle difference  {rep['max_rms_theta_diff_rad']:.5f} rad")
+    print(f"  max RMS follower tau_res difference {rep['max_rms_tau_res_diff_Nm']:.4f} Nm")
+    print(
+        f"  recorded {rep['recorded']}, replayed {rep['replayed']}: "
+        f"{'reproduced' if rep['outcome_reproduced'] else 'NOT reproduced'}"
+    )
+    for out in (args.video, args.plot, args.json):
+        if out is not None:
+            print(f"  wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
