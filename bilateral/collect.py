@@ -24,7 +24,7 @@ from bilateral.storage import (
     next_index,
     write_episode,
 )
-from bilateral.task import START_POSE, Variation, plan_demonstration
+from bilateral.task import DEMO_VARIATION, START_POSE, Variation, plan_demonstration
 from robot_model import spec
 
 CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
@@ -68,7 +68,7 @@ def run_demonstration(
     recorder: EpisodeRecorder,
     position: float,
     seed: int,
-    variation: Variation = Variation(),
+    variation: Variation = DEMO_VARIATION,
     video=None,
     stop=None,
 ) -> DemoResult | None:

@@ -36,6 +36,8 @@ class Variation:
 
 
 NO_VARIATION = Variation(0.0, 0.0, (0.5, 0.5), (0.0, 0.0), 0.0)
+#: The variation of collected demonstrations.
+DEMO_VARIATION = Variation()
 
 
 @dataclass(frozen=True)
