@@ -74,7 +74,8 @@ def run_demonstration(
 ) -> DemoResult | None:
     """One teleoperated demonstration at grid ``position``; None if ``stop()`` became true.
 
-    ``camera`` None records black frames (for operator-only measurements)."""
+    ``camera`` (:class:`sim.render.AsyncCamera`) renders the 50 Hz frames into the recorder;
+    None records black frames (for operator-only measurements)."""
     scene = session.scene
     session.reset(position, START_POSE, START_POSE, perturbation_seed=seed)
     plan = plan_demonstration(
@@ -93,7 +94,7 @@ def run_demonstration(
             return None
         if recorder.frame_due():
             if camera is not None:
-                camera.render(scene.data, out=recorder.frame_slot())
+                camera.request(scene.data, recorder.frame_slot())
             recorder.frame_taken(scene.time)
             lifted = lifted or scene.lifted()
         if video is not None and k % (500 // 25) == 0:
@@ -101,6 +102,8 @@ def run_demonstration(
         session.tick(operator, recorder=recorder)
     lifted = lifted or scene.lifted()
     placed = scene.placed()
+    if camera is not None:
+        camera.wait()
     metrics = episode_metrics(recorder, lifted, placed)
     attrs = {
         "object_position": float(position),
@@ -180,12 +183,12 @@ def collect(
     """Collect into ``out/episodes``; returns the summary (also written to out/summary.json)."""
     from tqdm import tqdm
 
-    from sim.render import Camera
+    from sim.render import AsyncCamera
 
     episode_dir = out / "episodes"
     episode_dir.mkdir(parents=True, exist_ok=True)
     session = session or BilateralSession()
-    camera = Camera(session.scene.model, "policy", 64)
+    camera = AsyncCamera(session.scene.model, "policy", 64)
     jobs = plan_collection(positions, per_position, val_per_position)
     first = next_index(episode_dir)
     max_ticks = int(20.0 * 500)
@@ -204,6 +207,7 @@ def collect(
             session, camera, recorder, position, episode_seed, video=writer, stop=stop
         )
         if result is None:  # stopped: the unfinished episode is dropped, finished ones stay
+            camera.wait()
             if writer is not None:
                 writer.abort()
             break

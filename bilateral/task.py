@@ -67,6 +67,7 @@ class JointTrajectory:
         self.knots = np.asarray(self.knots, float)
         self._delta = np.diff(self.knots, axis=0)
         self._dt = np.diff(self.times)
+        self._segment = 0  # last segment used: time usually moves forward by one tick
 
     @property
     def duration(self) -> float:
@@ -75,7 +76,10 @@ class JointTrajectory:
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if t >= self.times[-1]:
             return self.knots[-1], np.zeros(self.knots.shape[1])
-        k = max(int(np.searchsorted(self.times, t, side="right")) - 1, 0)
+        k = self._segment
+        if not self.times[k] <= t < self.times[k + 1]:
+            k = max(int(np.searchsorted(self.times, t, side="right")) - 1, 0)
+            self._segment = k
         dt = self._dt[k]
         u = (t - self.times[k]) / dt
         shape = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)

@@ -12,6 +12,9 @@ what to install.
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Mesa's software rasteriser spawns its own threads by default; on small machines they compete
+# with the control loop (and with the camera thread), and a 64x64 frame is faster without them.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 GL_HELP = (
     "install the EGL/Mesa libraries (Debian: apt-get install libegl1 libgl1-mesa-dri libgles2), "
