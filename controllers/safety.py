@@ -108,3 +108,64 @@ class SafetyLayer:
         if np.maximum.reduce(self._ratio, axis=None) > 1.0:
             self.counts[TORQUE_CLIPPED] = self.counts.get(TORQUE_CLIPPED, 0) + 1
             np.clip(tau, -self.torque_clip, self.torque_clip, out=tau)
+
+
+#: Interventions of the command guard (autonomous mode).
+COMMAND_NONFINITE = "command non-finite (held)"
+COMMAND_OUT_OF_LIMITS = "command out of joint limits (clamped)"
+COMMAND_JUMP = "command jump (rate-limited)"
+COMMAND_SATURATED = "command velocity/torque saturated"
+
+
+class CommandGuard:
+    """Checks each new command (theta, omega, tau^res) for one arm before it reaches the
+    controller: NaN/Inf -> keep the last good command; theta clamped inside the joint limits
+    (minus a margin); the change of theta per update bounded; omega and tau^res clamped at the
+    velocity limit and the torque clip. Every intervention is counted in ``counts``.
+    """
+
+    def __init__(
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        velocity_limit: np.ndarray,
+        torque_clip: np.ndarray,
+        max_step_rad: float = 0.1,
+        margin_rad: float = 0.02,
+    ) -> None:
+        self.lower = np.asarray(lower, float) + margin_rad
+        self.upper = np.asarray(upper, float) - margin_rad
+        self.velocity_limit = np.asarray(velocity_limit, float)
+        self.torque_clip = np.asarray(torque_clip, float)
+        self.max_step = float(max_step_rad)
+        self.counts: dict[str, int] = {}
+        self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def reset(self, theta: np.ndarray) -> None:
+        theta = np.asarray(theta, float)
+        self.last = (theta.copy(), np.zeros_like(theta), np.zeros_like(theta))
+        self.counts = {}
+
+    def _count(self, key: str) -> None:
+        self.counts[key] = self.counts.get(key, 0) + 1
+
+    def __call__(self, theta, omega, tau):
+        """The guarded command (three new arrays)."""
+        theta, omega, tau = (np.asarray(a, float) for a in (theta, omega, tau))
+        if not (np.isfinite(theta).all() and np.isfinite(omega).all() and np.isfinite(tau).all()):
+            self._count(COMMAND_NONFINITE)
+            held = self.last[0]
+            return held.copy(), np.zeros_like(held), np.zeros_like(held)
+        clamped = np.clip(theta, self.lower, self.upper)
+        if not np.array_equal(clamped, theta):
+            self._count(COMMAND_OUT_OF_LIMITS)
+        previous = self.last[0]
+        limited = np.clip(clamped, previous - self.max_step, previous + self.max_step)
+        if not np.array_equal(limited, clamped):
+            self._count(COMMAND_JUMP)
+        omega_c = np.clip(omega, -self.velocity_limit, self.velocity_limit)
+        tau_c = np.clip(tau, -self.torque_clip, self.torque_clip)
+        if not (np.array_equal(omega_c, omega) and np.array_equal(tau_c, tau)):
+            self._count(COMMAND_SATURATED)
+        self.last = (limited, omega_c, tau_c)
+        return limited.copy(), omega_c.copy(), tau_c.copy()

@@ -63,8 +63,13 @@ class AsyncCamera:
     written. The worker owns its own MjData and GL context (contexts are per thread).
     """
 
-    def __init__(self, model: mujoco.MjModel, camera: str = "policy", size: int = POLICY_SIZE,
-                 show_leader: bool = False) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        camera: str = "policy",
+        size: int = POLICY_SIZE,
+        show_leader: bool = False,
+    ) -> None:
         import queue
         import threading
 
@@ -73,8 +78,9 @@ class AsyncCamera:
         self._queue: queue.Queue = queue.Queue()
         self._error: BaseException | None = None
         self._ready = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(camera, size, show_leader),
-                                        name="camera", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(camera, size, show_leader), name="camera", daemon=True
+        )
         self._thread.start()
         self._ready.wait()
         if self._error is not None:

@@ -44,7 +44,8 @@ def bench(episodes: int, repeats: int = 3) -> dict:
     bare_sim = 0.0
     for i, p in enumerate(POSITIONS * per):
         bare_sim += run_demonstration(session, None, recorder, p, 5_000_015 + i).metrics[
-            "duration_s"]
+            "duration_s"
+        ]
     bare_wall = time.perf_counter() - start
     return {
         "collect_realtime_factor": simulated / wall,

@@ -33,8 +33,9 @@ def measure(positions, per_position: int, seed: int = 0, progress: bool = True) 
     rows = {}
     jobs = [(p, k) for p in positions for k in range(per_position)]
     for p, k in tqdm(jobs, desc="demos", disable=not progress):
-        m = run_demonstration(session, None, recorder, p, seed * 1_000_003 + 7919 * k
-                              + int(round(10 * p)) + 50).metrics
+        m = run_demonstration(
+            session, None, recorder, p, seed * 1_000_003 + 7919 * k + int(round(10 * p)) + 50
+        ).metrics
         rows.setdefault(str(p), []).append(m)
     result = {}
     for p, runs in rows.items():
@@ -42,8 +43,9 @@ def measure(positions, per_position: int, seed: int = 0, progress: bool = True) 
             "demonstrations": len(runs),
             "lift_rate": float(np.mean([r["success_lifted"] for r in runs])),
             "place_rate": float(np.mean([r["success_placed"] for r in runs])),
-            "mean_rms_position_error_rad": float(np.mean([r["rms_position_error_rad"]
-                                                          for r in runs])),
+            "mean_rms_position_error_rad": float(
+                np.mean([r["rms_position_error_rad"] for r in runs])
+            ),
             "mean_rms_force_sum_Nm": float(np.mean([r["rms_force_sum_Nm"] for r in runs])),
         }
     return result
@@ -59,8 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     result = measure(args.positions, args.per_position, args.seed)
     print(f"{'position':>9} {'demos':>6} {'lifted':>7} {'placed':>7} {'RMS err [rad]':>14}")
     for p, r in result.items():
-        print(f"{float(p):>9.1f} {r['demonstrations']:>6} {r['lift_rate']:>7.0%} "
-              f"{r['place_rate']:>7.0%} {r['mean_rms_position_error_rad']:>14.4f}")
+        print(
+            f"{float(p):>9.1f} {r['demonstrations']:>6} {r['lift_rate']:>7.0%} "
+            f"{r['place_rate']:>7.0%} {r['mean_rms_position_error_rad']:>14.4f}"
+        )
     ok = all(r["lift_rate"] >= 0.95 for r in result.values())
     print(f"lift rate >= 95 % at every position: {ok}")
     if args.json:

@@ -1,0 +1,217 @@
+"""Autonomous follower mode (``bilateral-run``): the trained policy drives the follower.
+
+The follower keeps its 500 Hz hybrid controller. The follower's (theta, omega, tau^res) pass
+every tick through the causal low-pass filter of the training-set builder
+(:class:`controllers.filters.SignalLowPass`). Every 20 ms (10 ticks) the policy takes the
+filtered features and the current 64x64 camera frame and predicts the leader's next
+(theta, omega, tau^res); after :class:`controllers.safety.CommandGuard` (NaN held, joint limits,
+jump bound, saturation) it is the follower's command for the next 10 ticks, held constant (as
+the lab's code does; ``interpolate=True`` ramps theta linearly instead). The leader is gone: it
+is held still at its start pose. The run lasts the padded episode length of the training data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bilateral.recorder import TICKS_PER_FRAME
+from bilateral.task import START_POSE
+from controllers.filters import SignalLowPass
+from controllers.hybrid import HybridController
+from controllers.params import ControllerParams
+from controllers.safety import CommandGuard
+from learning.dataset import joint_features
+from robot_model import spec
+from robot_model.dynamics import ArmDynamics
+
+INITIAL_JOINT_NOISE_RAD = 0.01  # +- per joint, seeded: trials are not copies
+
+
+@dataclass
+class RunResult:
+    lifted: bool
+    placed: bool
+    report: dict
+    features: np.ndarray  # (T, 24) filtered follower features at the policy steps
+    frames: np.ndarray  # (T, 64, 64, 3)
+    predictions: np.ndarray  # (T, 24) raw policy outputs
+
+
+def run_policy(
+    policy,
+    state: dict,
+    position: float,
+    seed: int = 0,
+    video=None,
+    prediction_hook=None,
+    interpolate: bool = False,
+    link=None,
+    params: ControllerParams | None = None,
+    stop=None,
+) -> RunResult:
+    """One autonomous rollout of ``policy`` (see module docstring).
+
+    ``prediction_hook(step, prediction) -> prediction`` can alter the policy's output (tests
+    inject NaN with it); ``link`` (a :mod:`bilateral.link` link) carries the command.
+    """
+    from sim.render import Camera
+    from sim.scene import Scene
+
+    params = params or ControllerParams.preset("simulation")
+    scene = Scene()
+    rng = np.random.default_rng(seed)
+    q0 = START_POSE + rng.uniform(-1.0, 1.0, 8) * INITIAL_JOINT_NOISE_RAD
+    q0[spec.LOCKED_JOINT] = 0.0
+    scene.reset(position, START_POSE, q0, perturbation_seed=seed)
+    follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
+    follower.reset(scene.measured_angles()[1:])
+    leader_dyn = ArmDynamics()
+    camera = Camera(scene.model, "policy", 64)
+    guard = CommandGuard(
+        spec.LOWER_LIMIT, spec.UPPER_LIMIT, params.velocity_limit, params.torque_clip
+    )
+    builder = state.get("builder", {})
+    lowpass = SignalLowPass(24, builder.get("lowpass_hz", 10.0), builder.get("lowpass_order", 2))
+    steps = int(state["seq_len"])
+    n_ticks = steps * TICKS_PER_FRAME
+    features = np.zeros((steps, 24), np.float32)
+    frames = np.zeros((steps, 64, 64, 3), np.uint8)
+    predictions = np.zeros((steps, 24), np.float32)
+    lstm_state = policy.initial_state(1)
+    torque = np.zeros((2, 8))
+    cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
+    guard.reset(cmd[0])
+    start_theta = cmd[0].copy()
+    max_tau, lifted, step = 0.0, False, 0
+    for k in range(n_ticks):
+        if stop is not None and stop():
+            break
+        r = follower.observe(scene.measured_angles()[1:])
+        feat = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
+        filtered = lowpass.step(feat) if k else _prime(lowpass, feat)
+        if k % TICKS_PER_FRAME == 0:
+            camera.render(scene.data, out=frames[step])
+            features[step] = filtered
+            with torch.no_grad():
+                pred, lstm_state = policy.step(
+                    torch.as_tensor(filtered, dtype=torch.float32)[None],
+                    torch.as_tensor(frames[step])[None],
+                    lstm_state,
+                )
+            pred = pred[0].numpy().astype(float)
+            if prediction_hook is not None:
+                pred = prediction_hook(step, pred)
+            predictions[step] = pred
+            start_theta = cmd[0]
+            cmd = guard(pred[:8], pred[8:16], pred[16:])
+            if link is not None:
+                cmd = link.transfer(k, *cmd)
+            step += 1
+            lifted = lifted or scene.lifted()
+        theta_cmd = cmd[0]
+        if interpolate:
+            u = (k % TICKS_PER_FRAME + 1) / TICKS_PER_FRAME
+            theta_cmd = start_theta + (cmd[0] - start_theta) * u
+        tau = follower.control(theta_cmd[None], cmd[1][None], cmd[2][None])
+        torque[1] = tau[0]
+        q = scene.measured_angles()
+        torque[0] = leader_dyn.gravity(q[0]) + 0.5 * params.J * params.Kp * (START_POSE - q[0])
+        max_tau = max(max_tau, float(np.max(np.abs(tau[0]) / params.torque_clip)))
+        if video is not None and k % 20 == 0:
+            video.add(scene.data)
+        scene.step(torque)
+    camera.close()
+    lifted = lifted or scene.lifted()
+    placed = scene.placed()
+    report = {
+        "position": float(position),
+        "seed": int(seed),
+        "lifted": bool(lifted),
+        "placed": bool(placed),
+        "policy_steps": step,
+        "duration_s": k * 0.002 + 0.002,
+        "command": "interpolated" if interpolate else "held",
+        "guard_events": dict(guard.counts),
+        "controller_events": {
+            "counts": dict(follower.safety.counts),
+            "events": [e.as_dict() for e in follower.safety.events],
+        },
+        "max_torque_over_clip": max_tau,
+    }
+    return RunResult(lifted, placed, report, features[:step], frames[:step], predictions[:step])
+
+
+def _prime(lowpass: SignalLowPass, feat: np.ndarray) -> np.ndarray:
+    lowpass.reset(feat)  # steady state at the first sample, as the builder does
+    return lowpass.step(feat)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from learning.checkpoint import CheckpointError, policy_from_checkpoint
+    from sim.scene import PositionError, grid_to_xy
+
+    parser = argparse.ArgumentParser(
+        prog="bilateral-run",
+        description="Autonomous follower mode: a trained policy commands the follower.",
+    )
+    parser.add_argument("--policy", type=Path, required=True, help="checkpoint (RUN/best.pt)")
+    parser.add_argument("--position", type=float, required=True, help="object grid position")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the object and initial-pose perturbation"
+    )
+    parser.add_argument(
+        "--interpolate",
+        action="store_true",
+        help="ramp theta between policy steps instead of holding it",
+    )
+    parser.add_argument("--video", type=Path, help="MP4 of the run")
+    parser.add_argument("--json", type=Path, help="JSON report (outcome, guard events)")
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    args = parser.parse_args(argv)
+    try:
+        grid_to_xy(args.position)
+    except PositionError as exc:
+        parser.error(f"--position: {exc}")
+    for out in (args.video, args.json):
+        if out is not None and out.exists() and not args.force:
+            parser.exit(2, f"bilateral-run: error: {out} exists; pass --force to overwrite\n")
+    try:
+        policy, state = policy_from_checkpoint(args.policy)
+    except CheckpointError as exc:
+        print(f"bilateral-run: error: {exc}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(1)
+    video = None
+    if args.video is not None:
+        from bilateral.video import EpisodeVideo
+        from sim.scene import Scene
+
+        video = EpisodeVideo(Scene().model, args.video, overwrite=args.force)
+    from bilateral.signals import graceful_stop
+
+    with graceful_stop() as stop:
+        result = run_policy(
+            policy, state, args.position, args.seed, video, interpolate=args.interpolate, stop=stop
+        )
+    if video is not None:
+        video.finish()
+    if args.json is not None:
+        args.json.write_text(json.dumps(result.report, indent=1) + "\n")
+    rep = result.report
+    print(
+        f"position {args.position}: lifted {rep['lifted']}, placed {rep['placed']} "
+        f"({rep['policy_steps']} policy steps, {rep['duration_s']:.2f} s)"
+    )
+    print(f"guard events: {rep['guard_events'] or 'none'}")
+    return 130 if stop() else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""Model and training configuration: dataclasses with presets ``paper``, ``cpu`` and ``smoke``.
+
+The paper fixes (Method; Training): 64x64x3 images; CNN+MLP with three 4x4 stride-2 convolutions
+and fully connected layers of 1024 and 32 units; CNN+spatial softmax with four 3x3 stride-1
+convolutions and 16 keypoints (32 features); an LSTM of 6 layers x 400 units with 24 joint
+inputs + 32 image features and 24 outputs; MSE loss, Adam with learning rate 0.001, batch 16,
+5000 epochs, input noise of variance 0.01. The paper does not give channel counts; ours are
+below. ``cpu`` keeps the structure at a size that trains in minutes on 2 cores; ``smoke`` is for
+tests.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+ENCODERS = ("mlp", "spatial-softmax")
+PRESETS = ("paper", "cpu", "smoke")
+IMAGE_FEATURES = 32  # paper: 32 image features for both encoders
+JOINT_FEATURES = 24  # (theta, omega, tau^res) x 8
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing or invalid."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    encoder: str = "mlp"
+    lstm_layers: int = 6
+    lstm_hidden: int = 400
+    #: Where the image features enter: one flag per LSTM layer plus one for the output layer.
+    #: None means "from each_layer_input": all True (on) or only the first layer (off).
+    feature_mask: tuple[bool, ...] | None = None
+    each_layer_input: bool = True
+    # Channel counts are ours (the paper gives none): small enough that one policy step at
+    # batch 1 stays near a millisecond on a CPU (BENCHMARKS.md).
+    mlp_channels: tuple[int, ...] = (16, 32, 32)  # three 4x4 stride-2 convolutions
+    mlp_hidden: int = 1024
+    ss_channels: tuple[int, ...] = (16, 16, 16, 16)  # four 3x3 stride-1 convolutions
+    ss_temperature: float = 0.1  # initial softmax temperature (learnable)
+
+    def mask(self) -> tuple[bool, ...]:
+        if self.feature_mask is not None:
+            return tuple(bool(m) for m in self.feature_mask)
+        if self.each_layer_input:
+            return (True,) * (self.lstm_layers + 1)
+        return (True,) + (False,) * self.lstm_layers
+
+    def validate(self) -> None:
+        if self.encoder not in ENCODERS:
+            raise ConfigError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.lstm_layers < 1 or self.lstm_hidden < 1:
+            raise ConfigError("lstm_layers and lstm_hidden must be >= 1")
+        if len(self.mask()) != self.lstm_layers + 1:
+            raise ConfigError(
+                f"feature_mask needs {self.lstm_layers + 1} flags (one per LSTM "
+                f"layer and the output layer), got {len(self.mask())}"
+            )
+        if len(self.mlp_channels) != 3:
+            raise ConfigError("mlp_channels: the CNN+MLP encoder has exactly 3 convolutions")
+        if len(self.ss_channels) != 4 or self.ss_channels[-1] != IMAGE_FEATURES // 2:
+            raise ConfigError(
+                "ss_channels: 4 convolutions, the last with 16 channels "
+                "(16 keypoints = 32 features)"
+            )
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 5000
+    batch_size: int = 16
+    lr: float = 1e-3
+    input_noise_var: float = 0.01  # paper: variance 0.01, before normalisation
+    seed: int = 0
+    std_floor: float = 1e-3  # features with a smaller std are normalised by this
+    max_minutes: float | None = None  # stop (and save) after this much training time
+    checkpoint_every: int = 1  # epochs between last.pt saves
+    #: Sequences per batch drawn from one demonstration (see Trainer.epoch_order); 1 = the
+    #: paper's plain shuffle. The cpu preset groups 4 so a batch encodes 4x fewer frames.
+    offsets_per_batch: int = 1
+
+
+@dataclass(frozen=True)
+class Config:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict:
+        return {"model": asdict(self.model), "train": asdict(self.train)}
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> Config:
+        sections = {"model": ModelConfig, "train": TrainConfig}
+        unknown = set(data) - set(sections)
+        if unknown:
+            raise ConfigError(f"{source}: unknown section(s) {sorted(unknown)}")
+        parts = {}
+        for name, kind in sections.items():
+            values = dict(data.get(name, {}))
+            known = {f.name for f in fields(kind)}
+            bad = set(values) - known
+            if bad:
+                raise ConfigError(f"{source}: [{name}] unknown field(s) {sorted(bad)}")
+            for key, value in values.items():
+                if isinstance(value, list):
+                    values[key] = tuple(value)
+            parts[name] = kind(**values)
+        config = cls(**parts)
+        config.model.validate()
+        return config
+
+    @classmethod
+    def load(cls, path: str | Path) -> Config:
+        path = Path(path)
+        try:
+            return cls.from_dict(tomllib.loads(path.read_text()), str(path))
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
+def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Config:
+    if name == "paper":
+        model = ModelConfig()
+        train = TrainConfig()
+    elif name == "cpu":
+        model = ModelConfig(
+            lstm_layers=4,
+            lstm_hidden=96,
+            mlp_channels=(8, 16, 16),
+            mlp_hidden=128,
+            ss_channels=(8, 8, 8, 16),
+        )
+        train = TrainConfig(epochs=300, batch_size=8, offsets_per_batch=4)
+    elif name == "smoke":
+        model = ModelConfig(
+            lstm_layers=2,
+            lstm_hidden=16,
+            mlp_channels=(4, 4, 8),
+            mlp_hidden=32,
+            ss_channels=(4, 4, 4, 16),
+        )
+        train = TrainConfig(epochs=3)
+    else:
+        raise ConfigError(f"unknown preset {name!r}; expected one of {PRESETS}")
+    config = Config(replace(model, encoder=encoder, each_layer_input=each_layer_input), train)
+    config.model.validate()
+    return config

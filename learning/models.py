@@ -1,0 +1,192 @@
+"""The paper's networks (Method): two image encoders and the each-layer-input LSTM.
+
+- :class:`CNNMLPEncoder`: 64x64x3 -> three 4x4 stride-2 convolutions (64 -> 32 -> 16 -> 8) ->
+  fully connected 1024 -> 32, ReLU between layers.
+- :class:`SpatialSoftmaxEncoder`: four 3x3 stride-1 convolutions at full resolution, then a
+  spatial softmax over each of the 16 last channels with a learnable temperature; the expected
+  image coordinates in [-1, 1], ordered [x_0..x_15, y_0..y_15] (32 features).
+- :class:`EachLayerLSTM`: stacked single-layer LSTMs; layer k reads the previous layer's output,
+  concatenated with the image features z when ``mask[k]``; the output layer (24) likewise.
+  Training runs each layer as one fused ``nn.LSTM`` call over the whole sequence;
+  :meth:`Policy.step` runs one time step with the same weights (addmm on concatenated weights).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from learning.config import IMAGE_FEATURES, JOINT_FEATURES, ModelConfig
+
+
+class CNNMLPEncoder(nn.Module):
+    def __init__(self, channels=(32, 64, 128), hidden: int = 1024) -> None:
+        super().__init__()
+        layers, c_in = [], 3
+        for c in channels:  # 4x4, stride 2, padding 1: each halves the image
+            layers += [nn.Conv2d(c_in, c, kernel_size=4, stride=2, padding=1), nn.ReLU()]
+            c_in = c
+        self.conv = nn.Sequential(*layers)
+        self.mlp = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(c_in * 8 * 8, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, IMAGE_FEATURES),
+        )
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.conv(image))
+
+
+class SpatialSoftmaxEncoder(nn.Module):
+    def __init__(self, channels=(32, 32, 32, 16), temperature: float = 0.1) -> None:
+        super().__init__()
+        layers, c_in = [], 3
+        for k, c in enumerate(channels):  # 3x3, stride 1, padding 1: no downsampling
+            layers.append(nn.Conv2d(c_in, c, kernel_size=3, stride=1, padding=1))
+            if k < len(channels) - 1:
+                layers.append(nn.ReLU())
+            c_in = c
+        self.conv = nn.Sequential(*layers)
+        self.log_temperature = nn.Parameter(torch.tensor(float(temperature)).log())
+        self._grid: tuple[int, int, torch.Tensor, torch.Tensor] | None = None
+
+    def _coordinates(self, h: int, w: int, device, dtype):
+        if self._grid is None or self._grid[:2] != (h, w) or self._grid[2].device != device:
+            xs = torch.linspace(-1.0, 1.0, w, device=device, dtype=dtype)
+            ys = torch.linspace(-1.0, 1.0, h, device=device, dtype=dtype)
+            gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+            self._grid = (h, w, gx.reshape(-1), gy.reshape(-1))
+        return self._grid[2], self._grid[3]
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        maps = self.conv(image)  # (B, 16, H, W)
+        b, c, h, w = maps.shape
+        attention = torch.softmax(maps.reshape(b, c, h * w) / self.log_temperature.exp(), dim=-1)
+        gx, gy = self._coordinates(h, w, maps.device, maps.dtype)
+        x = attention @ gx  # (B, 16) expected x of each keypoint
+        y = attention @ gy
+        return torch.cat([x, y], dim=-1)  # [x_0..x_15, y_0..y_15]
+
+
+def make_encoder(cfg: ModelConfig) -> nn.Module:
+    if cfg.encoder == "mlp":
+        return CNNMLPEncoder(cfg.mlp_channels, cfg.mlp_hidden)
+    return SpatialSoftmaxEncoder(cfg.ss_channels, cfg.ss_temperature)
+
+
+class EachLayerLSTM(nn.Module):
+    """Stacked LSTM with the image features concatenated to the inputs of the masked layers."""
+
+    def __init__(self, layers: int, hidden: int, mask: tuple[bool, ...]) -> None:
+        super().__init__()
+        self.mask = tuple(mask)
+        self.hidden = hidden
+        sizes = [JOINT_FEATURES] + [hidden] * layers
+        self.layers = nn.ModuleList(
+            nn.LSTM(sizes[k] + (IMAGE_FEATURES if self.mask[k] else 0), hidden, batch_first=True)
+            for k in range(layers)
+        )
+        self.output = nn.Linear(hidden + (IMAGE_FEATURES if self.mask[-1] else 0), JOINT_FEATURES)
+
+    def forward(
+        self, joints: torch.Tensor, features: torch.Tensor, state=None, return_states: bool = False
+    ):
+        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state."""
+        x = joints
+        new_state = []
+        per_layer = []
+        for k, lstm in enumerate(self.layers):
+            inp = torch.cat([x, features], dim=-1) if self.mask[k] else x
+            hc = None if state is None else state[k]
+            x, (h, c) = lstm(inp, hc)  # one fused call over the whole sequence
+            new_state.append((h, c))
+            per_layer.append(x)
+        out_in = torch.cat([x, features], dim=-1) if self.mask[-1] else x
+        out = self.output(out_in)
+        if return_states:
+            return out, new_state, per_layer
+        return out, new_state
+
+
+class Policy(nn.Module):
+    """Encoder + each-layer-input LSTM, with input/output normalisation stored as buffers."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        cfg.validate()
+        self.cfg = cfg
+        self.encoder = make_encoder(cfg)
+        self.lstm = EachLayerLSTM(cfg.lstm_layers, cfg.lstm_hidden, cfg.mask())
+        for name in ("in_mean", "in_std", "out_mean", "out_std"):
+            self.register_buffer(
+                name, torch.zeros(JOINT_FEATURES) if "mean" in name else torch.ones(JOINT_FEATURES)
+            )
+        self._fused: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+
+    # ------------------------------------------------------------------------ training path
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        """(..., 64, 64, 3) uint8 -> (..., 32) features."""
+        lead = images.shape[:-3]
+        x = images.reshape(-1, *images.shape[-3:]).permute(0, 3, 1, 2).float() / 255.0
+        return self.encoder(x).reshape(*lead, IMAGE_FEATURES)
+
+    def forward(
+        self,
+        joints_raw: torch.Tensor,
+        images: torch.Tensor | None = None,
+        features: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Raw follower features (B, T, 24) and frames (B, T, 64, 64, 3) -- or their image
+        features (B, T, 32) -- -> denormalised prediction of the leader's next features."""
+        z = self.encode(images) if features is None else features
+        x = (joints_raw - self.in_mean) / self.in_std
+        y, _ = self.lstm(x, z)
+        return y * self.out_std + self.out_mean
+
+    # ----------------------------------------------------------------------- inference path
+    def fuse(self) -> None:
+        """Concatenate each layer's weights for :meth:`step` (call after loading weights)."""
+        fused = []
+        for lstm in self.lstm.layers:
+            w = torch.cat([lstm.weight_ih_l0, lstm.weight_hh_l0], dim=1).detach().t().contiguous()
+            b = (lstm.bias_ih_l0 + lstm.bias_hh_l0).detach()
+            fused.append((w, b))
+        self._fused = fused
+
+    def initial_state(self, batch: int = 1, device=None):
+        h = self.cfg.lstm_hidden
+        return [
+            (torch.zeros(batch, h, device=device), torch.zeros(batch, h, device=device))
+            for _ in self.lstm.layers
+        ]
+
+    @torch.no_grad()
+    def step(
+        self,
+        joints_raw: torch.Tensor,
+        image: torch.Tensor | None,
+        state,
+        features: torch.Tensor | None = None,
+    ):
+        """One 50 Hz step: (B, 24) raw features and (B, 64, 64, 3) uint8 frame (or its (B, 32)
+        image features) -> (B, 24) denormalised prediction and the new state. Same outputs as
+        :meth:`forward`."""
+        if self._fused is None:
+            self.fuse()
+        z = self.encode(image) if features is None else features
+        x = (joints_raw - self.in_mean) / self.in_std
+        new_state = []
+        hidden = self.cfg.lstm_hidden
+        for k, (w, b) in enumerate(self._fused):
+            h, c = state[k]
+            parts = [x, z, h] if self.lstm.mask[k] else [x, h]
+            gates = torch.addmm(b, torch.cat(parts, dim=1), w)
+            i, f, g, o = gates.split(hidden, dim=1)
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            h = torch.sigmoid(o) * torch.tanh(c)
+            new_state.append((h, c))
+            x = h
+        out_in = torch.cat([x, z], dim=1) if self.lstm.mask[-1] else x
+        y = self.lstm.output(out_in)
+        return y * self.out_std + self.out_mean, new_state

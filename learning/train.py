@@ -1,0 +1,494 @@
+"""Training (paper, Training): MSE on denormalised outputs without joint 2, Adam lr 0.001,
+batch 16, Gaussian input noise of variance 0.01 added before normalisation at each step.
+
+Deterministic on the CPU for a given seed: the epoch's permutation and each step's noise come
+from generators seeded by (seed, epoch, step), so ``--resume`` continues exactly where the run
+stopped. Runs unchanged under ``torchrun --nproc_per_node N`` (DistributedDataParallel, gloo on
+the CPU, nccl on CUDA): every rank draws the same global batch of N x batch_size sequences and
+its noise, and trains on its own slice, so N ranks equal one process with an N-times batch.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from learning.config import Config, ConfigError
+from learning.dataset import TrainingSet, build_training_set
+from learning.models import Policy
+
+#: Features left out of the loss: joint 2 (locked) theta, omega, tau (paper, Training).
+EXCLUDED = (2, 10, 18)
+LOSS_FEATURES = tuple(k for k in range(24) if k not in EXCLUDED)
+
+
+@dataclass
+class Distributed:
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def setup_distributed(device: torch.device) -> Distributed:
+    """Join the torchrun process group when launched by torchrun; otherwise one process."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Distributed()
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    return Distributed(dist.get_rank(), dist.get_world_size())
+
+
+def pick_device(name: str | None = None) -> torch.device:
+    if name:
+        return torch.device(name)
+    if torch.cuda.is_available():
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        return torch.device(f"cuda:{local}")
+    return torch.device("cpu")
+
+
+def normalisation(ts: TrainingSet, floor: float) -> dict:
+    """Mean and std of inputs and targets over the valid (unpadded) training samples."""
+    rows = ts.subset("train")
+    valid_in, valid_out = [], []
+    for r in rows:
+        m = min(int(ts.lengths[r]), ts.seq_len)
+        valid_in.append(ts.inputs[r, :m])
+        valid_out.append(ts.targets[r, :m])
+    x, y = np.concatenate(valid_in), np.concatenate(valid_out)
+    return {
+        "in_mean": x.mean(0),
+        "in_std": np.maximum(x.std(0), floor),
+        "out_mean": y.mean(0),
+        "out_std": np.maximum(y.std(0), floor),
+    }
+
+
+def dataset_fingerprint(ts: TrainingSet) -> str:
+    h = hashlib.sha256()
+    for f in ts.files:
+        h.update(Path(f).name.encode())
+        h.update(str(Path(f).stat().st_size).encode())
+    return h.hexdigest()[:16]
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    idx = torch.tensor(LOSS_FEATURES, device=pred.device)
+    return torch.mean((pred.index_select(-1, idx) - target.index_select(-1, idx)) ** 2)
+
+
+class Trainer:
+    """One training run in ``out`` (see module docstring)."""
+
+    def __init__(
+        self,
+        config: Config,
+        data: TrainingSet,
+        out: Path,
+        device: torch.device,
+        dist: Distributed | None = None,
+        resume: bool = False,
+    ) -> None:
+        self.config, self.data, self.out, self.device = config, data, out, device
+        self.dist = dist or Distributed()
+        torch.manual_seed(config.train.seed)
+        self.policy = Policy(config.model).to(device)
+        self.start_epoch, self.best_val, self.history = 0, math.inf, []
+        self.norm = normalisation(data, config.train.std_floor)
+        if resume:
+            self._resume()
+        else:
+            for key, value in self.norm.items():
+                getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+        self.model = self.policy
+        if self.dist.world > 1:
+            from torch.nn.parallel import DistributedDataParallel
+
+            self.model = DistributedDataParallel(
+                self.policy, device_ids=[device.index] if device.type == "cuda" else None
+            )
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.train.lr)
+        if resume:
+            self.optimizer.load_state_dict(self._resume_state["optimizer"])
+        self.frames = torch.as_tensor(data.frames, device=device)
+        self.inputs = torch.as_tensor(data.inputs, device=device)
+        self.targets = torch.as_tensor(data.targets, device=device)
+        self.image_index = torch.as_tensor(data.image_index, device=device)
+        self.train_rows = data.subset("train")
+        self.val_rows = data.subset("val")
+
+    # ----------------------------------------------------------------------------- resume
+    def _resume(self) -> None:
+        path = self.out / "last.pt"
+        state = load_checkpoint(path, self.device)
+        if state["config"] != self.config.to_dict():
+            theirs, ours = state["config"], self.config.to_dict()
+            diff = [
+                f"{s}.{k}: checkpoint {theirs[s].get(k)!r} vs now {v!r}"
+                for s in ours
+                for k, v in ours[s].items()
+                if k != "epochs" and k != "max_minutes" and theirs.get(s, {}).get(k) != v
+            ]
+            if diff:
+                raise CheckpointError(
+                    f"{path}: does not match this run's configuration: " + "; ".join(diff[:4])
+                )
+        if state.get("dataset") != dataset_fingerprint(self.data):
+            raise CheckpointError(
+                f"{path}: was trained on different data (dataset fingerprint "
+                f"{state.get('dataset')} vs {dataset_fingerprint(self.data)})"
+            )
+        if state["seq_len"] != self.data.seq_len:
+            raise CheckpointError(
+                f"{path}: sequence length {state['seq_len']} vs data {self.data.seq_len}"
+            )
+        self.policy.load_state_dict(state["model"])
+        self.start_epoch = state["epoch"] + 1
+        self.best_val = state.get("best_val", math.inf)
+        self.history = state.get("history", [])
+        self._resume_state = state
+
+    # ---------------------------------------------------------------------------- batches
+    def _batch(self, rows: np.ndarray, noise: torch.Tensor | None):
+        rows_t = torch.as_tensor(rows, device=self.device)
+        x = self.inputs[rows_t]
+        if noise is not None:
+            x = x + noise
+        return x, self.image_index[rows_t], self.targets[rows_t]
+
+    def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor) -> torch.Tensor:
+        """Each distinct frame is encoded once, however many sequences of the batch show it
+        (the 10 phase offsets of a demonstration share their frames): the same result as
+        encoding per sequence, at a fraction of the cost."""
+        unique, inverse = torch.unique(image_index, return_inverse=True)
+        features = self.policy.encode(self.frames[unique])[inverse]
+        return model(x, features=features)
+
+    def epoch_order(self, epoch: int) -> np.ndarray:
+        """The epoch's sequence order. With ``offsets_per_batch`` = k > 1, consecutive groups of
+        k sequences come from one demonstration (different phase offsets), so a batch shows
+        fewer distinct frames; k = 1 is a plain shuffle."""
+        cfg = self.config.train
+        gen = np.random.default_rng([cfg.seed, epoch])
+        k = cfg.offsets_per_batch
+        if k <= 1:
+            return gen.permutation(self.train_rows)
+        groups = []
+        for e in np.unique(self.data.episode[self.train_rows]):
+            rows = gen.permutation(self.train_rows[self.data.episode[self.train_rows] == e])
+            groups += [rows[i : i + k] for i in range(0, len(rows), k)]
+        return np.concatenate([groups[i] for i in gen.permutation(len(groups))])
+
+    def train_epoch(self, epoch: int) -> float:
+        cfg = self.config.train
+        order = self.epoch_order(epoch)
+        per_rank, world = cfg.batch_size, self.dist.world
+        global_batch = per_rank * world
+        steps = max(1, len(order) // global_batch) if len(order) >= global_batch else 1
+        total, count = 0.0, 0
+        self.model.train()
+        for step in range(steps):
+            rows = order[step * global_batch : (step + 1) * global_batch]
+            noise_gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch * 10_007 + step)
+            noise = torch.randn((len(rows), self.data.seq_len, 24), generator=noise_gen)
+            noise = (noise * math.sqrt(cfg.input_noise_var)).to(self.device)
+            mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
+            x, image_index, y = self._batch(rows[mine], noise[mine])
+            loss = masked_mse(self._predict(self.model, x, image_index), y)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            total += self._mean_across_ranks(loss.detach())
+            count += 1
+        return total / count
+
+    def _mean_across_ranks(self, value: torch.Tensor) -> float:
+        if self.dist.world > 1:
+            import torch.distributed as dist
+
+            value = value.clone()
+            dist.all_reduce(value)
+            value /= self.dist.world
+        return float(value)
+
+    @torch.no_grad()
+    def validation_loss(self) -> float:
+        rows = self.val_rows if self.val_rows.size else self.train_rows
+        self.policy.eval()
+        losses, weights = [], []
+        for start in range(0, len(rows), 16):
+            chunk = rows[start : start + 16]
+            x, image_index, y = self._batch(chunk, None)
+            losses.append(float(masked_mse(self._predict(self.policy, x, image_index), y)))
+            weights.append(len(chunk))
+        return float(np.average(losses, weights=weights))
+
+    # ------------------------------------------------------------------------------- run
+    def extra_state(self, epoch: int) -> dict:
+        return {
+            "seq_len": self.data.seq_len,
+            "normalisation": {k: v.tolist() for k, v in self.norm.items()},
+            "dataset": dataset_fingerprint(self.data),
+            "files": self.data.files,
+            "builder": self.data.config.__dict__,
+            "best_val": self.best_val,
+            "history": self.history,
+            "epoch_finished": epoch,
+        }
+
+    def run(
+        self, epochs: int | None = None, progress: bool = True, max_minutes=None, stop=None
+    ) -> list[dict]:
+        from tqdm import tqdm
+
+        cfg = self.config.train
+        epochs = cfg.epochs if epochs is None else epochs
+        max_minutes = cfg.max_minutes if max_minutes is None else max_minutes
+        start_time = time.perf_counter()
+        bar = tqdm(
+            range(self.start_epoch, epochs),
+            initial=self.start_epoch,
+            total=epochs,
+            desc="train",
+            unit="epoch",
+            disable=not (progress and self.dist.main),
+            dynamic_ncols=True,
+        )
+        for epoch in bar:
+            t0 = time.perf_counter()
+            train_loss = self.train_epoch(epoch)
+            val_loss = self.validation_loss()
+            row = {
+                "epoch": epoch,
+                "train_loss": train_loss,
+                "val_loss": val_loss,
+                "seconds": time.perf_counter() - t0,
+            }
+            self.history.append(row)
+            improved = val_loss < self.best_val
+            if improved:
+                self.best_val = val_loss
+            if self.dist.main:
+                if improved:
+                    save_checkpoint(
+                        self.out / "best.pt",
+                        self.policy,
+                        None,
+                        self.config,
+                        epoch,
+                        self.extra_state(epoch),
+                    )
+                last = epoch == epochs - 1
+                if last or (epoch + 1) % cfg.checkpoint_every == 0:
+                    save_checkpoint(
+                        self.out / "last.pt",
+                        self.policy,
+                        self.optimizer,
+                        self.config,
+                        epoch,
+                        self.extra_state(epoch),
+                    )
+                self._log(row)
+            bar.set_postfix(
+                train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", best=f"{self.best_val:.4g}"
+            )
+            out_of_time = (
+                max_minutes is not None and (time.perf_counter() - start_time) / 60.0 >= max_minutes
+            )
+            if out_of_time or (stop is not None and stop()):
+                if self.dist.main:
+                    save_checkpoint(
+                        self.out / "last.pt",
+                        self.policy,
+                        self.optimizer,
+                        self.config,
+                        epoch,
+                        self.extra_state(epoch),
+                    )
+                break
+        if self.dist.main:
+            plot_losses(self.history, self.out / "loss.png")
+            (self.out / "config.json").write_text(json.dumps(self.config.to_dict(), indent=1))
+        return self.history
+
+    def _log(self, row: dict) -> None:
+        path = self.out / "log.csv"
+        new = not path.exists() or row["epoch"] == 0
+        with path.open("w" if new else "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+
+
+def plot_losses(history: list[dict], path: Path) -> None:
+    if not history:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [r["epoch"] for r in history]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.semilogy(epochs, [r["train_loss"] for r in history], label="train (with input noise)")
+    ax.semilogy(epochs, [r["val_loss"] for r in history], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (denormalised, joint 2 excluded)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def load_training_data(data: Path, seq_len: int | None = None) -> TrainingSet:
+    return build_training_set(data, seq_len=seq_len)
+
+
+__all__ = ["CheckpointError", "ConfigError", "Trainer", "load_training_data", "masked_mse"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import sys
+
+    from bilateral.storage import EpisodeError
+    from learning.config import ENCODERS, PRESETS, preset
+    from learning.dataset import DatasetError
+
+    parser = argparse.ArgumentParser(
+        prog="bilateral-train",
+        description="Train the each-layer-input policy on collected demonstrations.",
+    )
+    parser.add_argument(
+        "--data",
+        type=Path,
+        required=True,
+        help="dataset directory from bilateral-collect (with episodes/)",
+    )
+    parser.add_argument(
+        "--encoder",
+        choices=ENCODERS,
+        default="mlp",
+        help="CNN+MLP or CNN+spatial softmax image encoder",
+    )
+    parser.add_argument(
+        "--each-layer-input",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="image features into every LSTM layer and the "
+        "output layer (default), or only the first layer",
+    )
+    parser.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="cpu",
+        help="sizes: paper (6x400, 5000 epochs), cpu (minutes on 2 cores), smoke",
+    )
+    parser.add_argument(
+        "--config", type=Path, help="TOML overriding the preset ([model] and [train] tables)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="run directory")
+    parser.add_argument("--epochs", type=int, help="total epochs (default: the preset's)")
+    parser.add_argument("--max-minutes", type=float, help="stop and save after this long")
+    parser.add_argument("--seed", type=int, help="training seed (default: the preset's)")
+    parser.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
+    parser.add_argument("--device", help="torch device (default: cuda when present, else cpu)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    def fail(message: str) -> int:
+        print(f"bilateral-train: error: {message}", file=sys.stderr)
+        return 2
+
+    try:
+        config = preset(args.preset, args.encoder, args.each_layer_input)
+        if args.config is not None:
+            merged = config.to_dict()
+            loaded = Config.load(args.config).to_dict()
+            import tomllib
+
+            given = tomllib.loads(args.config.read_text())
+            for section in ("model", "train"):
+                for key in given.get(section, {}):
+                    merged[section][key] = loaded[section][key]
+            config = Config.from_dict(merged, str(args.config))
+        overrides = {
+            k: v
+            for k, v in (
+                ("epochs", args.epochs),
+                ("seed", args.seed),
+                ("max_minutes", args.max_minutes),
+            )
+            if v is not None
+        }
+        if overrides:
+            from dataclasses import replace
+
+            config = Config(config.model, replace(config.train, **overrides))
+    except ConfigError as exc:
+        return fail(str(exc))
+    if args.epochs is not None and args.epochs < 1:
+        return fail("--epochs must be >= 1")
+    if args.resume and not (args.out / "last.pt").exists():
+        return fail(f"--resume: {args.out / 'last.pt'} does not exist")
+    if not args.resume and (args.out / "last.pt").exists():
+        return fail(
+            f"{args.out} already holds a run (last.pt); pass --resume to continue it "
+            "or choose another --out"
+        )
+    device = pick_device(args.device)
+    dist = setup_distributed(device)
+    try:
+        data = load_training_data(args.data)
+    except (DatasetError, EpisodeError) as exc:
+        return fail(str(exc))
+    if data.n_cut and dist.main:
+        print(
+            f"{data.n_cut} of {len(data.lengths)} sequences were longer than the padded "
+            f"length {data.seq_len} and were cut"
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(config.train.seed)
+    if device.type == "cpu":
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        trainer = Trainer(config, data, args.out, device, dist, resume=args.resume)
+    except CheckpointError as exc:
+        return fail(str(exc))
+    from bilateral.signals import graceful_stop
+
+    with graceful_stop() as stop:
+        history = trainer.run(progress=not args.no_progress, stop=stop)
+    if dist.main and history:
+        last = history[-1]
+        print(
+            f"{len(history)} epochs; last train loss {last['train_loss']:.5g}, val loss "
+            f"{last['val_loss']:.5g}; best val {trainer.best_val:.5g}"
+        )
+        print(
+            f"wrote {args.out / 'best.pt'}, {args.out / 'last.pt'}, {args.out / 'log.csv'}, "
+            f"{args.out / 'loss.png'}"
+        )
+    if dist.world > 1:
+        import torch.distributed as tdist
+
+        tdist.destroy_process_group()
+    return 130 if stop() else 0
