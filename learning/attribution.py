@@ -6,9 +6,9 @@ the 32 image features, and every layer's previous h and c) and outputs y (24):
     A_ij(t) = | dy_i/dx_j (t) * dx_j/dt (t) |,   dx_j/dt by backward difference (x_t - x_{t-1}) / dt
 
 averaged over all time steps and rollouts; for h and c only the maximum over a layer's elements
-(of the averaged matrix) is kept, one column per layer; each row is divided by its maximum. The Jacobian is exact
-(autograd through one step of the network). Inputs and outputs are in the network's normalised
-units.
+(of the averaged matrix) is kept, one column per layer; each row is divided by its maximum. The
+Jacobian is exact (autograd through one step of the network). Inputs and outputs are in the
+network's normalised units.
 """
 
 from __future__ import annotations

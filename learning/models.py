@@ -92,17 +92,23 @@ class EachLayerLSTM(nn.Module):
     def forward(
         self, joints: torch.Tensor, features: torch.Tensor, state=None, return_states: bool = False
     ):
-        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state."""
+        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state.
+
+        ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
+        test can tell through which layer a gradient arrives."""
+        per_input = (
+            features if isinstance(features, (list, tuple)) else [features] * (len(self.layers) + 1)
+        )
         x = joints
         new_state = []
         per_layer = []
         for k, lstm in enumerate(self.layers):
-            inp = torch.cat([x, features], dim=-1) if self.mask[k] else x
+            inp = torch.cat([x, per_input[k]], dim=-1) if self.mask[k] else x
             hc = None if state is None else state[k]
             x, (h, c) = lstm(inp, hc)  # one fused call over the whole sequence
             new_state.append((h, c))
             per_layer.append(x)
-        out_in = torch.cat([x, features], dim=-1) if self.mask[-1] else x
+        out_in = torch.cat([x, per_input[-1]], dim=-1) if self.mask[-1] else x
         out = self.output(out_in)
         if return_states:
             return out, new_state, per_layer
@@ -136,10 +142,21 @@ class Policy(nn.Module):
         joints_raw: torch.Tensor,
         images: torch.Tensor | None = None,
         features: torch.Tensor | None = None,
+        frames: torch.Tensor | None = None,
+        image_index: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Raw follower features (B, T, 24) and frames (B, T, 64, 64, 3) -- or their image
-        features (B, T, 32) -- -> denormalised prediction of the leader's next features."""
-        z = self.encode(images) if features is None else features
+        """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
+        leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
+        precomputed features (B, T, 32), or as a frame store ``frames`` (F, 64, 64, 3) with
+        ``image_index`` (B, T): then each distinct frame is encoded once, however many
+        sequences show it (the 10 phase offsets of a demonstration share their frames)."""
+        if features is not None:
+            z = features
+        elif frames is not None:
+            unique, inverse = torch.unique(image_index, return_inverse=True)
+            z = self.encode(frames[unique])[inverse]
+        else:
+            z = self.encode(images)
         x = (joints_raw - self.in_mean) / self.in_std
         y, _ = self.lstm(x, z)
         return y * self.out_std + self.out_mean

@@ -132,6 +132,13 @@ class Trainer:
         self.image_index = torch.as_tensor(data.image_index, device=device)
         self.train_rows = data.subset("train")
         self.val_rows = data.subset("val")
+        global_batch = config.train.batch_size * self.dist.world
+        if len(self.train_rows) < global_batch:
+            raise ConfigError(
+                f"{len(self.train_rows)} training sequences are fewer than one "
+                f"global batch ({config.train.batch_size} x {self.dist.world} "
+                "ranks); collect more demonstrations or lower the batch size"
+            )
 
     # ----------------------------------------------------------------------------- resume
     def _resume(self) -> None:
@@ -173,12 +180,7 @@ class Trainer:
         return x, self.image_index[rows_t], self.targets[rows_t]
 
     def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor) -> torch.Tensor:
-        """Each distinct frame is encoded once, however many sequences of the batch show it
-        (the 10 phase offsets of a demonstration share their frames): the same result as
-        encoding per sequence, at a fraction of the cost."""
-        unique, inverse = torch.unique(image_index, return_inverse=True)
-        features = self.policy.encode(self.frames[unique])[inverse]
-        return model(x, features=features)
+        return model(x, frames=self.frames, image_index=image_index)
 
     def epoch_order(self, epoch: int) -> np.ndarray:
         """The epoch's sequence order. With ``offsets_per_batch`` = k > 1, consecutive groups of
@@ -195,28 +197,34 @@ class Trainer:
             groups += [rows[i : i + k] for i in range(0, len(rows), k)]
         return np.concatenate([groups[i] for i in gen.permutation(len(groups))])
 
-    def train_epoch(self, epoch: int) -> float:
+    def steps_per_epoch(self) -> int:
+        global_batch = self.config.train.batch_size * self.dist.world
+        return max(1, len(self.train_rows) // global_batch)
+
+    def train_step(self, epoch: int, step: int, order: np.ndarray | None = None) -> float:
+        """One optimiser step on the epoch's ``step``-th global batch; returns the loss averaged
+        over every rank (= the loss of the whole global batch)."""
         cfg = self.config.train
-        order = self.epoch_order(epoch)
-        per_rank, world = cfg.batch_size, self.dist.world
-        global_batch = per_rank * world
-        steps = max(1, len(order) // global_batch) if len(order) >= global_batch else 1
-        total, count = 0.0, 0
+        order = self.epoch_order(epoch) if order is None else order
+        per_rank = cfg.batch_size
+        global_batch = per_rank * self.dist.world
+        rows = order[step * global_batch : (step + 1) * global_batch]
+        noise_gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch * 10_007 + step)
+        noise = torch.randn((len(rows), self.data.seq_len, 24), generator=noise_gen)
+        noise = (noise * math.sqrt(cfg.input_noise_var)).to(self.device)
+        mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
         self.model.train()
-        for step in range(steps):
-            rows = order[step * global_batch : (step + 1) * global_batch]
-            noise_gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch * 10_007 + step)
-            noise = torch.randn((len(rows), self.data.seq_len, 24), generator=noise_gen)
-            noise = (noise * math.sqrt(cfg.input_noise_var)).to(self.device)
-            mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
-            x, image_index, y = self._batch(rows[mine], noise[mine])
-            loss = masked_mse(self._predict(self.model, x, image_index), y)
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            total += self._mean_across_ranks(loss.detach())
-            count += 1
-        return total / count
+        x, image_index, y = self._batch(rows[mine], noise[mine])
+        loss = masked_mse(self._predict(self.model, x, image_index), y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return self._mean_across_ranks(loss.detach())
+
+    def train_epoch(self, epoch: int) -> float:
+        order = self.epoch_order(epoch)
+        steps = self.steps_per_epoch()
+        return sum(self.train_step(epoch, s, order) for s in range(steps)) / steps
 
     def _mean_across_ranks(self, value: torch.Tensor) -> float:
         if self.dist.world > 1:
@@ -471,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.use_deterministic_algorithms(True, warn_only=True)
     try:
         trainer = Trainer(config, data, args.out, device, dist, resume=args.resume)
-    except CheckpointError as exc:
+    except (CheckpointError, ConfigError) as exc:
         return fail(str(exc))
     from bilateral.signals import graceful_stop
 
@@ -492,3 +500,9 @@ def main(argv: list[str] | None = None) -> int:
 
         tdist.destroy_process_group()
     return 130 if stop() else 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -1,0 +1,361 @@
+"""The paper's networks, training, checkpoints, autonomous mode, evaluation and attribution."""
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from learning.checkpoint import CheckpointError, policy_from_checkpoint, save_checkpoint
+from learning.config import Config, ConfigError, preset
+from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder
+from learning.train import Trainer, load_training_data, masked_mse
+
+
+def test_encoders_have_the_papers_shapes():
+    images = torch.rand(2, 3, 64, 64)
+    mlp = CNNMLPEncoder((8, 16, 16), 1024)
+    assert mlp(images).shape == (2, 32)
+    sizes = [64]
+    x = images
+    for layer in mlp.conv:
+        x = layer(x)
+        if isinstance(layer, torch.nn.Conv2d):
+            assert layer.kernel_size == (4, 4) and layer.stride == (2, 2)
+            sizes.append(x.shape[-1])
+    assert sizes == [64, 32, 16, 8]  # each convolution halves the image
+    assert [m.out_features for m in mlp.mlp if isinstance(m, torch.nn.Linear)] == [1024, 32]
+    ss = SpatialSoftmaxEncoder((4, 4, 4, 16), temperature=0.1)
+    convs = [m for m in ss.conv if isinstance(m, torch.nn.Conv2d)]
+    assert len(convs) == 4 and all(c.kernel_size == (3, 3) and c.stride == (1, 1) for c in convs)
+    assert ss.conv(images).shape[-2:] == (64, 64)  # no downsampling
+    assert float(ss.log_temperature.detach().exp()) == pytest.approx(0.1)
+    assert ss.log_temperature.requires_grad
+
+
+def test_spatial_softmax_orders_x_then_y():
+    ss = SpatialSoftmaxEncoder((4, 4, 4, 16))
+    maps = torch.full((1, 16, 64, 64), -50.0)
+    maps[0, 3, 10, 50] = 50.0  # keypoint 3: row 10 (y), column 50 (x)
+    ss.conv = torch.nn.Identity()
+    out = ss(maps)[0].detach()
+    xs = torch.linspace(-1, 1, 64)
+    assert out[3] == pytest.approx(float(xs[50]), abs=1e-4)  # x_3
+    assert out[16 + 3] == pytest.approx(float(xs[10]), abs=1e-4)  # y_3
+
+
+def test_paper_preset_sizes():
+    cfg = preset("paper", "mlp").model
+    assert (cfg.lstm_layers, cfg.lstm_hidden, cfg.mlp_hidden) == (6, 400, 1024)
+    policy = Policy(cfg)
+    assert policy.lstm.layers[0].input_size == 24 + 32
+    assert all(layer.input_size == 400 + 32 for layer in policy.lstm.layers[1:])
+    assert policy.lstm.output.in_features == 400 + 32 and policy.lstm.output.out_features == 24
+    off = Policy(preset("paper", "mlp", each_layer_input=False).model)
+    assert off.lstm.layers[0].input_size == 56 and off.lstm.layers[1].input_size == 400
+    assert off.lstm.output.in_features == 400
+    assert preset("paper").train.epochs == 5000 and preset("paper").train.batch_size == 16
+
+
+@pytest.mark.parametrize("each", [True, False])
+def test_each_layer_wiring_of_the_gradient(each):
+    cfg = preset("smoke", "mlp", each_layer_input=each).model
+    lstm = Policy(cfg).lstm
+    joints = torch.randn(2, 5, 24)
+    z = torch.randn(2, 5, 32)
+    per_layer = [z.clone().requires_grad_(True) for _ in range(cfg.lstm_layers + 1)]
+    out, _ = lstm(joints, per_layer)
+    out.sum().backward()
+    reached = [p.grad is not None and float(p.grad.abs().sum()) > 0 for p in per_layer]
+    if each:
+        assert all(reached)  # every LSTM layer and the output layer get z directly
+    else:
+        assert reached == [True] + [False] * cfg.lstm_layers  # only through layer 1
+
+
+def test_partial_feature_mask():
+    cfg = replace(preset("smoke").model, feature_mask=(False, True, True))
+    policy = Policy(cfg)
+    assert policy.lstm.layers[0].input_size == 24 and policy.lstm.layers[1].input_size == 48
+    with pytest.raises(ConfigError, match="feature_mask needs 3 flags"):
+        Policy(replace(cfg, feature_mask=(True, True)))
+
+
+@pytest.mark.parametrize("encoder", ["mlp", "spatial-softmax"])
+@pytest.mark.parametrize("each", [True, False])
+def test_step_by_step_equals_full_sequence(encoder, each):
+    torch.manual_seed(0)
+    policy = Policy(preset("smoke", encoder, each).model).eval()
+    policy.in_std.fill_(2.0)
+    policy.out_mean.fill_(0.3)
+    joints = torch.randn(3, 12, 24)
+    images = torch.randint(0, 255, (3, 12, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        full = policy(joints, images)
+    state = policy.initial_state(3)
+    steps = []
+    for t in range(12):
+        y, state = policy.step(joints[:, t], images[:, t], state)
+        steps.append(y)
+    np.testing.assert_allclose(torch.stack(steps, 1).numpy(), full.numpy(), atol=1e-5)
+
+
+def test_loss_leaves_out_joint_2():
+    pred, target = torch.zeros(1, 1, 24), torch.zeros(1, 1, 24)
+    target[..., [2, 10, 18]] = 100.0
+    assert float(masked_mse(pred, target)) == 0.0
+    target[..., 0] = 21.0**0.5
+    assert float(masked_mse(pred, target)) == pytest.approx(1.0)
+
+
+@pytest.fixture(scope="module")
+def data(small_dataset):
+    return load_training_data(small_dataset)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    torch.manual_seed(0)
+    trainer = Trainer(preset("smoke"), data, out, torch.device("cpu"))
+    before = trainer.validation_loss()
+    history = trainer.run(epochs=40, progress=False)
+    return out, before, history
+
+
+def test_smoke_training_lowers_the_validation_loss(smoke_run):
+    out, before, history = smoke_run
+    assert history[-1]["val_loss"] < 0.97 * before
+    assert history[-1]["val_loss"] < history[0]["val_loss"]
+    for name in ("best.pt", "last.pt", "log.csv", "loss.png"):
+        assert (out / name).exists()
+    rows = (out / "log.csv").read_text().splitlines()
+    assert rows[0] == "epoch,train_loss,val_loss,seconds" and len(rows) == 41
+
+
+def test_normalisation_comes_from_the_training_split(smoke_run, data):
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    train = data.subset("train")
+    valid = np.concatenate([data.inputs[r, : min(data.lengths[r], data.seq_len)] for r in train])
+    np.testing.assert_allclose(policy.in_mean.numpy(), valid.mean(0), rtol=1e-4, atol=1e-5)
+    assert state["seq_len"] == data.seq_len
+
+
+def test_resume_continues_exactly(data, tmp_path):
+    straight = Trainer(preset("smoke"), data, tmp_path / "a", torch.device("cpu"))
+    (tmp_path / "a").mkdir()
+    straight.run(epochs=4, progress=False)
+    (tmp_path / "b").mkdir()
+    first = Trainer(preset("smoke"), data, tmp_path / "b", torch.device("cpu"))
+    first.run(epochs=2, progress=False)
+    resumed = Trainer(preset("smoke"), data, tmp_path / "b", torch.device("cpu"), resume=True)
+    assert resumed.start_epoch == 2
+    resumed.run(epochs=4, progress=False)
+    a = [r["val_loss"] for r in straight.history]
+    b = [r["val_loss"] for r in resumed.history]
+    np.testing.assert_allclose(a, b, rtol=1e-6)
+    for pa, pb in zip(straight.policy.parameters(), resumed.policy.parameters(), strict=True):
+        torch.testing.assert_close(pa, pb)
+
+
+def test_checkpoint_round_trip_and_mismatch(smoke_run, tmp_path):
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    path = tmp_path / "copy.pt"
+    save_checkpoint(
+        path,
+        policy,
+        None,
+        Config.from_dict(state["config"]),
+        state["epoch"],
+        {k: state[k] for k in ("seq_len", "normalisation")},
+    )
+    again, _ = policy_from_checkpoint(path)
+    for pa, pb in zip(policy.state_dict().values(), again.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa, pb)
+    # Same weights, different architecture in the config: a clear error.
+    state["config"]["model"]["lstm_hidden"] = 17
+    torch.save(state, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="weights do not match the model"):
+        policy_from_checkpoint(tmp_path / "bad.pt")
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        policy_from_checkpoint(tmp_path / "junk.pt")
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True)
+
+
+def test_train_cli_errors(small_dataset, smoke_run, tmp_path):
+    missing = _cli("learning.train", "--data", str(tmp_path / "absent"), "--out", str(tmp_path))
+    assert missing.returncode == 2 and "no such dataset" in missing.stderr
+    empty = tmp_path / "empty"
+    (empty / "episodes").mkdir(parents=True)
+    result = _cli("learning.train", "--data", str(empty), "--out", str(tmp_path / "r"))
+    assert result.returncode == 2 and "no episode files" in result.stderr
+    not_h5 = tmp_path / "bad" / "episodes"
+    not_h5.mkdir(parents=True)
+    (not_h5 / "episode_00000.h5").write_text("x")
+    result = _cli("learning.train", "--data", str(not_h5.parent), "--out", str(tmp_path / "r2"))
+    assert result.returncode == 2 and "not a readable HDF5 file" in result.stderr
+    # An existing run is never overwritten; resuming it with another model is an error.
+    run = smoke_run[0]
+    again = _cli(
+        "learning.train", "--data", str(small_dataset), "--preset", "smoke", "--out", str(run)
+    )
+    assert again.returncode == 2 and "--resume" in again.stderr
+    other = _cli(
+        "learning.train",
+        "--data",
+        str(small_dataset),
+        "--preset",
+        "smoke",
+        "--encoder",
+        "spatial-softmax",
+        "--out",
+        str(run),
+        "--resume",
+    )
+    assert other.returncode == 2 and "encoder" in other.stderr
+    assert "Traceback" not in other.stderr
+
+
+def _ddp_worker(rank, world, port, data_dir, queue):
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world)
+    )
+    import torch.distributed as dist
+
+    from learning.train import Distributed
+
+    dist.init_process_group("gloo", rank=rank, world_size=world)
+    data = load_training_data(data_dir)
+    cfg = preset("smoke")
+    trainer = Trainer(
+        Config(cfg.model, replace(cfg.train, batch_size=4)),
+        data,
+        data_dir,
+        torch.device("cpu"),
+        Distributed(rank, world),
+    )
+    loss = trainer.train_step(0, 0)
+    params = torch.cat([p.detach().reshape(-1) for p in trainer.policy.parameters()])
+    queue.put((rank, loss, params.numpy()))
+    dist.destroy_process_group()
+
+
+def test_ddp_two_processes_equal_one_with_double_batch(small_dataset, data):
+    import socket
+
+    import torch.multiprocessing as mp
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    procs = [
+        ctx.Process(target=_ddp_worker, args=(r, 2, port, small_dataset, queue)) for r in range(2)
+    ]
+    for p in procs:
+        p.start()
+    results = sorted(queue.get(timeout=300) for _ in procs)
+    for p in procs:
+        p.join(timeout=60)
+    cfg = preset("smoke")
+    single = Trainer(
+        Config(cfg.model, replace(cfg.train, batch_size=8)),
+        data,
+        small_dataset,
+        torch.device("cpu"),
+    )
+    loss = single.train_step(0, 0)
+    assert results[0][1] == pytest.approx(loss, rel=1e-5)
+    assert results[1][1] == pytest.approx(loss, rel=1e-5)
+    params = torch.cat([p.detach().reshape(-1) for p in single.policy.parameters()]).numpy()
+    np.testing.assert_allclose(results[0][2], params, atol=1e-6)
+    np.testing.assert_allclose(results[1][2], params, atol=1e-6)
+
+
+def test_autonomous_run_with_injected_nan_never_reaches_the_motors(smoke_run):
+    from bilateral.autonomous import run_policy
+
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    state = dict(state, seq_len=60)  # 1.2 s is enough to exercise the loop
+
+    def inject(step, prediction):
+        if step % 3 == 1:
+            prediction = prediction.copy()
+            prediction[[0, 9, 20]] = np.nan
+        return prediction
+
+    result = run_policy(policy, state, 2.0, seed=3, prediction_hook=inject)
+    rep = result.report
+    assert rep["policy_steps"] == 60
+    assert rep["guard_events"]["command non-finite (held)"] == 20
+    assert rep["controller_events"]["events"] == []  # nothing non-finite reached the controller
+    assert 0 < rep["max_torque_over_clip"] <= 1.0
+    assert np.all(np.isfinite(result.features))
+
+
+def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
+    best = smoke_run[0] / "best.pt"
+    run = _cli(
+        "bilateral.autonomous",
+        "--policy",
+        str(best),
+        "--position",
+        "4.5",
+        "--json",
+        str(tmp_path / "run.json"),
+    )
+    assert run.returncode == 0, run.stderr
+    report = json.loads((tmp_path / "run.json").read_text())
+    assert report["policy_steps"] > 300 and report["command"] == "held"
+    bad = _cli("bilateral.autonomous", "--policy", str(tmp_path / "none.pt"), "--position", "1")
+    assert bad.returncode == 2 and "no such checkpoint" in bad.stderr
+    out = tmp_path / "eval"
+    other = tmp_path / "other.pt"  # a second row of the table
+    other.write_bytes(best.read_bytes())
+    ev = _cli(
+        "learning.evaluate",
+        "--policy",
+        str(best),
+        "--policy",
+        str(other),
+        "--positions",
+        "0",
+        "4.5",
+        "--trials",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
+    assert ev.returncode == 0, ev.stderr
+    table = (out / "success.md").read_text()
+    assert "| CNN + MLP | w/ |" in table and table.count("| CNN + MLP |") == 2
+    success = json.loads((out / "success.json").read_text())
+    assert success["positions"] == [0.0, 4.5] and len(success["models"]) == 2
+    assert (out / "success.png").exists() and (out / "success.csv").exists()
+    att = _cli(
+        "learning.attribution",
+        "--policy",
+        str(best),
+        "--rollouts",
+        str(out / "rollouts" / "model0"),
+        "--out",
+        str(tmp_path / "att"),
+        "--no-progress",
+    )
+    assert att.returncode == 0, att.stderr
+    matrix = np.load(tmp_path / "att" / "attribution.npy")
+    layers = preset("smoke").model.lstm_layers
+    assert matrix.shape == (24, 24 + 32 + 2 * layers)
+    np.testing.assert_allclose(matrix.max(axis=1)[matrix.max(axis=1) > 0], 1.0)
