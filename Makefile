@@ -9,7 +9,7 @@ setup:
 	@./tools/setup_env.sh
 
 demo: setup
-	$(PY) tools/demo.py --out runs/demo
+	$(PY) tools/demo.py --out runs
 
 test: setup
 	$(PY) -m pytest -q

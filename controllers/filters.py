@@ -105,6 +105,7 @@ class SignalLowPass:
         self.channels = channels
         self.state = np.zeros((self.sos.shape[0], 2, channels))
         self._sosfilt = signal.sosfilt
+        self._sections = [tuple(float(v) for v in row) for row in self.sos]
 
     def reset(self, initial: np.ndarray) -> None:
         """Start in steady state at ``initial`` (C,): no start-up transient."""
@@ -116,5 +117,15 @@ class SignalLowPass:
         return y
 
     def step(self, x: np.ndarray) -> np.ndarray:
-        """Filter one sample (C,)."""
-        return self.filter(np.asarray(x, float)[None, :])[0]
+        """Filter one sample (C,): the transposed direct form II recursion that ``sosfilt``
+        runs, on the same state array, written out so a 500 Hz tick does not pay scipy's call
+        overhead (tests check both paths give the same output to 1e-12)."""
+        y = np.asarray(x, float)
+        state = self.state
+        for k, (b0, b1, b2, _, a1, a2) in enumerate(self._sections):
+            s = state[k]
+            out = b0 * y + s[0]
+            s[0] = b1 * y - a1 * out + s[1]
+            s[1] = b2 * y - a2 * out
+            y = out
+        return y

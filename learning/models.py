@@ -19,6 +19,50 @@ from torch import nn
 from learning.config import IMAGE_FEATURES, JOINT_FEATURES, ModelConfig
 
 
+def _stack_step_eager(
+    x: torch.Tensor,
+    z: torch.Tensor,
+    hs: list[torch.Tensor],
+    cs: list[torch.Tensor],
+    weights: list[torch.Tensor],
+    biases: list[torch.Tensor],
+    mask: list[bool],
+) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+    """One time step through the stacked LSTM: per layer one addmm on [x, (z,) h] with the
+    concatenated [W_ih | W_hh]^T, then the gate nonlinearities (PyTorch's gate order i, f, g,
+    o). Compiled with TorchScript so the per-op Python overhead of the 6-layer loop goes away."""
+    new_h: list[torch.Tensor] = []
+    new_c: list[torch.Tensor] = []
+    for k in range(len(weights)):
+        if mask[k]:
+            inp = torch.cat([x, z, hs[k]], dim=1)
+        else:
+            inp = torch.cat([x, hs[k]], dim=1)
+        i, f, g, o = torch.addmm(biases[k], inp, weights[k]).chunk(4, 1)
+        c = torch.sigmoid(f) * cs[k] + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        new_h.append(h)
+        new_c.append(c)
+        x = h
+    return x, new_h, new_c
+
+
+def _compile_stack_step():
+    """TorchScript saves ~25 % of the step on a CPU (BENCHMARKS.md). PyTorch marks
+    torch.jit.script deprecated; when it is gone the eager function (same code) is used."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return torch.jit.script(_stack_step_eager)
+    except Exception:  # pragma: no cover - depends on the installed PyTorch
+        return _stack_step_eager
+
+
+_stack_step = _compile_stack_step()
+
+
 class CNNMLPEncoder(nn.Module):
     def __init__(self, channels=(32, 64, 128), hidden: int = 1024) -> None:
         super().__init__()
@@ -164,12 +208,12 @@ class Policy(nn.Module):
     # ----------------------------------------------------------------------- inference path
     def fuse(self) -> None:
         """Concatenate each layer's weights for :meth:`step` (call after loading weights)."""
-        fused = []
+        weights, biases = [], []
         for lstm in self.lstm.layers:
             w = torch.cat([lstm.weight_ih_l0, lstm.weight_hh_l0], dim=1).detach().t().contiguous()
-            b = (lstm.bias_ih_l0 + lstm.bias_hh_l0).detach()
-            fused.append((w, b))
-        self._fused = fused
+            weights.append(w)
+            biases.append((lstm.bias_ih_l0 + lstm.bias_hh_l0).detach())
+        self._fused = (weights, biases)
 
     def initial_state(self, batch: int = 1, device=None):
         h = self.cfg.lstm_hidden
@@ -193,17 +237,17 @@ class Policy(nn.Module):
             self.fuse()
         z = self.encode(image) if features is None else features
         x = (joints_raw - self.in_mean) / self.in_std
-        new_state = []
-        hidden = self.cfg.lstm_hidden
-        for k, (w, b) in enumerate(self._fused):
-            h, c = state[k]
-            parts = [x, z, h] if self.lstm.mask[k] else [x, h]
-            gates = torch.addmm(b, torch.cat(parts, dim=1), w)
-            i, f, g, o = gates.split(hidden, dim=1)
-            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-            h = torch.sigmoid(o) * torch.tanh(c)
-            new_state.append((h, c))
-            x = h
+        weights, biases = self._fused
+        x, hs, cs = _stack_step(
+            x,
+            z,
+            [h for h, _ in state],
+            [c for _, c in state],
+            weights,
+            biases,
+            list(self.lstm.mask[:-1]),
+        )
+        new_state = list(zip(hs, cs, strict=True))
         out_in = torch.cat([x, z], dim=1) if self.lstm.mask[-1] else x
         y = self.lstm.output(out_in)
         return y * self.out_std + self.out_mean, new_state

@@ -1,7 +1,9 @@
-"""``make demo``: the project's main job.
+"""``make demo``: the project's main job, end to end on the built-in simulation.
 
-Currently: builds the two-arm scene from the CRANE-X7 model, prints a model summary and renders
-the follower camera at three object positions plus a side view of both arms into ``--out``.
+Collects a small teleoperated dataset, trains the ``cpu`` preset with each-layer input for a
+bounded time, evaluates autonomous runs over the paper's 11 positions, computes the attribution
+matrix, records a video, and writes ``report.md`` into a new run directory (about 15 minutes on
+a 2-core machine). ``--quick`` shrinks every stage to a couple of minutes.
 """
 
 from __future__ import annotations
@@ -12,15 +14,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads: headless rende
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import imageio.v3 as iio  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robot_model import spec  # noqa: E402
 from robot_model.dynamics import ArmDynamics  # noqa: E402
-from sim.render import Camera, RenderError  # noqa: E402
-from sim.scene import GRID_POSITIONS, Scene, grid_to_xy  # noqa: E402
 
 
 def model_summary() -> str:
@@ -37,32 +37,46 @@ def model_summary() -> str:
             f"  {k:>3} {spec.JOINT_LABELS[k]:<12} {joint.lower:>8.3f}..{joint.upper:<7.3f}"
             f" {joint.torque_clip:>9.2f} {joint.armature:>9.4f} {inertia[k]:>10.4f}{mark}"
         )
-    mass = sum(link.mass for link in spec.LINKS)
-    lines.append(f"  total mass {mass:.3f} kg; encoder {spec.ENCODER_RESOLUTION:.2e} rad/count")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Render the scene and summarise the model.")
-    parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
+    from learning.report import PipelineConfig, run_pipeline
+    from sim.render import RenderError
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        help="parent directory; each demo gets runs/demo-<UTC time>/",
+    )
+    parser.add_argument("--train-minutes", type=float, default=8.0)
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny dataset, 1 min of training, 3 positions (a smoke run)",
+    )
     args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out / time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime())
+    cfg = PipelineConfig(train_minutes=args.train_minutes)
+    if args.quick:
+        cfg = PipelineConfig(
+            positions=(0.0, 2.0, 4.0),
+            per_position=2,
+            train_minutes=1.0,
+            eval_positions=(0.0, 2.0, 4.0),
+            eval_trials=1,
+        )
     print(model_summary())
-    scene = Scene()
+    print(f"run directory: {out}")
     try:
-        policy = Camera(scene.model, "policy", 256)
-        side = Camera(scene.model, "side", 480, width=640, show_leader=True)
+        report = run_pipeline(out, cfg)
     except RenderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    for p in (GRID_POSITIONS[0], 2.0, GRID_POSITIONS[-1]):
-        scene.reset(p)
-        path = args.out / f"camera_p{p:+.1f}.png"
-        iio.imwrite(path, policy.render(scene.data))
-        x, y = grid_to_xy(p)
-        print(f"object at grid {p:+.1f} -> ({x:.3f}, {y:+.3f}) m: {path}")
-    iio.imwrite(args.out / "side.png", side.render(scene.data))
-    print(f"side view of both arms: {args.out / 'side.png'}")
+    print(f"\nreport: {report}")
+    print((out / "eval" / "success.md").read_text())
     return 0
 
 

@@ -1,0 +1,150 @@
+"""The end-to-end pipeline behind ``make demo``: collect, train, evaluate, attribute, report."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class PipelineConfig:
+    positions: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
+    per_position: int = 3
+    val_per_position: int = 1
+    preset: str = "cpu"
+    encoder: str = "mlp"
+    each_layer_input: bool = True
+    train_minutes: float = 8.0
+    eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
+    eval_trials: int = 2
+    workers: int = 2
+    video_position: float = 2.0
+    seed: int = 0
+
+
+def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
+    """Run every stage into ``out`` and write ``out/report.md``; returns the report path."""
+    import torch
+
+    from bilateral.autonomous import run_policy
+    from bilateral.collect import collect
+    from bilateral.video import EpisodeVideo
+    from learning.attribution import attribution_matrix, plot_matrix
+    from learning.checkpoint import policy_from_checkpoint
+    from learning.config import preset
+    from learning.evaluate import evaluate
+    from learning.train import Trainer, load_training_data
+    from sim import GRID_POSITIONS
+    from sim.scene import Scene
+
+    out.mkdir(parents=True, exist_ok=True)
+    times = {}
+
+    t0 = time.perf_counter()
+    log(f"[1/5] collecting {len(cfg.positions) * cfg.per_position} demonstrations ...")
+    summary = collect(
+        out / "data", list(cfg.positions), cfg.per_position, cfg.val_per_position, cfg.seed
+    )
+    times["collect"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    log(f"[2/5] training the {cfg.preset} preset for up to {cfg.train_minutes:g} min ...")
+    data = load_training_data(out / "data")
+    config = preset(cfg.preset, cfg.encoder, cfg.each_layer_input)
+    run = out / "run"
+    run.mkdir(exist_ok=True)
+    torch.manual_seed(config.train.seed)
+    trainer = Trainer(config, data, run, torch.device("cpu"))
+    history = trainer.run(max_minutes=cfg.train_minutes)
+    times["train"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    positions = list(cfg.eval_positions or GRID_POSITIONS)
+    log(f"[3/5] evaluating {len(positions)} positions x {cfg.eval_trials} trials ...")
+    report = evaluate(
+        [run / "best.pt"], positions, cfg.eval_trials, out / "eval", cfg.workers, cfg.seed
+    )
+    times["evaluate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    log("[4/5] attribution matrix ...")
+    policy, state = policy_from_checkpoint(run / "best.pt")
+    rollouts = sorted((out / "eval" / "rollouts" / "model0").glob("*.npz"))
+    matrix = attribution_matrix(policy, rollouts)
+    np.save(out / "attribution.npy", matrix)
+    plot_matrix(
+        matrix,
+        policy.cfg.lstm_layers,
+        out / "attribution.png",
+        f"attribution matrix ({cfg.encoder}, each-layer input "
+        f"{'on' if cfg.each_layer_input else 'off'}, {len(rollouts)} rollouts)",
+    )
+    times["attribution"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    log(f"[5/5] video of an autonomous run at position {cfg.video_position:g} ...")
+    video = EpisodeVideo(Scene().model, out / "autonomous.mp4", overwrite=True)
+    run_result = run_policy(policy, state, cfg.video_position, seed=cfg.seed, video=video)
+    video.finish()
+    times["video"] = time.perf_counter() - t0
+
+    model = next(iter(report["models"].values()))
+    lines = [
+        "# make demo: bilateral imitation learning, end to end",
+        "",
+        f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+        "",
+        "## 1. Demonstrations",
+        "",
+        f"{summary['total']['episodes']} teleoperated demonstrations (4-channel bilateral "
+        f"control, simulated operator) at positions {', '.join(f'{p:g}' for p in cfg.positions)}"
+        f": {summary['total']['lifted']} lifted, {summary['total']['placed']} placed. "
+        f"Files: `data/episodes/`, `data/summary.json`.",
+        "",
+        "## 2. Training",
+        "",
+        f"Preset `{cfg.preset}`, encoder `{cfg.encoder}`, each-layer input "
+        f"{'on' if cfg.each_layer_input else 'off'}: {len(history)} epochs in "
+        f"{times['train'] / 60:.1f} min; validation loss {history[0]['val_loss']:.4g} -> "
+        f"{history[-1]['val_loss']:.4g} (best {trainer.best_val:.4g}). "
+        f"{len(data.subset('train'))} training / {len(data.subset('val'))} validation "
+        f"sequences of {data.seq_len} steps at 50 Hz.",
+        "",
+        "![loss curve](run/loss.png)",
+        "",
+        "## 3. Autonomous success rate",
+        "",
+        (out / "eval" / "success.md").read_text(),
+        "![success per position](eval/success.png)",
+        "",
+        f"Total: {100 * model['total']:.1f} % lifted over {len(model['rollouts'])} rollouts.",
+        "",
+        "## 4. Attribution matrix",
+        "",
+        "![attribution](attribution.png)",
+        "",
+        f"Largest image-feature attribution per output, averaged over outputs: "
+        f"{matrix[:, 24:56].max(axis=1).mean():.3f} (1 = as large as the row's largest input).",
+        "",
+        "## 5. Video",
+        "",
+        f"`autonomous.mp4`: the policy at position {cfg.video_position:g} "
+        f"(lifted: {run_result.lifted}).",
+        "",
+        "## Time per stage",
+        "",
+        "| stage | minutes |",
+        "|---|---|",
+        *[f"| {k} | {v / 60:.1f} |" for k, v in times.items()],
+        "",
+        "This is the `cpu` preset trained for minutes; the paper's models train 5000 epochs "
+        "(README: the paper-scale experiment).",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    (out / "timings.json").write_text(json.dumps(times, indent=1) + "\n")
+    return path

@@ -1,0 +1,177 @@
+"""Benchmark the policy: one inference step, full-sequence training, and the autonomous loop.
+
+    python tools/bench_policy.py --json FILE [--preset paper]
+
+- ``step_latency_ms``: one 50 Hz policy step (encoder + LSTM, batch 1) with ``Policy.step``
+  (concatenated weights, one addmm per layer), against a straightforward step through the six
+  ``nn.LSTM`` modules (``step_speedup_vs_naive``), both with the same weights and outputs.
+- ``train_steps_per_s``: training steps per second on full sequences (each layer one fused
+  ``nn.LSTM`` call), against the same network run as a per-timestep ``LSTMCell`` loop
+  (``train_speedup_vs_cell_loop``). Batch 16, 100 steps per sequence, precomputed image
+  features (the encoder costs the same in both).
+- ``autonomous_realtime_factor``: ``bilateral-run`` (physics, follower controller, 500 Hz
+  filter, camera, policy) with the preset's network, simulated over wall time.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import torch  # noqa: E402
+
+from learning.config import preset  # noqa: E402
+from learning.models import Policy  # noqa: E402
+
+
+def _best(fn, repeats: int, inner: int) -> float:
+    for _ in range(3):
+        fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / inner)
+    return best
+
+
+def naive_step(policy: Policy, joints, image, state):
+    """Encoder, then each nn.LSTM module called on a length-1 sequence."""
+    z = policy.encode(image)
+    x = ((joints - policy.in_mean) / policy.in_std)[:, None, :]
+    new_state = []
+    for k, lstm in enumerate(policy.lstm.layers):
+        inp = torch.cat([x, z[:, None, :]], dim=-1) if policy.lstm.mask[k] else x
+        h, c = state[k]
+        x, (h, c) = lstm(inp, (h[None], c[None]))
+        new_state.append((h[0], c[0]))
+    out_in = torch.cat([x[:, 0], z], dim=-1) if policy.lstm.mask[-1] else x[:, 0]
+    return policy.lstm.output(out_in) * policy.out_std + policy.out_mean, new_state
+
+
+def bench_step(policy: Policy) -> dict:
+    joints = torch.randn(1, 24)
+    image = torch.randint(0, 255, (1, 64, 64, 3), dtype=torch.uint8)
+    state = policy.initial_state(1)
+    with torch.inference_mode():
+        ours = _best(lambda: policy.step(joints, image, state), 5, 30)
+        naive = _best(lambda: naive_step(policy, joints, image, state), 5, 30)
+        a, _ = policy.step(joints, image, state)
+        b, _ = naive_step(policy, joints, image, state)
+        agree = float((a - b).abs().max())
+    return {
+        "step_latency_ms": ours * 1e3,
+        "naive_step_latency_ms": naive * 1e3,
+        "step_speedup_vs_naive": naive / ours,
+        "step_fraction_of_20ms": ours / 0.02,
+        "step_outputs_max_diff": agree,
+    }
+
+
+class CellLoop(torch.nn.Module):
+    """The same stacked network as EachLayerLSTM, one LSTMCell call per layer and time step."""
+
+    def __init__(self, lstm) -> None:
+        super().__init__()
+        self.mask = lstm.mask
+        self.cells = torch.nn.ModuleList(
+            torch.nn.LSTMCell(layer.input_size, layer.hidden_size) for layer in lstm.layers
+        )
+        self.output = torch.nn.Linear(lstm.output.in_features, 24)
+
+    def forward(self, joints, features):
+        b, t, _ = joints.shape
+        state = [
+            (joints.new_zeros(b, c.hidden_size), joints.new_zeros(b, c.hidden_size))
+            for c in self.cells
+        ]
+        outs = []
+        for step in range(t):
+            x, z = joints[:, step], features[:, step]
+            for k, cell in enumerate(self.cells):
+                inp = torch.cat([x, z], dim=-1) if self.mask[k] else x
+                state[k] = cell(inp, state[k])
+                x = state[k][0]
+            outs.append(self.output(torch.cat([x, z], dim=-1) if self.mask[-1] else x))
+        return torch.stack(outs, dim=1)
+
+
+def bench_train(policy: Policy, batch: int = 16, steps: int = 100) -> dict:
+    joints = torch.randn(batch, steps, 24)
+    features = torch.randn(batch, steps, 32)
+    target = torch.randn(batch, steps, 24)
+    fused, loop = policy.lstm, CellLoop(policy.lstm)
+
+    def step(model, forward):
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+
+        def run():
+            opt.zero_grad()
+            loss = torch.mean((forward(joints, features) - target) ** 2)
+            loss.backward()
+            opt.step()
+
+        return run
+
+    t_fused = _best(step(fused, lambda j, f: fused(j, f)[0]), 3, 3)
+    t_loop = _best(step(loop, loop), 3, 1)
+    return {
+        "train_steps_per_s": 1.0 / t_fused,
+        "cell_loop_train_steps_per_s": 1.0 / t_loop,
+        "train_speedup_vs_cell_loop": t_loop / t_fused,
+        "train_batch": batch,
+        "train_sequence_steps": steps,
+    }
+
+
+def bench_autonomous(policy: Policy, steps: int = 150) -> dict:
+    from bilateral.autonomous import run_policy
+
+    state = {"seq_len": steps, "builder": {}}
+    policy.fuse()
+    run_policy(policy, state | {"seq_len": 10}, 2.0)  # warm-up (GL context, caches)
+    t0 = time.perf_counter()
+    result = run_policy(policy, state, 2.0)
+    wall = time.perf_counter() - t0
+    return {
+        "autonomous_realtime_factor": result.report["duration_s"] / wall,
+        "autonomous_simulated_s": result.report["duration_s"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Benchmark the policy.")
+    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    parser.add_argument("--preset", default="paper", choices=["paper", "cpu", "smoke"])
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    result = {"preset": args.preset, "torch_threads": torch.get_num_threads()}
+    for encoder in ("mlp", "spatial-softmax"):
+        policy = Policy(preset(args.preset, encoder).model).eval()
+        policy.fuse()
+        step = bench_step(policy)
+        key = "" if encoder == "mlp" else "spatial_softmax_"
+        result.update({f"{key}{k}": v for k, v in step.items()})
+    policy = Policy(preset(args.preset, "mlp").model)
+    result.update(bench_train(policy))
+    result.update(bench_autonomous(Policy(preset(args.preset, "mlp").model).eval()))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=2) + "\n")
+    for key, value in result.items():
+        print(f"{key:>44}: {value:.4g}" if isinstance(value, float) else f"{key:>44}: {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
