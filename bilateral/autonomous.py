@@ -21,7 +21,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bilateral.link import FOLLOWER, POLICY
 from bilateral.recorder import TICKS_PER_FRAME
+from bilateral.session import LINK_TIMEOUT
 from bilateral.task import START_POSE
 from controllers.filters import SignalLowPass
 from controllers.hybrid import HybridController
@@ -55,11 +57,13 @@ def run_policy(
     link=None,
     params: ControllerParams | None = None,
     stop=None,
+    watchdog: tuple[int, int | None] | None = None,
 ) -> RunResult:
     """One autonomous rollout of ``policy`` (see module docstring).
 
     ``prediction_hook(step, prediction) -> prediction`` can alter the policy's output (tests
-    inject NaN with it); ``link`` (a :mod:`bilateral.link` link) carries the command.
+    inject NaN with it); ``link`` (a :mod:`bilateral.link` link) carries the command from the
+    policy to the follower, with the watchdog ``(timeout_ticks, rearm_after)``.
     """
     from sim.render import Camera
     from sim.scene import Scene
@@ -90,6 +94,8 @@ def run_policy(
     guard.reset(cmd[0])
     start_theta = cmd[0].copy()
     max_tau, lifted, step = 0.0, False, 0
+    received, last_rx, good, link_tripped, link_events = cmd, 0, 0, False, []
+    watchdog_ticks, rearm_after = watchdog if watchdog is not None else (10, None)
     for k in range(n_ticks):
         if stop is not None and stop():
             break
@@ -111,15 +117,31 @@ def run_policy(
             predictions[step] = pred
             start_theta = cmd[0]
             cmd = guard(pred[:8], pred[8:16], pred[16:])
-            if link is not None:
-                cmd = link.transfer(k, *cmd)
             step += 1
             lifted = lifted or scene.lifted()
-        theta_cmd = cmd[0]
-        if interpolate:
+        if link is not None:  # the policy streams its current command every tick
+            link.send(POLICY, k, np.concatenate(cmd))
+            msg = link.receive(FOLLOWER, k)
+            if msg is not None:
+                received, last_rx = (msg.theta.copy(), msg.omega.copy(), msg.tau.copy()), k
+                if link_tripped and rearm_after and k - last_rx == 0:
+                    good += 1
+                    if good >= rearm_after:
+                        follower.rearm()
+                        link_tripped = False
+                        link_events.append({"tick": k, "event": "rearmed"})
+            elif k - last_rx >= watchdog_ticks and not link_tripped:
+                link_tripped, good = True, 0
+                follower.safety.trip(0, LINK_TIMEOUT, k)
+                link_events.append({"tick": k, "event": LINK_TIMEOUT, "last_frame_tick": last_rx})
+            applied = received
+        else:
+            applied = cmd
+        theta_cmd = applied[0]
+        if interpolate and link is None:
             u = (k % TICKS_PER_FRAME + 1) / TICKS_PER_FRAME
             theta_cmd = start_theta + (cmd[0] - start_theta) * u
-        tau = follower.control(theta_cmd[None], cmd[1][None], cmd[2][None])
+        tau = follower.control(theta_cmd[None], applied[1][None], applied[2][None])
         torque[1] = tau[0]
         q = scene.measured_angles()
         torque[0] = leader_dyn.gravity(q[0]) + 0.5 * params.J * params.Kp * (START_POSE - q[0])
@@ -144,6 +166,11 @@ def run_policy(
             "events": [e.as_dict() for e in follower.safety.events],
         },
         "max_torque_over_clip": max_tau,
+        "link": (
+            {"stats": link.report(), "events": link_events}
+            if link is not None
+            else {"kind": "in-process"}
+        ),
     }
     return RunResult(lifted, placed, report, features[:step], frames[:step], predictions[:step])
 
@@ -174,6 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, help="MP4 of the run")
     parser.add_argument("--json", type=Path, help="JSON report (outcome, guard events)")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from bilateral.link import add_link_arguments, link_from_args
+
+    add_link_arguments(parser)
     args = parser.parse_args(argv)
     try:
         grid_to_xy(args.position)
@@ -196,10 +226,23 @@ def main(argv: list[str] | None = None) -> int:
         video = EpisodeVideo(Scene().model, args.video, overwrite=args.force)
     from bilateral.signals import graceful_stop
 
-    with graceful_stop() as stop:
-        result = run_policy(
-            policy, state, args.position, args.seed, video, interpolate=args.interpolate, stop=stop
-        )
+    link, _, watchdog = link_from_args(args, parser)
+    try:
+        with graceful_stop() as stop:
+            result = run_policy(
+                policy,
+                state,
+                args.position,
+                args.seed,
+                video,
+                interpolate=args.interpolate,
+                stop=stop,
+                link=link,
+                watchdog=(watchdog.timeout_ticks, watchdog.rearm_after),
+            )
+    finally:
+        if link is not None:
+            link.close()
     if video is not None:
         video.finish()
     if args.json is not None:

@@ -114,6 +114,7 @@ def run_demonstration(
             "counts": dict(session.controller.safety.counts),
             "events": [e.as_dict() for e in session.controller.safety.events],
         },
+        "link": session.link_report(),
         **metrics,
     }
     return DemoResult(recorder.episode(attrs), metrics)
@@ -180,7 +181,6 @@ def collect(
     stop=None,
     session=None,
 ) -> dict:
-    """Collect into ``out/episodes``; returns the summary (also written to out/summary.json)."""
     from tqdm import tqdm
 
     from sim.render import AsyncCamera
@@ -285,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
         help="also write videos/episode_NNNNN.mp4 (side view + camera)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from bilateral.link import add_link_arguments, link_from_args
+
+    add_link_arguments(parser)
     args = parser.parse_args(argv)
     try:
         for p in args.positions:
@@ -300,17 +303,24 @@ def main(argv: list[str] | None = None) -> int:
 
     from bilateral.signals import graceful_stop
 
-    with graceful_stop() as stop:
-        summary = collect(
-            args.out,
-            args.positions,
-            args.per_position,
-            args.val_per_position,
-            args.seed,
-            args.video,
-            progress=not args.no_progress,
-            stop=stop,
-        )
+    link, period, watchdog = link_from_args(args, parser)
+    session = BilateralSession(link=link, watchdog=watchdog, link_period=period)
+    try:
+        with graceful_stop() as stop:
+            summary = collect(
+                args.out,
+                args.positions,
+                args.per_position,
+                args.val_per_position,
+                args.seed,
+                args.video,
+                progress=not args.no_progress,
+                stop=stop,
+                session=session,
+            )
+    finally:
+        if link is not None:
+            link.close()
     print_summary(summary, args.out)
     if stop():
         print(

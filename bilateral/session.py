@@ -4,27 +4,56 @@ One tick, in order (the whole path a reader needs)::
 
     theta  = scene.measured_angles()          sim: encoders of both arms (2, 8)
     tau    = bilateral.step(theta)            controllers: observers, 4-channel law, safety
+             (or, over a link: observe -> link.send both responses -> link.receive the
+              other side's newest -> watchdog -> control)
     tau_op = operator.torque(...)             operator: the hand on the leader only
     scene.step(tau, tau_op)                   sim: one 2 ms physics step
-    recorder(...)                             logger (when given)
+    recorder.record(...)                      logger (when given)
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
+from bilateral.link import FOLLOWER, LEADER, Link
 from controllers.hybrid import FourChannelBilateral
 from controllers.params import ControllerParams
 from robot_model.dynamics import ArmDynamics
 from sim.scene import CONTROL_PERIOD, Scene
 
+LINK_TIMEOUT = "link timeout"
+
+
+@dataclass
+class Watchdog:
+    """Trips a side to its safe state after ``timeout_ticks`` without a fresh frame; re-arms
+    after ``rearm_after`` consecutive good frames when set (unattended runs), else only by an
+    explicit :meth:`BilateralSession.rearm`."""
+
+    timeout_ticks: int = 10  # 20 ms
+    rearm_after: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.timeout_ticks < 1:
+            raise ValueError("watchdog timeout must be at least one tick (2 ms)")
+        if self.rearm_after is not None and self.rearm_after < 1:
+            raise ValueError("rearm_after must be >= 1 frame")
+
 
 class BilateralSession:
     """A leader and a follower under 4-channel bilateral control in one scene."""
 
-    def __init__(self, scene: Scene | None = None, params: ControllerParams | None = None) -> None:
+    def __init__(
+        self,
+        scene: Scene | None = None,
+        params: ControllerParams | None = None,
+        link: Link | None = None,
+        watchdog: Watchdog | None = None,
+        link_period: int = 1,
+    ) -> None:
         self.scene = scene or Scene()
         self.params = params or ControllerParams.preset("simulation")
         self.dynamics = [ArmDynamics(), ArmDynamics()]
@@ -32,6 +61,16 @@ class BilateralSession:
         self.controller = self.bilateral.controller
         self.operator_torque = np.zeros(8)
         self.tau = np.zeros((2, 8))
+        self.link = link
+        self.watchdog = watchdog or Watchdog()
+        self.link_period = int(link_period)
+        self.link_events: list[dict] = []
+        self._cmd = np.zeros((2, 24))  # newest command received by each side
+        self._last_rx = np.zeros(2, dtype=np.int64)
+        self._good = np.zeros(2, dtype=np.int64)
+        self._link_tripped = np.zeros(2, dtype=bool)
+        self._out = np.zeros(24)
+        self.tick_index = 0
 
     def reset(
         self,
@@ -43,10 +82,67 @@ class BilateralSession:
         self.scene.reset(position, q_leader, q_follower, perturbation_seed)
         self.bilateral.reset(self.scene.measured_angles())
         self.operator_torque[:] = 0.0
+        ctl = self.controller
+        for side in (LEADER, FOLLOWER):  # each side starts holding the other's start pose
+            other = 1 - side
+            self._cmd[side] = np.concatenate(
+                [ctl.theta[other], ctl.omega[other], ctl.tau_res[other]]
+            )
+        self._last_rx[:] = 0
+        self._good[:] = 0
+        self._link_tripped[:] = False
+        self.link_events = []
+        self.tick_index = 0
 
     @property
     def time(self) -> float:
         return self.scene.time
+
+    def rearm(self, side: int | None = None) -> None:
+        """Leave the safe state (both sides when ``side`` is None)."""
+        sides = (LEADER, FOLLOWER) if side is None else (side,)
+        for s in sides:
+            self.controller.rearm(s)
+            self._link_tripped[s] = False
+            self.link_events.append({"tick": self.tick_index, "side": s, "event": "rearmed"})
+
+    def emergency_stop(self) -> None:
+        """Both arms to their safe state now (damped hold, zero force command)."""
+        self.controller.safety.emergency_stop(self.tick_index)
+
+    def _exchange(self, theta: np.ndarray) -> np.ndarray:
+        """Observe, exchange responses over the link, guard with the watchdog, control."""
+        ctl, link, k = self.controller, self.link, self.tick_index
+        r = ctl.observe(theta)
+        if k % self.link_period == 0:
+            for side in (LEADER, FOLLOWER):
+                out = self._out
+                out[:8], out[8:16], out[16:] = r.theta[side], r.omega[side], r.tau_res[side]
+                link.send(side, k, out)
+        for side in (LEADER, FOLLOWER):
+            msg = link.receive(side, k)
+            if msg is not None:
+                self._cmd[side] = msg.values
+                self._last_rx[side] = k
+                self._good[side] += 1
+                rearm = self.watchdog.rearm_after
+                if self._link_tripped[side] and rearm and self._good[side] >= rearm:
+                    self.rearm(side)
+            elif k - self._last_rx[side] >= self.watchdog.timeout_ticks:
+                self._good[side] = 0
+                if not self._link_tripped[side]:
+                    self._link_tripped[side] = True
+                    ctl.safety.trip(side, LINK_TIMEOUT, k)
+                    self.link_events.append(
+                        {
+                            "tick": k,
+                            "side": side,
+                            "event": LINK_TIMEOUT,
+                            "last_frame_tick": int(self._last_rx[side]),
+                        }
+                    )
+        cmd = self._cmd
+        return ctl.control(cmd[:, :8], cmd[:, 8:16], cmd[:, 16:])
 
     def tick(
         self, operator=None, follower_external: np.ndarray | None = None, recorder=None
@@ -58,7 +154,8 @@ class BilateralSession:
         """
         scene = self.scene
         t = scene.time
-        self.tau = self.bilateral.step(scene.measured_angles())
+        theta = scene.measured_angles()
+        self.tau = self.bilateral.step(theta) if self.link is None else self._exchange(theta)
         if operator is not None:
             leader_q = scene.true_angles()[0]
             leader_v = scene.true_velocities()[0]
@@ -75,6 +172,7 @@ class BilateralSession:
                 scene.object_qpos,
             )
         scene.step(self.tau, self.operator_torque, follower_external)
+        self.tick_index += 1
         return self.tau
 
     def run(
@@ -88,3 +186,13 @@ class BilateralSession:
             self.tick(operator)
             if on_tick is not None:
                 on_tick(self)
+
+    def link_report(self) -> dict:
+        if self.link is None:
+            return {"kind": "in-process"}
+        return {
+            "kind": type(self.link).__name__,
+            "stats": self.link.report(),
+            "events": list(self.link_events),
+            "watchdog_ms": self.watchdog.timeout_ticks * CONTROL_PERIOD * 1e3,
+        }

@@ -75,7 +75,14 @@ class HybridController:
         self.dynamics = dynamics or [ArmDynamics() for _ in range(n_arms)]
         if len(self.dynamics) != n_arms:
             raise ValueError(f"need {n_arms} ArmDynamics, got {len(self.dynamics)}")
-        self.safety = SafetyLayer(n_arms, p.velocity_limit, p.torque_clip)
+        self.safety = SafetyLayer(
+            n_arms,
+            p.velocity_limit,
+            p.torque_clip,
+            spec.LOWER_LIMIT + p.soft_limit_margin,
+            spec.UPPER_LIMIT - p.soft_limit_margin,
+            p.max_command_step,
+        )
         self.signals = np.zeros((9, *shape))
         sig = self.signals
         self.theta, self.omega = sig[self.THETA], sig[self.OMEGA]
@@ -125,7 +132,7 @@ class HybridController:
         self.signals[self.DOB_IN] = self.tau_model
         self.tau_ref[:] = self.tau_model
         self.alpha[:] = 0.0
-        self.safety.reset()
+        self.safety.reset(theta)
         self._hold_set[:] = False
         self.tick = 0
 
@@ -189,6 +196,7 @@ class HybridController:
             for row in self._commands:
                 self.safety.check_finite(row, self.tick, NONFINITE_COMMAND)
             np.nan_to_num(self._commands, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        self.safety.limit_command(sig[self.THETA_CMD], self.tick)
         tau = self.tau_ref
         np.multiply(self._law_rows, self._weights, out=self._terms)
         np.add.reduce(self._terms, axis=0, out=tau)

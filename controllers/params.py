@@ -97,6 +97,11 @@ class ControllerParams:
     rfob_inertia: bool = True
     #: Damping of the safe-state hold, as a multiple of J [1/s].
     safe_damping: float = 20.0
+    #: Position commands are kept this far inside the joint limits [rad].
+    soft_limit_margin: float = 0.02
+    #: Largest change of a position command from one tick to the next [rad]; larger steps are
+    #: rate-limited (a policy's 20 ms step at the servo velocity limit is ~0.1 rad).
+    max_command_step: float = 0.12
 
     def __post_init__(self) -> None:
         for name in ARRAY_FIELDS:
@@ -120,7 +125,13 @@ class ControllerParams:
                 raise ParameterError(
                     f"{name} ({ARRAY_FIELDS[name]}) must be > 0, got {getattr(self, name).tolist()}"
                 )
-        for name in ("Ts", "coulomb_velocity", "safe_damping"):
+        for name in (
+            "Ts",
+            "coulomb_velocity",
+            "safe_damping",
+            "soft_limit_margin",
+            "max_command_step",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"{name} must be a positive number, got {value!r}")

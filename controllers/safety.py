@@ -4,7 +4,10 @@ Checks every tick, vectorised over arms and joints:
 
 - NaN/Inf in a measurement or a command,
 - joint velocity beyond the per-joint abort limit,
-- torque beyond the servo clip (clipped, counted).
+- position commands outside the soft joint limits (clamped, counted),
+- a change of position command per tick beyond a bound (rate-limited, counted),
+- torque beyond the servo clip (clipped, counted),
+- an emergency stop (API; the command-line tools map SIGINT/SIGTERM to a clean stop).
 
 An arm that trips goes to its safe state (damped position hold, zero force command: see
 :class:`controllers.hybrid.HybridController`) and stays there until re-armed. Every intervention
@@ -25,6 +28,8 @@ VELOCITY_LIMIT = "velocity limit"
 EMERGENCY_STOP = "emergency stop"
 #: Interventions that do not trip the arm.
 TORQUE_CLIPPED = "torque clipped"
+COMMAND_SOFT_LIMIT = "command clamped to soft limits"
+COMMAND_STEP_LIMIT = "command step rate-limited"
 
 
 @dataclass(frozen=True)
@@ -46,8 +51,22 @@ class SafetyEvent:
 class SafetyLayer:
     """Guards for ``n_arms`` arms of 8 joints. ``safe[i]`` is True while arm i is in safe state."""
 
-    def __init__(self, n_arms: int, velocity_limit: np.ndarray, torque_clip: np.ndarray) -> None:
+    def __init__(
+        self,
+        n_arms: int,
+        velocity_limit: np.ndarray,
+        torque_clip: np.ndarray,
+        soft_lower: np.ndarray | None = None,
+        soft_upper: np.ndarray | None = None,
+        max_command_step: float = np.inf,
+    ) -> None:
         self.velocity_limit = np.asarray(velocity_limit, dtype=float)
+        n = self.velocity_limit.size
+        self.soft_lower = np.full(n, -np.inf) if soft_lower is None else np.asarray(soft_lower)
+        self.soft_upper = np.full(n, np.inf) if soft_upper is None else np.asarray(soft_upper)
+        self.max_command_step = float(max_command_step)
+        self._previous = np.zeros((n_arms, n))
+        self._step = np.zeros((n_arms, n))
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
         self.any_safe = False  # mirrors safe.any(), read every tick
@@ -57,9 +76,13 @@ class SafetyLayer:
         self._inv_velocity_limit = 1.0 / self.velocity_limit
         self._inv_torque_clip = 1.0 / self.torque_clip
 
-    def reset(self) -> None:
+    def reset(self, theta: np.ndarray | None = None) -> None:
+        """Clear faults and counts; ``theta`` (n_arms, 8) is the reference of the first
+        command-step check (the arms' start angles)."""
         self.safe[:] = False
         self.any_safe = False
+        if theta is not None:
+            self._previous[:] = theta
         self.events.clear()
         self.counts.clear()
 
@@ -100,6 +123,23 @@ class SafetyLayer:
             over = np.abs(omega) > self.velocity_limit
             for arm in np.flatnonzero(over.any(axis=1)):
                 self.trip(int(arm), VELOCITY_LIMIT, tick, np.flatnonzero(over[arm]))
+
+    def limit_command(self, theta_cmd: np.ndarray, tick: int) -> None:
+        """Soft joint limits and the per-tick step bound on position commands, in place."""
+        if (theta_cmd > self.soft_upper).any() or (theta_cmd < self.soft_lower).any():
+            self.counts[COMMAND_SOFT_LIMIT] = self.counts.get(COMMAND_SOFT_LIMIT, 0) + 1
+            np.clip(theta_cmd, self.soft_lower, self.soft_upper, out=theta_cmd)
+        np.subtract(theta_cmd, self._previous, out=self._step)
+        np.abs(self._step, out=self._ratio)
+        if np.maximum.reduce(self._ratio, axis=None) > self.max_command_step:
+            self.counts[COMMAND_STEP_LIMIT] = self.counts.get(COMMAND_STEP_LIMIT, 0) + 1
+            np.clip(
+                theta_cmd,
+                self._previous - self.max_command_step,
+                self._previous + self.max_command_step,
+                out=theta_cmd,
+            )
+        self._previous[:] = theta_cmd
 
     def clip(self, tau: np.ndarray) -> None:
         """Clip ``tau`` in place at the servo limit, counting clipped ticks."""

@@ -180,10 +180,10 @@ def test_dob_removes_a_constant_load_under_position_control():
 def test_action_and_reaction_against_a_rigid_obstacle():
     obstacle = ((0.25, 0.0, 0.10), (0.06, 0.06, 0.025))  # block under the follower's hand
     session = BilateralSession(Scene(SceneConfig(obstacle=obstacle)))
-    session.reset(2.0, READY_POSE, READY_POSE)
-    push = session.dynamics[0].tcp_jacobian(READY_POSE).T @ np.array([0, 0, -8.0, 0, 0, 0])
+    session.reset(2.0, START, START)
+    push = session.dynamics[0].tcp_jacobian(START).T @ np.array([0, 0, -8.0, 0, 0, 0])
     hold = JointImpedanceOperator(
-        lambda t: (READY_POSE, np.zeros(8)),
+        lambda t: (START, np.zeros(8)),
         stiffness=np.array([3.0, 0, 0, 0, 1.0, 0, 1.0, 1.0]),
         damping=np.array([0.3, 0.5, 0, 0.3, 0.1, 0.1, 0.1, 0.1]),
     )

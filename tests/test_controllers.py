@@ -102,9 +102,13 @@ def test_pseudo_derivative_slope_on_a_ramp(method):
     np.testing.assert_allclose(omega, 0.5 * gain, rtol=1e-6)
 
 
+POSE = READY_POSE.copy()
+POSE[spec.GRIPPER] = 0.3  # away from the finger limit, where the soft limit would act
+
+
 def _controller(dyn_pair=None):
     ctl = FourChannelBilateral(ControllerParams.preset("simulation"))
-    q = np.stack([READY_POSE, READY_POSE])
+    q = np.stack([POSE, POSE])
     ctl.reset(q)
     return ctl, q
 
@@ -115,7 +119,7 @@ def test_at_rest_under_gravity_the_reaction_estimate_is_zero():
         tau = ctl.step(q)
     np.testing.assert_allclose(ctl.controller.tau_res, 0.0, atol=1e-9)
     # The torque is exactly the model gravity: nothing to correct.
-    gravity = ctl.controller.dynamics[0].gravity(READY_POSE)
+    gravity = ctl.controller.dynamics[0].gravity(POSE)
     np.testing.assert_allclose(tau[0], gravity, atol=1e-9)
 
 
@@ -166,7 +170,9 @@ def test_velocity_guard_trips_and_rearms():
 
 
 def test_torque_is_clipped_at_the_servo_limit():
-    ctl = HybridController(ControllerParams.preset("simulation"))
+    params = ControllerParams.preset("simulation")
+    params.max_command_step = 10.0  # let a 1 rad command step through to the torque clip
+    ctl = HybridController(params)
     q = READY_POSE[None, :]
     ctl.reset(q)
     ctl.observe(q)
@@ -189,3 +195,41 @@ def test_locked_joint_ignores_its_command():
     cmd_tau[0, 2] = 2.0
     tau_b = ctl.control(cmd_theta, np.zeros((1, 8)), cmd_tau)
     np.testing.assert_array_equal(tau_a, tau_b)
+
+
+def test_commands_are_kept_inside_soft_limits_and_rate_limited():
+    params = ControllerParams.preset("simulation")
+    ctl = HybridController(params)
+    q = POSE[None, :].copy()
+    ctl.reset(q)
+    zeros = np.zeros((1, 8))
+    ctl.observe(q)
+    jump = q.copy()
+    jump[0, 0] += 0.5  # one tick: far beyond the per-tick bound
+    ctl.control(jump, zeros, zeros)
+    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + params.max_command_step)
+    assert ctl.safety.counts["command step rate-limited"] == 1
+    beyond = q.copy()
+    beyond[0, 3] = spec.UPPER_LIMIT[3] + 0.3
+    for _ in range(20):
+        ctl.observe(q)
+        ctl.control(beyond, zeros, zeros)
+    assert ctl.signals[ctl.THETA_CMD, 0, 3] == pytest.approx(
+        spec.UPPER_LIMIT[3] - params.soft_limit_margin
+    )
+    assert ctl.safety.counts["command clamped to soft limits"] == 20
+    assert not ctl.safety.safe.any()  # limiting is not a fault
+
+
+def test_emergency_stop_holds_both_arms():
+    ctl, q = _controller()
+    for _ in range(5):
+        ctl.step(q)
+    ctl.controller.safety.emergency_stop(5)
+    moved = q.copy()
+    moved[:, 0] += 0.05
+    tau = ctl.step(moved)
+    assert ctl.controller.safety.safe.all()
+    assert {e.reason for e in ctl.controller.safety.events} == {"emergency stop"}
+    # Damped hold back to the stop pose: the torque opposes the displacement, no force term.
+    assert np.all(tau[:, 0] < ctl.controller.dynamics[0].gravity(q[0])[0])
