@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+from bilateral.analysis import JOINTS, joint_models
 from controllers.linear_model import bilateral_pair, is_stable
 from controllers.params import PRESETS
-from tools.analyze_bilateral import JOINTS, joint_models
 
 
 @pytest.mark.parametrize("preset", PRESETS)

@@ -19,35 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bilateral.operator import JointImpedanceOperator
-from controllers.linear_model import JointModel, analyse_joint
+from bilateral.analysis import JOINTS, contact_damping, joint_models
+from controllers.linear_model import analyse_joint
 from controllers.params import PRESETS, ControllerParams
 from robot_model import spec
-from robot_model.dynamics import ArmDynamics
-from robot_model.kinematics import READY_POSE
 
-JOINTS = [j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT]
 OMEGA = np.logspace(-1, np.log10(2000.0), 300)  # rad/s
-
-
-def joint_models(params: ControllerParams) -> list[JointModel]:
-    """One JointModel per joint; the actual inertia is Pinocchio's M_ii at the ready pose."""
-    actual = np.diag(ArmDynamics().mass(READY_POSE))
-    hand = JointImpedanceOperator(lambda t: (READY_POSE, np.zeros(8)))
-    return [
-        JointModel(
-            J=float(params.J[j]),
-            Kp=float(params.Kp[j]),
-            Kd=float(params.Kd[j]),
-            Kf=float(params.Kf[j]),
-            g=float(params.g[j]),
-            J_actual=float(actual[j]),
-            Kh=float(hand.stiffness[j]),
-            Bh=float(hand.damping[j]),
-            Ts=params.Ts,
-        )
-        for j in range(spec.N_JOINTS)
-    ]
 
 
 def analyse(preset: str, contact_stiffness: float) -> dict:
@@ -56,7 +33,7 @@ def analyse(preset: str, contact_stiffness: float) -> dict:
     for j, model in enumerate(joint_models(params)):
         if j not in JOINTS:
             continue
-        damping = 2.0 * np.sqrt(contact_stiffness * model.J_actual)  # critically damped contact
+        damping = contact_damping(model, contact_stiffness)
         result = analyse_joint(model, contact_stiffness, damping, OMEGA)
         result["coulomb_over_stiffness_rad"] = float(
             params.coulomb[j] / result["position_stiffness_Nm_per_rad"]
