@@ -61,10 +61,6 @@ class ArmDynamics:
         self._take = np.argmax(self.coupling, axis=0)  # controlled index -> one full index
         self._mimic = self.model.idx_vs[self.model.getJointId(spec.MIMIC_FINGER.name)]
 
-    def full(self, x: np.ndarray) -> np.ndarray:
-        """Controlled 8-vector -> Pinocchio's 9-vector (finger_b = finger_a)."""
-        return self.coupling @ x
-
     def _reduce(self, tau_full: np.ndarray) -> np.ndarray:
         """G^T tau: the mimic finger's torque adds to the gripper coordinate."""
         tau = tau_full[self._take]
@@ -79,11 +75,6 @@ class ArmDynamics:
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torque g(q) [Nm]."""
         return self._reduce(pin.computeGeneralizedGravity(self.model, self.data, q[self._expand]))
-
-    def nonlinear(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """C(q, v) v + g(q) [Nm]."""
-        tau = pin.nonLinearEffects(self.model, self.data, self.coupling @ q, self.coupling @ v)
-        return self._coupling_t @ tau
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia G^T M(q) G, armature included [kg m^2]."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -70,7 +70,6 @@ class SceneConfig:
     camera_pos: tuple[float, float, float] = (0.72, -0.36, 0.5)
     camera_target: tuple[float, float, float] = (0.24, 0.0, 0.0)
     camera_fovy: float = 42.0  # deg, about the RealSense D435i colour camera
-    extra: dict = field(default_factory=dict)
 
 
 def _look_at(pos, target) -> str:

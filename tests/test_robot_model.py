@@ -161,3 +161,21 @@ def test_index_convention():
     assert spec.LOCKED_JOINT == 2 and spec.GRIPPER == 7 and spec.N_JOINTS == 8
     assert "twist" in spec.JOINT_NAMES[spec.LOCKED_JOINT]
     assert "finger_a" in spec.JOINT_NAMES[spec.GRIPPER]
+
+
+def test_reduced_dynamics_couple_the_mimic_finger(dyn):
+    """The 8-coordinate dynamics are G^T (full dynamics)(G q, G v, G a), G copying the gripper
+    angle to finger_b."""
+    rng = np.random.default_rng(5)
+    data = dyn.model.createData()
+    g = dyn.coupling
+    for _ in range(20):
+        q, v, a = rng.uniform(-1, 1, 8), rng.uniform(-2, 2, 8), rng.uniform(-5, 5, 8)
+        q[7] = abs(q[7]) + 0.01
+        full = pin.rnea(dyn.model, data, g @ q, g @ v, g @ a)
+        np.testing.assert_allclose(dyn.rnea(q, v, a), g.T @ full, atol=1e-12)
+        grav = pin.computeGeneralizedGravity(dyn.model, data, g @ q)
+        np.testing.assert_allclose(dyn.gravity(q), g.T @ grav, atol=1e-12)
+        # M_r a = rnea(q, 0, a) - g(q): the reduced mass matrix is consistent with the RNEA.
+        np.testing.assert_allclose(dyn.mass(q) @ a, dyn.rnea(q, 0 * v, a) - dyn.gravity(q),
+                                   atol=1e-9)

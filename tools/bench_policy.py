@@ -7,8 +7,9 @@
   ``nn.LSTM`` modules (``step_speedup_vs_naive``), both with the same weights and outputs.
 - ``train_steps_per_s``: training steps per second on full sequences (each layer one fused
   ``nn.LSTM`` call), against the same network run as a per-timestep ``LSTMCell`` loop
-  (``train_speedup_vs_cell_loop``). Batch 16, 100 steps per sequence, precomputed image
-  features (the encoder costs the same in both).
+  (``train_speedup_vs_cell_loop``). Batch 16 sequences of 475 steps (9.5 s at 50 Hz, the
+  padded length of the collected demonstrations), precomputed image features (the encoder
+  costs the same in both).
 - ``autonomous_realtime_factor``: ``bilateral-run`` (physics, follower controller, 500 Hz
   filter, camera, policy) with the preset's network, simulated over wall time.
 """
@@ -31,8 +32,8 @@ from learning.config import preset  # noqa: E402
 from learning.models import Policy  # noqa: E402
 
 
-def _best(fn, repeats: int, inner: int) -> float:
-    for _ in range(3):
+def _best(fn, repeats: int, inner: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
         fn()
     best = float("inf")
     for _ in range(repeats):
@@ -104,7 +105,7 @@ class CellLoop(torch.nn.Module):
         return torch.stack(outs, dim=1)
 
 
-def bench_train(policy: Policy, batch: int = 16, steps: int = 100) -> dict:
+def bench_train(policy: Policy, batch: int = 16, steps: int = 475) -> dict:
     joints = torch.randn(batch, steps, 24)
     features = torch.randn(batch, steps, 32)
     target = torch.randn(batch, steps, 24)
@@ -121,8 +122,8 @@ def bench_train(policy: Policy, batch: int = 16, steps: int = 100) -> dict:
 
         return run
 
-    t_fused = _best(step(fused, lambda j, f: fused(j, f)[0]), 3, 3)
-    t_loop = _best(step(loop, loop), 3, 1)
+    t_fused = _best(step(fused, lambda j, f: fused(j, f)[0]), 3, 2, warmup=1)
+    t_loop = _best(step(loop, loop), 2, 1, warmup=1)
     return {
         "train_steps_per_s": 1.0 / t_fused,
         "cell_loop_train_steps_per_s": 1.0 / t_loop,
@@ -132,7 +133,7 @@ def bench_train(policy: Policy, batch: int = 16, steps: int = 100) -> dict:
     }
 
 
-def bench_autonomous(policy: Policy, steps: int = 150) -> dict:
+def bench_autonomous(policy: Policy, steps: int = 475) -> dict:
     from bilateral.autonomous import run_policy
 
     state = {"seq_len": steps, "builder": {}}
