@@ -23,7 +23,7 @@ import torch
 
 from bilateral.link import FOLLOWER, POLICY
 from bilateral.recorder import TICKS_PER_FRAME
-from bilateral.session import LINK_TIMEOUT
+from bilateral.session import LINK_TIMEOUT, Watchdog, WatchedReceiver
 from bilateral.task import START_POSE
 from controllers.filters import SignalLowPass
 from controllers.hybrid import HybridController
@@ -94,8 +94,12 @@ def run_policy(
     guard.reset(cmd[0])
     start_theta = cmd[0].copy()
     max_tau, lifted, step = 0.0, False, 0
-    received, last_rx, good, link_tripped, link_events = cmd, 0, 0, False, []
-    watchdog_ticks, rearm_after = watchdog if watchdog is not None else (10, None)
+    link_events: list[dict] = []
+    receiver = None
+    if link is not None:
+        receiver = WatchedReceiver(
+            link, FOLLOWER, Watchdog(*(watchdog or (10, None))), np.concatenate(cmd)
+        )
     for k in range(n_ticks):
         if stop is not None and stop():
             break
@@ -119,22 +123,19 @@ def run_policy(
             cmd = guard(pred[:8], pred[8:16], pred[16:])
             step += 1
             lifted = lifted or scene.lifted()
-        if link is not None:  # the policy streams its current command every tick
+        if receiver is not None:  # the policy streams its current command every tick
             link.send(POLICY, k, np.concatenate(cmd))
-            msg = link.receive(FOLLOWER, k)
-            if msg is not None:
-                received, last_rx = (msg.theta.copy(), msg.omega.copy(), msg.tau.copy()), k
-                if link_tripped and rearm_after and k - last_rx == 0:
-                    good += 1
-                    if good >= rearm_after:
-                        follower.rearm()
-                        link_tripped = False
-                        link_events.append({"tick": k, "event": "rearmed"})
-            elif k - last_rx >= watchdog_ticks and not link_tripped:
-                link_tripped, good = True, 0
+            event = receiver.poll(k)
+            if event == "timeout":
                 follower.safety.trip(0, LINK_TIMEOUT, k)
-                link_events.append({"tick": k, "event": LINK_TIMEOUT, "last_frame_tick": last_rx})
-            applied = received
+                link_events.append(
+                    {"tick": k, "event": LINK_TIMEOUT, "last_frame_tick": receiver.last_rx}
+                )
+            elif event == "rearm":
+                follower.rearm()
+                link_events.append({"tick": k, "event": "rearmed"})
+            v = receiver.values
+            applied = (v[:8], v[8:16], v[16:])
         else:
             applied = cmd
         theta_cmd = applied[0]

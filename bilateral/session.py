@@ -43,6 +43,34 @@ class Watchdog:
             raise ValueError("rearm_after must be >= 1 frame")
 
 
+class WatchedReceiver:
+    """One receiving end of a link with its watchdog: the newest values received and the fault
+    transitions of the side ("timeout" after ``timeout_ticks`` without a fresh frame, "rearm"
+    after ``rearm_after`` consecutive good frames when set)."""
+
+    def __init__(self, link: Link, side: int, watchdog: Watchdog, initial: np.ndarray) -> None:
+        self.link, self.side, self.watchdog = link, side, watchdog
+        self.values = np.array(initial, dtype=float)
+        self.last_rx, self.good, self.tripped = 0, 0, False
+
+    def poll(self, tick: int) -> str | None:
+        msg = self.link.receive(self.side, tick)
+        if msg is not None:
+            self.values, self.last_rx = msg.values, tick
+            self.good += 1
+            rearm = self.watchdog.rearm_after
+            if self.tripped and rearm and self.good >= rearm:
+                self.tripped = False
+                return "rearm"
+            return None
+        if tick - self.last_rx >= self.watchdog.timeout_ticks:
+            self.good = 0
+            if not self.tripped:
+                self.tripped = True
+                return "timeout"
+        return None
+
+
 class BilateralSession:
     """A leader and a follower under 4-channel bilateral control in one scene."""
 
@@ -65,10 +93,8 @@ class BilateralSession:
         self.watchdog = watchdog or Watchdog()
         self.link_period = int(link_period)
         self.link_events: list[dict] = []
-        self._cmd = np.zeros((2, 24))  # newest command received by each side
-        self._last_rx = np.zeros(2, dtype=np.int64)
-        self._good = np.zeros(2, dtype=np.int64)
-        self._link_tripped = np.zeros(2, dtype=bool)
+        self._receivers: list[WatchedReceiver] = []
+        self._cmd = np.zeros((2, 24))  # the command each side applies this tick
         self._out = np.zeros(24)
         self.tick_index = 0
 
@@ -83,14 +109,18 @@ class BilateralSession:
         self.bilateral.reset(self.scene.measured_angles())
         self.operator_torque[:] = 0.0
         ctl = self.controller
-        for side in (LEADER, FOLLOWER):  # each side starts holding the other's start pose
-            other = 1 - side
-            self._cmd[side] = np.concatenate(
-                [ctl.theta[other], ctl.omega[other], ctl.tau_res[other]]
-            )
-        self._last_rx[:] = 0
-        self._good[:] = 0
-        self._link_tripped[:] = False
+        if self.link is not None:  # each side starts holding the other's start pose
+            self._receivers = [
+                WatchedReceiver(
+                    self.link,
+                    side,
+                    self.watchdog,
+                    np.concatenate(
+                        [ctl.theta[1 - side], ctl.omega[1 - side], ctl.tau_res[1 - side]]
+                    ),
+                )
+                for side in (LEADER, FOLLOWER)
+            ]
         self.link_events = []
         self.tick_index = 0
 
@@ -103,7 +133,8 @@ class BilateralSession:
         sides = (LEADER, FOLLOWER) if side is None else (side,)
         for s in sides:
             self.controller.rearm(s)
-            self._link_tripped[s] = False
+            if self._receivers:
+                self._receivers[s].tripped = False
             self.link_events.append({"tick": self.tick_index, "side": s, "event": "rearmed"})
 
     def emergency_stop(self) -> None:
@@ -119,28 +150,21 @@ class BilateralSession:
                 out = self._out
                 out[:8], out[8:16], out[16:] = r.theta[side], r.omega[side], r.tau_res[side]
                 link.send(side, k, out)
-        for side in (LEADER, FOLLOWER):
-            msg = link.receive(side, k)
-            if msg is not None:
-                self._cmd[side] = msg.values
-                self._last_rx[side] = k
-                self._good[side] += 1
-                rearm = self.watchdog.rearm_after
-                if self._link_tripped[side] and rearm and self._good[side] >= rearm:
-                    self.rearm(side)
-            elif k - self._last_rx[side] >= self.watchdog.timeout_ticks:
-                self._good[side] = 0
-                if not self._link_tripped[side]:
-                    self._link_tripped[side] = True
-                    ctl.safety.trip(side, LINK_TIMEOUT, k)
-                    self.link_events.append(
-                        {
-                            "tick": k,
-                            "side": side,
-                            "event": LINK_TIMEOUT,
-                            "last_frame_tick": int(self._last_rx[side]),
-                        }
-                    )
+        for side, receiver in enumerate(self._receivers):
+            event = receiver.poll(k)
+            if event == "timeout":
+                ctl.safety.trip(side, LINK_TIMEOUT, k)
+                self.link_events.append(
+                    {
+                        "tick": k,
+                        "side": side,
+                        "event": LINK_TIMEOUT,
+                        "last_frame_tick": receiver.last_rx,
+                    }
+                )
+            elif event == "rearm":
+                self.rearm(side)
+            self._cmd[side] = receiver.values
         cmd = self._cmd
         return ctl.control(cmd[:, :8], cmd[:, 8:16], cmd[:, 16:])
 

@@ -359,3 +359,16 @@ def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
     layers = preset("smoke").model.lstm_layers
     assert matrix.shape == (24, 24 + 32 + 2 * layers)
     np.testing.assert_allclose(matrix.max(axis=1)[matrix.max(axis=1) > 0], 1.0)
+
+
+def test_autonomous_command_over_a_link_with_an_outage(smoke_run):
+    from bilateral.autonomous import run_policy
+    from bilateral.link import Faults, FaultyLink, LocalLink
+
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    link = FaultyLink(LocalLink(), Faults(outages=((0.4, 0.2),)))
+    result = run_policy(policy, dict(state, seq_len=60), 2.0, link=link, watchdog=(10, 20))
+    events = result.report["link"]["events"]
+    assert [e["event"] for e in events] == ["link timeout", "rearmed"]
+    assert events[0]["tick"] - events[0]["last_frame_tick"] == 10  # 20 ms after the last frame
+    assert result.report["max_torque_over_clip"] <= 1.0
