@@ -87,24 +87,12 @@ def scene_mjcf(config: SceneConfig | None = None) -> str:
     root = ET.Element("mujoco", model="crane_x7_bilateral")
     mjcf.header(root)
     ET.SubElement(root, "statistic", center="0.2 0 0.2", extent="0.8")
-    asset = ET.SubElement(root, "asset")
-    ET.SubElement(
-        asset,
-        "texture",
-        name="grid",
-        type="2d",
-        builtin="checker",
-        width="256",
-        height="256",
-        rgb1="0.55 0.55 0.58",
-        rgb2="0.5 0.5 0.53",
-    )
-    ET.SubElement(asset, "material", name="floor", texture="grid", texrepeat="8 8")
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", name="top", pos="0.3 0 1.5", dir="0 0 -1", diffuse="0.8 0.8 0.8")
     ET.SubElement(
         world, "light", name="side", pos="1.0 -0.6 1.0", dir="-0.6 0.4 -0.6", diffuse="0.4 0.4 0.4"
     )
+    # A plain floor for the side view: a textured one costs ~25 % more per 64x64 frame.
     ET.SubElement(
         world,
         "geom",
@@ -112,7 +100,7 @@ def scene_mjcf(config: SceneConfig | None = None) -> str:
         type="plane",
         size="3 3 0.1",
         pos="0 0 -0.72",
-        material="floor",
+        rgba="0.5 0.5 0.53 1",
         contype="0",
         conaffinity="0",
     )

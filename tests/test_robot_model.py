@@ -177,5 +177,6 @@ def test_reduced_dynamics_couple_the_mimic_finger(dyn):
         grav = pin.computeGeneralizedGravity(dyn.model, data, g @ q)
         np.testing.assert_allclose(dyn.gravity(q), g.T @ grav, atol=1e-12)
         # M_r a = rnea(q, 0, a) - g(q): the reduced mass matrix is consistent with the RNEA.
-        np.testing.assert_allclose(dyn.mass(q) @ a, dyn.rnea(q, 0 * v, a) - dyn.gravity(q),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            dyn.mass(q) @ a, dyn.rnea(q, 0 * v, a) - dyn.gravity(q), atol=1e-9
+        )
