@@ -11,8 +11,9 @@ lets the DOB use tau^ref of the previous tick. The pseudo-derivative is
 g s / (s + g) u = g (u - Q u), i.e. g (u[k] - x[k]) with x the same recursion.
 
 :class:`FilterBank` advances many such filters (rows of one array) in three numpy operations,
-which is how the controller runs all its filters of both arms each tick. tests/test_controllers.py
-checks the recursions against scipy.signal.cont2discrete to 1e-9.
+which is how the controller runs all its filters of both arms each tick; tests/test_controllers.py
+checks the controller's recursions against scipy.signal.cont2discrete to 1e-9.
+:class:`SignalLowPass` is the causal low-pass of the data pipeline and the autonomous mode.
 """
 
 from __future__ import annotations
@@ -46,38 +47,6 @@ class FilterBank:
         np.subtract(u, self.state, out=self._tmp)
         self._tmp *= self.b
         self.state += self._tmp
-
-
-class LowPass(FilterBank):
-    """One bank row read as Q(s) = g / (s + g): ``output`` is the state."""
-
-    def __init__(self, g: np.ndarray, ts: float, method: str = "euler", shape=None) -> None:
-        g = np.asarray(g, dtype=float)
-        super().__init__(g, ts, method, shape if shape is not None else g.shape)
-
-    @property
-    def output(self) -> np.ndarray:
-        return self.state
-
-
-class PseudoDifferentiator(FilterBank):
-    """omega = g s / (s + g) theta = g (theta - Q theta): a derivative with cutoff g [rad/s]."""
-
-    def __init__(self, g: np.ndarray, ts: float, method: str = "euler", shape=None) -> None:
-        g = np.asarray(g, dtype=float)
-        super().__init__(g, ts, method, shape if shape is not None else g.shape)
-        self.output = np.zeros_like(self.state)
-
-    def reset(self, theta) -> None:
-        """Start at rest at ``theta`` (no velocity transient)."""
-        self.state[...] = theta
-        self.output[...] = 0.0
-
-    def step(self, theta: np.ndarray) -> np.ndarray:
-        np.subtract(theta, self.state, out=self.output)
-        self.output *= self.g
-        self.update(theta)
-        return self.output
 
 
 class SignalLowPass:

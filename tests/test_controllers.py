@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from controllers.filters import LowPass, PseudoDifferentiator
 from controllers.hybrid import FourChannelBilateral, HybridController
 from controllers.params import ControllerParams, ParameterError
 from controllers.safety import NONFINITE_COMMAND, NONFINITE_MEASUREMENT, VELOCITY_LIMIT
@@ -59,51 +58,68 @@ def _ss(a, b, c, d):
     return tuple(np.array([[x]], dtype=float) for x in (a, b, c, d))
 
 
+POSE = READY_POSE.copy()
+POSE[spec.GRIPPER] = 0.3  # away from the finger limit, where the soft limit would act
+
+
+def _drive(method: str, theta: np.ndarray):
+    """Run a one-arm controller on the angle sequence ``theta`` (N, 8) with a zero command;
+    return its omega, tau^ref (applied), tau^dis, tau^res and tau^model per tick."""
+    params = ControllerParams.preset("simulation")
+    params.discretisation = method
+    params.max_command_step = 10.0
+    ctl = HybridController(params)
+    ctl.reset(theta[:1])
+    zeros = np.zeros((1, 8))
+    out = {k: [] for k in ("omega", "tau_ref", "tau_dis", "tau_res", "tau_model")}
+    for q in theta:
+        ctl.observe(q[None])
+        out["omega"].append(ctl.omega[0].copy())
+        out["tau_dis"].append(ctl.tau_dis[0].copy())
+        out["tau_res"].append(ctl.tau_res[0].copy())
+        out["tau_model"].append(ctl.tau_model[0].copy())
+        ctl.control(q[None], zeros, zeros)
+        out["tau_ref"].append(ctl.tau_ref[0].copy())
+    return params, ctl, {k: np.array(v) for k, v in out.items()}
+
+
+def _lsim(a, b, c, d, u, x0, method):
+    disc = signal.cont2discrete(
+        tuple(np.array([[v]], float) for v in (a, b, c, d)), TS, method=method
+    )
+    _, y, _ = signal.dlsim(disc[:4] + (TS,), u, x0=[x0])
+    return y[:, 0]
+
+
 @pytest.mark.parametrize("method", ["zoh", "euler"])
-def test_lowpass_equals_scipy_discretisation(method):
-    g = np.array([15.0, 20.0, 80.0])
+def test_controller_recursions_equal_scipy_discretisation(method):
+    """The controller's own pseudo-derivative, DOB and RFOB recursions against scipy's
+    discretisation of g s/(s+g), Q(tau^ref + g J omega) - g J omega and Q tau^model."""
     rng = np.random.default_rng(1)
-    u = rng.normal(size=(400, 3))
-    lp = LowPass(g, TS, method)
-    ours = np.empty_like(u)
-    for k in range(len(u)):
-        ours[k] = lp.output
-        lp.update(u[k])
-    for j, gj in enumerate(g):
-        disc = signal.cont2discrete(_ss(-gj, gj, 1.0, 0.0), TS, method=method)
-        _, y, _ = signal.dlsim(disc[:4] + (TS,), u[:, j])
-        np.testing.assert_allclose(ours[:, j], y[:, 0], rtol=0, atol=1e-9)
-
-
-@pytest.mark.parametrize("method", ["zoh", "euler"])
-def test_pseudo_derivative_equals_scipy_discretisation(method):
-    g = np.array([15.0, 60.0])
-    rng = np.random.default_rng(2)
-    theta = np.cumsum(rng.normal(scale=1e-3, size=(400, 2)), axis=0)
-    diff = PseudoDifferentiator(g, TS, method)
-    ours = np.array([diff.step(theta[k]).copy() for k in range(len(theta))])
-    for j, gj in enumerate(g):
+    theta = POSE + np.cumsum(rng.normal(scale=2e-4, size=(400, 8)), axis=0)
+    params, ctl, out = _drive(method, theta)
+    gravity0 = ctl.dynamics[0].gravity(theta[0])
+    for j in range(8):
+        g, gj = params.g[j], params.g[j] * params.J[j]
         # g s / (s + g) = g - g^2 / (s + g): A = -g, B = g, C = -g, D = g (state = Q theta)
-        disc = signal.cont2discrete(_ss(-gj, gj, -gj, gj), TS, method=method)
-        _, y, _ = signal.dlsim(disc[:4] + (TS,), theta[:, j])
-        np.testing.assert_allclose(ours[:, j], y[:, 0], rtol=0, atol=1e-9)
+        omega = _lsim(-g, g, -g, g, theta[:, j], theta[0, j], method)
+        np.testing.assert_allclose(out["omega"][:, j], omega, rtol=0, atol=1e-9)
+        drive = out["tau_ref"][:, j] + gj * out["omega"][:, j]
+        dis = _lsim(-g, g, 1.0, 0.0, drive, gravity0[j], method) - gj * out["omega"][:, j]
+        np.testing.assert_allclose(out["tau_dis"][:, j], dis, rtol=0, atol=1e-9)
+        model = _lsim(-g, g, 1.0, 0.0, out["tau_model"][:, j], gravity0[j], method)
+        np.testing.assert_allclose(out["tau_res"][:, j], dis - model, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("method", ["zoh", "euler"])
 def test_pseudo_derivative_slope_on_a_ramp(method):
-    g = 60.0
-    diff = PseudoDifferentiator(np.full(8, g), TS, method)
-    diff.reset(np.zeros(8))
-    for k in range(1000):
-        omega = diff.step(np.full(8, 0.5 * k * TS))
+    theta = POSE + 0.5 * TS * np.arange(1000)[:, None] * np.ones(8)
+    params, _, out = _drive(method, theta)
     # Forward Euler is exact on sampled ramps; ZOH (which assumes held inputs) overestimates
     # the slope by g Ts / (1 - exp(-g Ts)), about 6 % at g = 60 rad/s.
-    gain = 1.0 if method == "euler" else g * TS / (1.0 - np.exp(-g * TS))
-    np.testing.assert_allclose(omega, 0.5 * gain, rtol=1e-6)
-
-
-POSE = READY_POSE.copy()
-POSE[spec.GRIPPER] = 0.3  # away from the finger limit, where the soft limit would act
+    g = params.g
+    gain = np.ones(8) if method == "euler" else g * TS / (1.0 - np.exp(-g * TS))
+    np.testing.assert_allclose(out["omega"][-1], 0.5 * gain, rtol=1e-6)
 
 
 def _controller(dyn_pair=None):
