@@ -57,7 +57,7 @@ def replay(ep: Episode, path="episode", video=None) -> ReplayResult:
     except PositionError as exc:
         raise EpisodeError(path, "object_position", str(exc)) from None
     # Place the object exactly as recorded (perturbation included).
-    scene.data.qpos[scene._obj_qpos : scene._obj_qpos + 7] = ep.object_pose[0]
+    scene.object_qpos[:] = ep.object_pose[0]
     import mujoco
 
     mujoco.mj_forward(scene.model, scene.data)

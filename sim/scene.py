@@ -320,7 +320,8 @@ class Scene:
 
     @property
     def object_qpos(self) -> np.ndarray:
-        """View of the object's pose in qpos (position, quaternion w first); do not keep it."""
+        """View of the object's pose in qpos (position, quaternion w first); writable (call
+        mj_forward after writing); do not keep it across ticks."""
         return self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
 
     def object_lowest_z(self) -> float:
