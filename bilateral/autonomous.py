@@ -76,7 +76,10 @@ def run_policy(
     scene.reset(position, START_POSE, q0, perturbation_seed=seed)
     follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
     follower.reset(scene.measured_angles()[1:])
-    leader_dyn = ArmDynamics()
+    # The leader is gone in autonomous mode: hold it still at its start pose (gravity at that
+    # pose, computed once, plus a stiff PD on the encoder angles).
+    leader_gravity = ArmDynamics().gravity(START_POSE)
+    leader_kp = 0.5 * params.J * params.Kp
     camera = Camera(scene.model, "policy", 64)
     guard = CommandGuard(
         spec.LOWER_LIMIT, spec.UPPER_LIMIT, params.velocity_limit, params.torque_clip
@@ -103,7 +106,8 @@ def run_policy(
     for k in range(n_ticks):
         if stop is not None and stop():
             break
-        r = follower.observe(scene.measured_angles()[1:])
+        measured = scene.measured_angles()
+        r = follower.observe(measured[1:])
         feat = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
         filtered = lowpass.step(feat) if k else _prime(lowpass, feat)
         if k % TICKS_PER_FRAME == 0:
@@ -144,8 +148,7 @@ def run_policy(
             theta_cmd = start_theta + (cmd[0] - start_theta) * u
         tau = follower.control(theta_cmd[None], applied[1][None], applied[2][None])
         torque[1] = tau[0]
-        q = scene.measured_angles()
-        torque[0] = leader_dyn.gravity(q[0]) + 0.5 * params.J * params.Kp * (START_POSE - q[0])
+        torque[0] = leader_gravity + leader_kp * (START_POSE - measured[0])
         max_tau = max(max_tau, float(np.max(np.abs(tau[0]) / params.torque_clip)))
         if video is not None and k % 20 == 0:
             video.add(scene.data)
