@@ -294,24 +294,9 @@ class Trainer:
                 self.best_val = val_loss
             if self.dist.main:
                 if improved:
-                    save_checkpoint(
-                        self.out / "best.pt",
-                        self.policy,
-                        None,
-                        self.config,
-                        epoch,
-                        self.extra_state(epoch),
-                    )
-                last = epoch == epochs - 1
-                if last or (epoch + 1) % cfg.checkpoint_every == 0:
-                    save_checkpoint(
-                        self.out / "last.pt",
-                        self.policy,
-                        self.optimizer,
-                        self.config,
-                        epoch,
-                        self.extra_state(epoch),
-                    )
+                    self._save("best.pt", epoch, with_optimizer=False)
+                if epoch == epochs - 1 or (epoch + 1) % cfg.checkpoint_every == 0:
+                    self._save("last.pt", epoch)
                 self._log(row)
             bar.set_postfix(
                 train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", best=f"{self.best_val:.4g}"
@@ -321,19 +306,23 @@ class Trainer:
             )
             if out_of_time or (stop is not None and stop()):
                 if self.dist.main:
-                    save_checkpoint(
-                        self.out / "last.pt",
-                        self.policy,
-                        self.optimizer,
-                        self.config,
-                        epoch,
-                        self.extra_state(epoch),
-                    )
+                    self._save("last.pt", epoch)
                 break
         if self.dist.main:
             plot_losses(self.history, self.out / "loss.png")
             (self.out / "config.json").write_text(json.dumps(self.config.to_dict(), indent=1))
         return self.history
+
+    def _save(self, name: str, epoch: int, with_optimizer: bool = True) -> None:
+        """best.pt holds the weights; last.pt also the optimiser, for an exact --resume."""
+        save_checkpoint(
+            self.out / name,
+            self.policy,
+            self.optimizer if with_optimizer else None,
+            self.config,
+            epoch,
+            self.extra_state(epoch),
+        )
 
     def _log(self, row: dict) -> None:
         path = self.out / "log.csv"
