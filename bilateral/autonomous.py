@@ -225,9 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     video = None
     if args.video is not None:
         from bilateral.video import EpisodeVideo
-        from sim.scene import Scene
 
-        video = EpisodeVideo(Scene().model, args.video, overwrite=args.force)
+        video = EpisodeVideo(args.video, overwrite=args.force)
     from bilateral.signals import graceful_stop
 
     link, _, watchdog = link_from_args(args, parser)

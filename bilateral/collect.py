@@ -202,7 +202,7 @@ def collect(
             from bilateral.video import EpisodeVideo
 
             (out / "videos").mkdir(exist_ok=True)
-            writer = EpisodeVideo(session.scene.model, out / "videos" / f"pending_{i}.mp4")
+            writer = EpisodeVideo(out / "videos" / f"pending_{i}.mp4")
         result = run_demonstration(
             session, camera, recorder, position, episode_seed, video=writer, stop=stop
         )

@@ -169,9 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         video = None
         if args.video is not None:
             from bilateral.video import EpisodeVideo
-            from sim.scene import Scene
 
-            video = EpisodeVideo(Scene().model, args.video, overwrite=args.force)
+            video = EpisodeVideo(args.video, overwrite=args.force)
         result = replay(ep, args.episode, video)
     except EpisodeError as exc:
         print(f"bilateral-replay: error: {exc}", file=sys.stderr)

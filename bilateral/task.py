@@ -11,7 +11,7 @@ follower) moves because the hand's impedance pulls it there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,9 +19,6 @@ from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 from robot_model.kinematics import READY_POSE, solve_ik, top_down_rotation
 from sim.scene import TARGET_XY
-
-#: Phase names, in order; a segment ends at each.
-PHASES = ("approach", "descend", "grasp", "lift", "carry", "lower", "release", "retreat", "rest")
 
 
 @dataclass(frozen=True)
@@ -60,7 +57,6 @@ class JointTrajectory:
 
     times: np.ndarray  # (K,) knot times, strictly increasing, times[0] = 0
     knots: np.ndarray  # (K, 8) joint angles [rad]
-    phases: list[str] = field(default_factory=list)  # phase ending at each knot (K - 1)
 
     def __post_init__(self) -> None:
         self.times = np.asarray(self.times, float)
@@ -85,10 +81,6 @@ class JointTrajectory:
         shape = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
         rate = 30.0 * u * u * (1.0 - u) ** 2 / dt
         return self.knots[k] + self._delta[k] * shape, self._delta[k] * rate
-
-    def phase_at(self, t: float) -> str:
-        k = int(np.searchsorted(self.times, t, side="right")) - 1
-        return self.phases[min(max(k, 0), len(self.phases) - 1)]
 
 
 @dataclass(frozen=True)
@@ -158,7 +150,7 @@ def plan_demonstration(
     ]
     times = np.concatenate([[0.0], np.cumsum([d for _, _, d in segments])])
     knots = np.stack([start] + [q for _, q, _ in segments])
-    return JointTrajectory(times, knots, [name for name, _, _ in segments])
+    return JointTrajectory(times, knots)
 
 
 #: The start pose of every demonstration (both arms): ready above the workspace, hand half open.

@@ -133,9 +133,7 @@ class EachLayerLSTM(nn.Module):
         )
         self.output = nn.Linear(hidden + (IMAGE_FEATURES if self.mask[-1] else 0), JOINT_FEATURES)
 
-    def forward(
-        self, joints: torch.Tensor, features: torch.Tensor, state=None, return_states: bool = False
-    ):
+    def forward(self, joints: torch.Tensor, features: torch.Tensor, state=None):
         """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state.
 
         ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
@@ -145,17 +143,13 @@ class EachLayerLSTM(nn.Module):
         )
         x = joints
         new_state = []
-        per_layer = []
         for k, lstm in enumerate(self.layers):
             inp = torch.cat([x, per_input[k]], dim=-1) if self.mask[k] else x
             hc = None if state is None else state[k]
             x, (h, c) = lstm(inp, hc)  # one fused call over the whole sequence
             new_state.append((h, c))
-            per_layer.append(x)
         out_in = torch.cat([x, per_input[-1]], dim=-1) if self.mask[-1] else x
         out = self.output(out_in)
-        if return_states:
-            return out, new_state, per_layer
         return out, new_state
 
 

@@ -36,10 +36,10 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     from learning.attribution import attribution_matrix, plot_matrix
     from learning.checkpoint import policy_from_checkpoint
     from learning.config import preset
+    from learning.dataset import build_training_set
     from learning.evaluate import evaluate
-    from learning.train import Trainer, load_training_data
+    from learning.train import Trainer
     from sim import GRID_POSITIONS
-    from sim.scene import Scene
 
     out.mkdir(parents=True, exist_ok=True)
     times = {}
@@ -53,7 +53,7 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
 
     t0 = time.perf_counter()
     log(f"[2/5] training the {cfg.preset} preset for up to {cfg.train_minutes:g} min ...")
-    data = load_training_data(out / "data")
+    data = build_training_set(out / "data")
     config = preset(cfg.preset, cfg.encoder, cfg.each_layer_input)
     run = out / "run"
     run.mkdir(exist_ok=True)
@@ -87,7 +87,7 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
 
     t0 = time.perf_counter()
     log(f"[5/5] video of an autonomous run at position {cfg.video_position:g} ...")
-    video = EpisodeVideo(Scene().model, out / "autonomous.mp4", overwrite=True)
+    video = EpisodeVideo(out / "autonomous.mp4", overwrite=True)
     run_result = run_policy(policy, state, cfg.video_position, seed=cfg.seed, video=video)
     video.finish()
     times["video"] = time.perf_counter() - t0

@@ -355,11 +355,7 @@ def plot_losses(history: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def load_training_data(data: Path, seq_len: int | None = None) -> TrainingSet:
-    return build_training_set(data, seq_len=seq_len)
-
-
-__all__ = ["CheckpointError", "ConfigError", "Trainer", "load_training_data", "masked_mse"]
+__all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -454,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
     device = pick_device(args.device)
     dist = setup_distributed(device)
     try:
-        data = load_training_data(args.data)
+        data = build_training_set(args.data)
     except (DatasetError, EpisodeError) as exc:
         return fail(str(exc))
     if data.n_cut and dist.main:

@@ -121,14 +121,6 @@ class AsyncCamera:
         if self._error is not None:
             raise RenderError(f"camera worker failed: {self._error}") from self._error
 
-    def render(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
-        """Synchronous frame (same interface as :class:`Camera`)."""
-        if out is None:
-            out = np.empty((POLICY_SIZE, POLICY_SIZE, 3), np.uint8)
-        self.request(data, out)
-        self.wait()
-        return out
-
     def close(self) -> None:
         if self._thread.is_alive():
             self._queue.put(None)

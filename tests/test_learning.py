@@ -12,8 +12,9 @@ import torch
 
 from learning.checkpoint import CheckpointError, policy_from_checkpoint, save_checkpoint
 from learning.config import Config, ConfigError, preset
+from learning.dataset import build_training_set
 from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder
-from learning.train import Trainer, load_training_data, masked_mse
+from learning.train import Trainer, masked_mse
 
 
 def test_encoders_have_the_papers_shapes():
@@ -114,7 +115,7 @@ def test_loss_leaves_out_joint_2():
 
 @pytest.fixture(scope="module")
 def data(small_dataset):
-    return load_training_data(small_dataset)
+    return build_training_set(small_dataset)
 
 
 @pytest.fixture(scope="module")
@@ -233,7 +234,7 @@ def _ddp_worker(rank, world, port, data_dir, queue):
     from learning.train import Distributed
 
     dist.init_process_group("gloo", rank=rank, world_size=world)
-    data = load_training_data(data_dir)
+    data = build_training_set(data_dir)
     cfg = preset("smoke")
     trainer = Trainer(
         Config(cfg.model, replace(cfg.train, batch_size=4)),
