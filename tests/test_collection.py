@@ -133,7 +133,8 @@ def test_replay_cli_writes_json_plot_and_video(small_dataset, tmp_path):
     assert out["png"].stat().st_size > 20_000 and out["mp4"].stat().st_size > 20_000
     import imageio.v3 as iio
 
-    assert iio.improps(out["mp4"]).shape[0] > 50  # frames
+    frames = sum(1 for _ in iio.imiter(out["mp4"]))
+    assert frames == (report["samples"] + 19) // 20  # 25 fps: one frame every 20 ticks
 
 
 def _wait_for(predicate, timeout):
