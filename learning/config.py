@@ -113,13 +113,28 @@ class Config:
 
     @classmethod
     def load(cls, path: str | Path) -> Config:
-        path = Path(path)
-        try:
-            return cls.from_dict(tomllib.loads(path.read_text()), str(path))
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+        """A configuration from TOML alone (missing fields keep the dataclass defaults)."""
+        return cls.from_dict(_read_toml(path), str(path))
+
+    def overridden(self, path: str | Path) -> Config:
+        """This configuration with the fields a TOML file sets replaced, validated once as a
+        whole (so ``feature_mask`` is checked against this preset's number of layers)."""
+        merged = self.to_dict()
+        for section, values in _read_toml(path).items():
+            if not isinstance(values, dict):
+                raise ConfigError(f"{path}: [{section}] must be a table")
+            merged.setdefault(section, {}).update(values)
+        return Config.from_dict(merged, str(path))
+
+
+def _read_toml(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
 
 
 def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Config:

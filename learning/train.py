@@ -414,15 +414,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = preset(args.preset, args.encoder, args.each_layer_input)
         if args.config is not None:
-            merged = config.to_dict()
-            loaded = Config.load(args.config).to_dict()
-            import tomllib
-
-            given = tomllib.loads(args.config.read_text())
-            for section in ("model", "train"):
-                for key in given.get(section, {}):
-                    merged[section][key] = loaded[section][key]
-            config = Config.from_dict(merged, str(args.config))
+            config = config.overridden(args.config)
         overrides = {
             k: v
             for k, v in (

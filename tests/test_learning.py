@@ -373,3 +373,17 @@ def test_autonomous_command_over_a_link_with_an_outage(smoke_run):
     assert [e["event"] for e in events] == ["link timeout", "rearmed"]
     assert events[0]["tick"] - events[0]["last_frame_tick"] == 10  # 20 ms after the last frame
     assert result.report["max_torque_over_clip"] <= 1.0
+
+
+def test_config_file_overrides_the_preset(tmp_path):
+    path = tmp_path / "mask.toml"
+    path.write_text("[model]\nfeature_mask = [false, true, true]\n[train]\nlr = 0.0005\n")
+    cfg = preset("smoke").overridden(path)
+    assert cfg.model.mask() == (False, True, True) and cfg.train.lr == 0.0005
+    assert cfg.model.lstm_hidden == preset("smoke").model.lstm_hidden  # the rest is the preset
+    path.write_text("[model]\nfeature_mask = [true, true]\n")
+    with pytest.raises(ConfigError, match="feature_mask needs 3 flags"):
+        preset("smoke").overridden(path)
+    path.write_text("[model]\nlayers = 3\n")
+    with pytest.raises(ConfigError, match="unknown field"):
+        preset("smoke").overridden(path)
