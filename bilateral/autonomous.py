@@ -42,6 +42,7 @@ class RunResult:
     placed: bool
     report: dict
     features: np.ndarray  # (T, 24) filtered follower features at the policy steps
+    raw_features: np.ndarray  # (N, 24) unfiltered follower features at every 500 Hz tick
     frames: np.ndarray  # (T, 64, 64, 3)
     predictions: np.ndarray  # (T, 24) raw policy outputs
 
@@ -89,6 +90,7 @@ def run_policy(
     steps = int(state["seq_len"])
     n_ticks = steps * TICKS_PER_FRAME
     features = np.zeros((steps, 24), np.float32)
+    raw_features = np.zeros((n_ticks, 24), np.float32)
     frames = np.zeros((steps, 64, 64, 3), np.uint8)
     predictions = np.zeros((steps, 24), np.float32)
     lstm_state = policy.initial_state(1)
@@ -109,6 +111,7 @@ def run_policy(
         measured = scene.measured_angles()
         r = follower.observe(measured[1:])
         feat = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
+        raw_features[k] = feat
         filtered = lowpass.step(feat) if k else _prime(lowpass, feat)
         if k % TICKS_PER_FRAME == 0:
             camera.render(scene.data, out=frames[step])
@@ -176,7 +179,15 @@ def run_policy(
             else {"kind": "in-process"}
         ),
     }
-    return RunResult(lifted, placed, report, features[:step], frames[:step], predictions[:step])
+    return RunResult(
+        lifted,
+        placed,
+        report,
+        features[:step],
+        raw_features[: k + 1],
+        frames[:step],
+        predictions[:step],
+    )
 
 
 def _prime(lowpass: SignalLowPass, feat: np.ndarray) -> np.ndarray:

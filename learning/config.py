@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 ENCODERS = ("mlp", "spatial-softmax")
-PRESETS = ("paper", "cpu", "smoke")
+PRESETS = ("paper", "table1", "cpu", "smoke")
+NOISE_SPACES = ("raw", "normalised")
 IMAGE_FEATURES = 32  # paper: 32 image features for both encoders
 JOINT_FEATURES = 24  # (theta, omega, tau^res) x 8
 
@@ -80,6 +81,24 @@ class TrainConfig:
     #: Sequences per batch drawn from one demonstration (see Trainer.epoch_order); 1 = the
     #: paper's plain shuffle. The cpu preset groups 4 so a batch encodes 4x fewer frames.
     offsets_per_batch: int = 1
+    #: Where the input noise is drawn: "raw" (the paper: variance ``input_noise_var`` in the
+    #: signals' own units, before normalisation) or "normalised" (the same variance after
+    #: normalisation, i.e. a std of sqrt(var) times each feature's own std). See README: with
+    #: "raw", features that barely move (joint 4, locked joint 2) get noise of ~100 std.
+    input_noise_space: str = "raw"
+    #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
+    #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
+    encoder_bf16: bool = False
+
+    def validate(self) -> None:
+        if self.input_noise_space not in NOISE_SPACES:
+            raise ConfigError(
+                f"input_noise_space must be one of {NOISE_SPACES}, got {self.input_noise_space!r}"
+            )
+        if self.epochs < 1 or self.batch_size < 1 or self.offsets_per_batch < 1:
+            raise ConfigError("epochs, batch_size and offsets_per_batch must be >= 1")
+        if not (self.lr > 0 and self.input_noise_var >= 0):
+            raise ConfigError("lr must be > 0 and input_noise_var >= 0")
 
 
 @dataclass(frozen=True)
@@ -108,8 +127,12 @@ class Config:
                     values[key] = tuple(value)
             parts[name] = kind(**values)
         config = cls(**parts)
-        config.model.validate()
+        config.validate()
         return config
+
+    def validate(self) -> None:
+        self.model.validate()
+        self.train.validate()
 
     @classmethod
     def load(cls, path: str | Path) -> Config:
@@ -141,6 +164,25 @@ def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Co
     if name == "paper":
         model = ModelConfig()
         train = TrainConfig()
+    elif name == "table1":
+        # The CPU reproduction of Table I: the paper's structure (6 LSTM layers, the image at
+        # every layer and the output layer, both encoders as described), widths shrunk to fit
+        # a 2-core machine and a 5 MB checkpoint (README: the CPU reproduction preset).
+        model = ModelConfig(
+            lstm_layers=6,
+            lstm_hidden=96,
+            mlp_channels=(8, 16, 16),
+            mlp_hidden=512,
+            ss_channels=(8, 8, 8, 16),
+        )
+        train = TrainConfig(
+            epochs=300,
+            # 2 demonstrations x all 10 phase offsets per batch: each frame is encoded once per
+            # epoch (the paper: batch 16, plain shuffle; README gives the trade).
+            batch_size=20,
+            offsets_per_batch=10,
+            encoder_bf16=True,
+        )
     elif name == "cpu":
         model = ModelConfig(
             lstm_layers=4,
@@ -162,5 +204,5 @@ def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Co
     else:
         raise ConfigError(f"unknown preset {name!r}; expected one of {PRESETS}")
     config = Config(replace(model, encoder=encoder, each_layer_input=each_layer_input), train)
-    config.model.validate()
+    config.validate()
     return config

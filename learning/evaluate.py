@@ -46,19 +46,27 @@ def _rollout(job: tuple) -> dict:
     from learning.checkpoint import policy_from_checkpoint
 
     torch.set_num_threads(1)
-    policy_path, position, trial, seed, rollout_dir = job
+    policy_path, position, trial, seed, rollout_dir, digest = job
+    name = f"p{position:+.1f}_t{trial}.npz"
+    cached = Path(rollout_dir) / f"{Path(name).stem}.json"
+    if digest is not None and cached.exists() and (Path(rollout_dir) / name).exists():
+        done = json.loads(cached.read_text())
+        if done.get("seed") == seed and done.get("checkpoint_sha256") == digest:
+            return done  # resumed evaluation: this rollout of this checkpoint finished before
     if policy_path not in _POLICIES:
         _POLICIES[policy_path] = policy_from_checkpoint(policy_path)
     policy, state = _POLICIES[policy_path]
     result = run_policy(policy, state, position, seed)
-    name = f"p{position:+.1f}_t{trial}.npz"
     np.savez_compressed(
         Path(rollout_dir) / name,
         features=result.features,
         frames=result.frames,
         predictions=result.predictions,
     )
-    return {**result.report, "trial": trial, "rollout": name}
+    row = {**result.report, "trial": trial, "rollout": name, "checkpoint_sha256": digest}
+    # Written last: its presence means the rollout (and its .npz) is complete.
+    cached.write_text(json.dumps(row) + "\n")
+    return row
 
 
 def evaluate(
@@ -69,7 +77,16 @@ def evaluate(
     workers: int = 1,
     seed: int = 0,
     progress: bool = True,
+    resume: bool = False,
+    rollout_names: list[str] | None = None,
 ) -> dict:
+    """Every policy at every position x trial; writes success.{json,csv,md,png} into ``out``.
+
+    With ``resume``, a rollout whose result is already in ``out/rollouts/`` (same checkpoint
+    bytes, same seed) is read back instead of run again, so a killed evaluation continues.
+    ``rollout_names`` names each policy's folder under ``out/rollouts/`` (default ``model<m>``)."""
+    import hashlib
+
     from tqdm import tqdm
 
     from learning.checkpoint import load_checkpoint
@@ -79,7 +96,8 @@ def evaluate(
     for m, path in enumerate(policies):
         state = load_checkpoint(path)  # fail early on a bad checkpoint
         labels[str(path)] = model_label(state, path)
-        rollout_dir = out / "rollouts" / f"model{m}"
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest() if resume else None
+        rollout_dir = out / "rollouts" / (rollout_names[m] if rollout_names else f"model{m}")
         rollout_dir.mkdir(parents=True, exist_ok=True)
         for p in positions:
             for t in range(trials):
@@ -90,6 +108,7 @@ def evaluate(
                         t,
                         seed * 1_000_003 + 1000 * t + int(10 * p) + 77,
                         str(rollout_dir),
+                        digest,
                     )
                 )
     results: dict[str, list] = {str(p): [] for p in policies}
@@ -227,7 +246,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the perturbations")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:
         for p in args.positions:
@@ -245,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             args.workers,
             args.seed,
             progress=not args.no_progress,
+            resume=args.resume,
         )
     except CheckpointError as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)

@@ -63,6 +63,11 @@ def _compile_stack_step():
 _stack_step = _compile_stack_step()
 
 
+def _float32(t: torch.Tensor):
+    """A context in which autocast is off (float32 math inside a bf16-autocast encoder)."""
+    return torch.autocast(t.device.type, enabled=False)
+
+
 class CNNMLPEncoder(nn.Module):
     def __init__(self, channels=(32, 64, 128), hidden: int = 1024) -> None:
         super().__init__()
@@ -79,7 +84,9 @@ class CNNMLPEncoder(nn.Module):
         )
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        return self.mlp(self.conv(image))
+        maps = self.conv(image)
+        with _float32(maps):  # under bf16 autocast only the convolutions run in bf16
+            return self.mlp(maps.float())
 
 
 class SpatialSoftmaxEncoder(nn.Module):
@@ -103,14 +110,31 @@ class SpatialSoftmaxEncoder(nn.Module):
             self._grid = (h, w, gx.reshape(-1), gy.reshape(-1))
         return self._grid[2], self._grid[3]
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        maps = self.conv(image)  # (B, 16, H, W)
+    def keypoint_maps(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) -> (B, 16, H, W) last-layer maps, already divided by the temperature.
+
+        conv(x) / T = conv_{W/T, b/T}(x): dividing the last layer's 16 x C x 3 x 3 weights
+        instead of the (B, 16, 64, 64) maps is the same function and gradient, without two
+        full-resolution elementwise passes forward and three backward (a third of the encoder's
+        training time on a CPU; BENCHMARKS.md)."""
+        last = self.conv[-1]
+        inv_t = torch.exp(-self.log_temperature)
+        return nn.functional.conv2d(
+            self.conv[:-1](image), last.weight * inv_t, last.bias * inv_t, padding=1
+        )
+
+    def spatial_softmax(self, maps: torch.Tensor) -> torch.Tensor:
+        """(B, 16, H, W) maps -> (B, 32) expected coordinates [x_0..x_15, y_0..y_15]."""
         b, c, h, w = maps.shape
-        attention = torch.softmax(maps.reshape(b, c, h * w) / self.log_temperature.exp(), dim=-1)
-        gx, gy = self._coordinates(h, w, maps.device, maps.dtype)
-        x = attention @ gx  # (B, 16) expected x of each keypoint
-        y = attention @ gy
-        return torch.cat([x, y], dim=-1)  # [x_0..x_15, y_0..y_15]
+        with _float32(maps):  # the softmax and the expected coordinates stay float32
+            attention = torch.softmax(maps.float().reshape(b, c, h * w), dim=-1)
+            gx, gy = self._coordinates(h, w, maps.device, torch.float32)
+            x = attention @ gx  # (B, 16) expected x of each keypoint
+            y = attention @ gy
+        return torch.cat([x, y], dim=-1)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return self.spatial_softmax(self.keypoint_maps(image))
 
 
 def make_encoder(cfg: ModelConfig) -> nn.Module:
@@ -169,11 +193,16 @@ class Policy(nn.Module):
         self._fused: list[tuple[torch.Tensor, torch.Tensor]] | None = None
 
     # ------------------------------------------------------------------------ training path
-    def encode(self, images: torch.Tensor) -> torch.Tensor:
-        """(..., 64, 64, 3) uint8 -> (..., 32) features."""
+    def encode(self, images: torch.Tensor, bf16: bool = False) -> torch.Tensor:
+        """(..., 64, 64, 3) uint8 -> (..., 32) float32 features. ``bf16`` runs the encoder under
+        bfloat16 autocast (training option ``encoder_bf16``; inference stays float32)."""
         lead = images.shape[:-3]
+        # The permuted view of NHWC frames is channels-last in memory, the layout oneDNN's
+        # convolutions prefer on a CPU.
         x = images.reshape(-1, *images.shape[-3:]).permute(0, 3, 1, 2).float() / 255.0
-        return self.encoder(x).reshape(*lead, IMAGE_FEATURES)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
+            z = self.encoder(x)
+        return z.float().reshape(*lead, IMAGE_FEATURES)
 
     def forward(
         self,
@@ -182,6 +211,7 @@ class Policy(nn.Module):
         features: torch.Tensor | None = None,
         frames: torch.Tensor | None = None,
         image_index: torch.Tensor | None = None,
+        bf16: bool = False,
     ) -> torch.Tensor:
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
@@ -192,9 +222,9 @@ class Policy(nn.Module):
             z = features
         elif frames is not None:
             unique, inverse = torch.unique(image_index, return_inverse=True)
-            z = self.encode(frames[unique])[inverse]
+            z = self.encode(frames[unique], bf16)[inverse]
         else:
-            z = self.encode(images)
+            z = self.encode(images, bf16)
         x = (joints_raw - self.in_mean) / self.in_std
         y, _ = self.lstm(x, z)
         return y * self.out_std + self.out_mean

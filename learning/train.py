@@ -180,7 +180,9 @@ class Trainer:
         return x, self.image_index[rows_t], self.targets[rows_t]
 
     def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor) -> torch.Tensor:
-        return model(x, frames=self.frames, image_index=image_index)
+        return model(
+            x, frames=self.frames, image_index=image_index, bf16=self.config.train.encoder_bf16
+        )
 
     def epoch_order(self, epoch: int) -> np.ndarray:
         """The epoch's sequence order. With ``offsets_per_batch`` = k > 1, consecutive groups of
@@ -211,7 +213,10 @@ class Trainer:
         rows = order[step * global_batch : (step + 1) * global_batch]
         noise_gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch * 10_007 + step)
         noise = torch.randn((len(rows), self.data.seq_len, 24), generator=noise_gen)
-        noise = (noise * math.sqrt(cfg.input_noise_var)).to(self.device)
+        noise = noise * math.sqrt(cfg.input_noise_var)
+        if cfg.input_noise_space == "normalised":  # the variance holds after normalisation
+            noise = noise * self.policy.in_std.cpu()
+        noise = noise.to(self.device)
         mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
         self.model.train()
         x, image_index, y = self._batch(rows[mine], noise[mine])

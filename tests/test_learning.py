@@ -42,8 +42,7 @@ def test_spatial_softmax_orders_x_then_y():
     ss = SpatialSoftmaxEncoder((4, 4, 4, 16))
     maps = torch.full((1, 16, 64, 64), -50.0)
     maps[0, 3, 10, 50] = 50.0  # keypoint 3: row 10 (y), column 50 (x)
-    ss.conv = torch.nn.Identity()
-    out = ss(maps)[0].detach()
+    out = ss.spatial_softmax(maps)[0].detach()
     xs = torch.linspace(-1, 1, 64)
     assert out[3] == pytest.approx(float(xs[50]), abs=1e-4)  # x_3
     assert out[16 + 3] == pytest.approx(float(xs[10]), abs=1e-4)  # y_3
@@ -387,3 +386,138 @@ def test_config_file_overrides_the_preset(tmp_path):
     path.write_text("[model]\nlayers = 3\n")
     with pytest.raises(ConfigError, match="unknown field"):
         preset("smoke").overridden(path)
+
+
+@pytest.mark.parametrize("encoder", ["mlp", "spatial-softmax"])
+def test_outputs_are_denormalised_in_forward_and_step(encoder):
+    """The network's output layer works in normalised units; forward and step must both map it
+    back with out_std and out_mean (the command reaches the follower in rad, rad/s and Nm)."""
+    policy = Policy(preset("smoke", encoder).model).eval()
+    policy.out_mean.copy_(torch.linspace(-1.0, 1.0, 24))
+    policy.out_std.copy_(torch.linspace(0.5, 3.0, 24))
+    with torch.no_grad():
+        policy.lstm.output.weight.zero_()
+        policy.lstm.output.bias.fill_(1.0)  # normalised output = 1 -> mean + std
+    expected = (policy.out_mean + policy.out_std).numpy()
+    joints = torch.randn(2, 4, 24)
+    images = torch.randint(0, 255, (2, 4, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        full = policy(joints, images)
+    np.testing.assert_allclose(full.numpy(), np.broadcast_to(expected, full.shape), rtol=1e-6)
+    y, _ = policy.step(joints[:, 0], images[:, 0], policy.initial_state(2))
+    np.testing.assert_allclose(y.numpy(), np.broadcast_to(expected, y.shape), rtol=1e-6)
+
+
+@pytest.mark.parametrize("encoder", ["mlp", "spatial-softmax"])
+def test_step_equals_forward_at_the_papers_size(encoder):
+    torch.manual_seed(1)
+    policy = Policy(preset("paper", encoder).model).eval()
+    policy.in_std.copy_(torch.linspace(0.01, 2.0, 24))
+    policy.out_std.copy_(torch.linspace(0.1, 3.0, 24))
+    policy.out_mean.fill_(0.2)
+    joints = torch.randn(2, 6, 24)
+    images = torch.randint(0, 255, (2, 6, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        full = policy(joints, images)
+    state, steps = policy.initial_state(2), []
+    for t in range(6):
+        y, state = policy.step(joints[:, t], images[:, t], state)
+        steps.append(y)
+    np.testing.assert_allclose(torch.stack(steps, 1).numpy(), full.numpy(), atol=2e-5, rtol=1e-4)
+
+
+def test_spatial_softmax_temperature_folded_into_the_last_convolution():
+    """softmax(conv(x) / T) computed by dividing the weights: the same values and gradients as
+    dividing the full-resolution maps."""
+    torch.manual_seed(2)
+    ss = SpatialSoftmaxEncoder((4, 4, 4, 16), temperature=0.3)
+    images = torch.rand(3, 3, 64, 64)
+    out = ss(images)
+    out.pow(2).sum().backward()
+    grads = [p.grad.clone() for p in ss.parameters()]
+    ss.zero_grad()
+    maps = ss.conv(images) / ss.log_temperature.exp()
+    reference = ss.spatial_softmax(maps)
+    reference.pow(2).sum().backward()
+    np.testing.assert_allclose(out.detach().numpy(), reference.detach().numpy(), atol=1e-6)
+    for g, p in zip(grads, ss.parameters(), strict=True):
+        np.testing.assert_allclose(g.numpy(), p.grad.numpy(), atol=1e-5, rtol=1e-4)
+    assert float(ss.log_temperature.grad.abs()) > 0
+
+
+@pytest.mark.parametrize("space", ["raw", "normalised"])
+def test_input_noise_scale(data, tmp_path, space):
+    """The paper adds noise of variance 0.01 *before* normalisation, so in the network's units
+    feature j sees a std of 0.1 / in_std_j; ``normalised`` gives 0.1 for every feature."""
+    base = preset("smoke")
+    config = Config(base.model, replace(base.train, input_noise_space=space, batch_size=2))
+    trainer = Trainer(config, data, tmp_path, torch.device("cpu"))
+    seen = []
+    trainer.policy.lstm.register_forward_pre_hook(lambda m, args: seen.append(args[0].detach()))
+    order = trainer.epoch_order(0)
+    trainer.train_step(0, 0, order)
+    rows = torch.as_tensor(order[:2])
+    clean = (trainer.inputs[rows] - trainer.policy.in_mean) / trainer.policy.in_std
+    noise_std = (seen[0] - clean).reshape(-1, 24).std(0).numpy()
+    in_std = trainer.policy.in_std.numpy()
+    expected = 0.1 / in_std if space == "raw" else np.full(24, 0.1)
+    np.testing.assert_allclose(noise_std, expected, rtol=0.1)
+    assert in_std.min() < 0.05  # the data has features where the two spaces differ a lot
+
+
+def test_attribution_uses_the_rate_of_each_input():
+    """A_ij = |dy_i/dx_j * dx_j/dt|: an input that does not change contributes nothing, however
+    large dy/dx is; one that changes contributes |dy/dx| times its rate."""
+    from learning.attribution import rollout_attribution
+
+    torch.manual_seed(3)
+    policy = Policy(preset("smoke").model).eval()
+    policy.fuse()
+    t = np.arange(20, dtype=np.float32)
+    features = np.zeros((20, 24), np.float32)
+    features[:, 0] = 0.05 * t  # theta_0 ramps: rate 0.05 / 0.02 s = 2.5 per second
+    features[:, 9] = 0.3  # omega_1 constant
+    frames = np.zeros((20, 64, 64, 3), np.uint8)  # one still image: dz/dt = 0
+    blocks, steps = rollout_attribution(policy, features, frames)
+    joints, image = blocks[0], blocks[1]
+    assert steps == 19
+    assert np.all(image == 0.0)  # the still image never moves the output
+    assert np.all(joints[:, 9] == 0.0) and np.all(joints[:, 1:8] == 0.0)
+    assert np.all(joints[:, 0] > 0.0)
+    # Independent check of column theta_0: central differences of one policy step about the
+    # recorded state, times the (constant) rate of the normalised input.
+    rate = 0.05 / float(policy.in_std[0]) / 0.02
+    z = policy.encode(torch.as_tensor(frames[:1]))
+    state, expected, eps = policy.initial_state(1), np.zeros(24), 1e-3
+    for k in range(20):
+        x = torch.as_tensor(features[k])[None]
+        if k >= 1:
+            dx = torch.zeros(1, 24)
+            dx[0, 0] = eps * float(policy.in_std[0])  # eps in normalised units
+            hi, _ = policy.step(x + dx, None, state, features=z)
+            lo, _ = policy.step(x - dx, None, state, features=z)
+            dy = (hi - lo) / (2 * eps) / policy.out_std  # the matrix is in normalised units
+            expected += np.abs(dy[0].numpy()) * rate
+        _, state = policy.step(x, None, state, features=z)
+    np.testing.assert_allclose(joints[:, 0], expected, rtol=2e-2, atol=1e-6)
+
+
+def test_autonomous_policy_sees_the_builders_low_pass_filter(smoke_run, data):
+    """At run time the policy must see the follower's features through the same causal
+    low-pass filter, with the checkpoint's settings, as the training-set builder applied: a
+    fresh filter over the unfiltered 500 Hz features, sampled every 10th tick, gives exactly
+    what the policy was fed; and it is not the unfiltered signal."""
+    from bilateral.autonomous import run_policy
+    from controllers.filters import SignalLowPass
+
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    state = dict(state, seq_len=50)
+    result = run_policy(policy, state, 1.0, seed=5)
+    cfg = data.config
+    assert state["builder"]["lowpass_hz"] == cfg.lowpass_hz
+    lp = SignalLowPass(24, cfg.lowpass_hz, cfg.lowpass_order)
+    lp.reset(result.raw_features[0])
+    filtered = lp.filter(result.raw_features.astype(float))
+    np.testing.assert_allclose(result.features, filtered[::10], atol=1e-5)
+    omega_raw = result.raw_features[::10, 8:16]
+    assert np.abs(result.features[:, 8:16] - omega_raw).max() > 1e-3  # really filtered

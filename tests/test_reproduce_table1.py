@@ -1,0 +1,106 @@
+"""tools/reproduce_table1.py end to end at smoke size: every stage, resume, errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOL = ROOT / "tools" / "reproduce_table1.py"
+SMALL = ["--preset", "smoke", "--positions", "0", "4", "--per-position", "2", "--seeds", "0"]
+
+
+def _tool(*args):
+    return subprocess.run(
+        [sys.executable, str(TOOL), "--no-progress", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table1")
+    result = _tool("--out", out, *SMALL, "--stages", "collect", "train")
+    assert result.returncode == 0, result.stderr + result.stdout
+    return out, result.stdout
+
+
+def test_collect_and_train_all_four_models(trained):
+    out, stdout = trained
+    summary = json.loads((out / "data" / "summary.json").read_text())
+    assert summary["total"]["episodes"] == 4  # 2 positions x 2 (1 training + 1 validation)
+    names = ["mlp-wo-s0", "mlp-w-s0", "ss-wo-s0", "ss-w-s0"]
+    for name in names:
+        done = json.loads((out / "runs" / name / "done.json").read_text())
+        assert done["epochs"] == 3  # the smoke preset's epochs
+        config = json.loads((out / "runs" / name / "config.json").read_text())["model"]
+        assert config["encoder"] == ("mlp" if name.startswith("mlp") else "spatial-softmax")
+        assert config["each_layer_input"] == ("-w-" in name)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert len([c for c in manifest["commands"] if "learning.train" in c]) == 4
+    assert manifest["stages"]["collect"]["seconds"] > 0
+    assert manifest["invocations"][0]["commit"]
+
+
+def test_resume_skips_finished_work_and_resumes_a_killed_training(trained):
+    out, _ = trained
+    run = out / "runs" / "mlp-w-s0"
+    (run / "done.json").unlink()  # as if the tool had been killed during this training
+    before = (run / "log.csv").read_text()
+    result = _tool("--out", out, *SMALL, "--stages", "collect", "train")
+    assert result.returncode == 0, result.stderr
+    assert "already holds 4 demonstrations" in result.stdout
+    assert "3 of 4 trainings done" in result.stdout
+    assert "start mlp-w-s0 (resumed)" in result.stdout
+    assert (run / "log.csv").read_text() == before  # nothing retrained: all 3 epochs were done
+    assert (run / "done.json").exists()
+
+
+def test_eval_attribution_and_report(trained):
+    out, _ = trained
+    result = _tool(
+        "--out", out, *SMALL, "--stages", "eval", "attribution", "report",
+        "--eval-positions", "2", "--trials", "1", "--workers", "1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    success = json.loads((out / "success.json").read_text())
+    assert len(success["models"]) == 4 and success["positions"] == [2.0]
+    labels = {
+        (m["label"]["encoder"], m["label"]["each_layer_input"]) for m in success["models"].values()
+    }
+    assert labels == {
+        ("CNN + MLP", "w/"),
+        ("CNN + MLP", "w/o"),
+        ("CNN + spatial softmax", "w/"),
+        ("CNN + spatial softmax", "w/o"),
+    }
+    for name in ("success.csv", "success.md", "success.png", "loss.png", "report.md"):
+        assert (out / name).stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "| CNN + spatial softmax | w/ | paper | 80 |" in report  # the paper's value at 2
+    assert "ours, seed 0" in report and "theta_0 slope" in report
+    for name in ("mlp-wo-s0", "mlp-w-s0", "ss-wo-s0", "ss-w-s0"):
+        assert (out / "attribution" / f"{name}.png").exists()
+        model = out / "models" / f"{name}.pt"
+        assert 0 < model.stat().st_size <= 5e6
+    # A second evaluation reuses every finished rollout (resume) and gives the same table.
+    cached = sorted((out / "rollouts").rglob("*.json"))
+    assert len(cached) == 4
+    stamps = [p.stat().st_mtime_ns for p in cached]
+    again = _tool(
+        "--out", out, *SMALL, "--stages", "eval", "--eval-positions", "2", "--trials", "1",
+    )  # fmt: skip
+    assert again.returncode == 0
+    assert [p.stat().st_mtime_ns for p in cached] == stamps  # not run again
+    assert json.loads((out / "success.json").read_text())["models"] == success["models"]
+
+
+def test_bad_input_is_an_error(tmp_path):
+    result = _tool("--out", tmp_path / "x", "--positions", "7")
+    assert result.returncode == 2 and "7" in result.stderr
+    result = _tool("--out", tmp_path / "x", "--config", tmp_path / "missing.toml")
+    assert result.returncode == 2 and "missing.toml" in result.stderr

@@ -1,0 +1,744 @@
+"""Reproduce the paper's Table I in simulation, end to end and resumable.
+
+The paper's protocol (Task design; Dataset; Training; Table I): 20 training + 5 validation
+demonstrations at object positions 0..4 (4 + 1 per position); four models, CNN+MLP and
+CNN+spatial softmax, each with and without each-layer input, trained on the same data with the
+same seeds; each evaluated at the 11 positions -0.5..4.5 x 5 trials with the same seeded
+perturbations; the attribution matrix of each; one report.
+
+Stages (each resumable: a killed run continues where it was when started again with the same
+``--out``):
+
+1. ``collect``: ``OUT/data/`` (kept when it already holds the protocol's 25 demonstrations);
+2. ``train``: ``OUT/runs/<encoder>-<w|wo>-s<seed>/``, ``--parallel`` trainings at a time as
+   ``bilateral-train`` processes (``--resume`` when a run has a ``last.pt``), each with its wall
+   budget; ``done.json`` marks a finished training;
+3. ``eval``: one ``bilateral-eval`` table of every trained model (rows = models x seeds),
+   ``OUT/success.{json,csv,md,png}``; finished rollouts are reused on resume;
+4. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
+5. ``report``: ``OUT/report.md`` (our table beside the paper's, per position; spread over seeds;
+   the attribution heatmaps; loss curves; diagnostics of what fails) and ``OUT/manifest.json``
+   (commit, commands, configs, dataset summary, wall time per stage, machine). The evaluated
+   checkpoints are copied (weights only) to ``OUT/models/`` when each is at most 5 MB.
+
+Which checkpoint is evaluated is fixed before the evaluation (``--checkpoint``, default
+``last``: the paper argues that a low next-step validation loss can mean the model ignores the
+image, so the best-validation checkpoint is not preferred a priori).
+
+    python tools/reproduce_table1.py --out results/table1            # CPU preset `table1`
+    python tools/reproduce_table1.py --out runs/paper --preset paper  # the paper's sizes, GPU
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads: headless rendering
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+#: The paper's Table I (success rate [%], 5 trials per position).
+PAPER_TABLE = {
+    ("mlp", False): [20, 80, 100, 80, 20, 0, 0, 0, 0, 0, 0, 29.1],
+    ("mlp", True): [100, 60, 100, 100, 100, 80, 100, 100, 80, 60, 0, 80.0],
+    ("spatial-softmax", False): [80, 40, 60, 0, 60, 0, 20, 0, 0, 0, 0, 23.6],
+    ("spatial-softmax", True): [100, 100, 100, 100, 100, 80, 100, 100, 80, 80, 100, 94.5],
+}
+PAPER_POSITIONS = (-0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
+MODELS = (("mlp", False), ("mlp", True), ("spatial-softmax", False), ("spatial-softmax", True))
+ENCODER_LABEL = {"mlp": "CNN + MLP", "spatial-softmax": "CNN + spatial softmax"}
+MAX_COMMITTED_MB = 5.0
+
+
+@dataclass
+class Protocol:
+    """Every setting of one reproduction; saved in the manifest."""
+
+    preset: str = "table1"
+    positions: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
+    per_position: int = 5  # paper: 4 training + 1 validation per position
+    val_per_position: int = 1
+    collect_seed: int = 0
+    seeds: tuple[int, ...] = (0, 1)
+    #: Wall-time budget per training [min] by encoder (None: train the preset's epochs).
+    train_minutes: dict = field(default_factory=lambda: {"mlp": 12.0, "spatial-softmax": 12.0})
+    epochs: int | None = None  # None: the preset's
+    config: str | None = None  # TOML overriding the preset for every model
+    checkpoint: str = "last"
+    eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
+    eval_trials: int = 5
+    eval_seed: int = 0
+    workers: int = 2
+    parallel: int = 2  # trainings at a time
+    threads: int = 1  # torch threads per training
+
+    def run_name(self, encoder: str, each: bool, seed: int) -> str:
+        return f"{'mlp' if encoder == 'mlp' else 'ss'}-{'w' if each else 'wo'}-s{seed}"
+
+
+def log(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", flush=True)
+
+
+def git_commit() -> str:
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+class Manifest:
+    """``OUT/manifest.json``, rewritten after every stage (atomically)."""
+
+    def __init__(self, path: Path, protocol: Protocol) -> None:
+        self.path = path
+        self.data = json.loads(path.read_text()) if path.exists() else {}
+        self.data.setdefault("stages", {})
+        self.data.setdefault("commands", [])
+        self.data["protocol"] = asdict(protocol)
+        self.data.setdefault("invocations", []).append(
+            {"argv": sys.argv, "commit": git_commit(), "started": time.strftime("%FT%TZ")}
+        )
+        self.data["machine"] = {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        }
+
+    def stage(self, name: str, seconds: float, **info) -> None:
+        entry = self.data["stages"].setdefault(name, {"seconds": 0.0})
+        entry["seconds"] = entry.get("seconds", 0.0) + seconds
+        entry.update(info)
+        self.save()
+
+    def command(self, argv: list[str]) -> None:
+        self.data["commands"].append(" ".join(str(a) for a in argv))
+        self.save()
+
+    def save(self) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=1) + "\n")
+        tmp.replace(self.path)
+
+
+class Budget:
+    """The run's wall-time budget: a stage is not started once it is spent."""
+
+    def __init__(self, minutes: float | None) -> None:
+        self.minutes, self.start = minutes, time.perf_counter()
+
+    def left_minutes(self) -> float:
+        if self.minutes is None:
+            return float("inf")
+        return self.minutes - (time.perf_counter() - self.start) / 60.0
+
+    def check(self, stage: str) -> None:
+        if self.left_minutes() <= 0:
+            raise BudgetSpent(stage)
+
+
+class BudgetSpent(RuntimeError):
+    pass
+
+
+# -------------------------------------------------------------------------------- stages
+def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool) -> dict:
+    from bilateral.collect import collect
+
+    data = out / "data"
+    expected = len(proto.positions) * proto.per_position
+    summary_path = data / "summary.json"
+    if summary_path.exists():
+        summary = json.loads(summary_path.read_text())
+        if summary.get("total", {}).get("episodes") == expected:
+            log(f"collect: {data} already holds {expected} demonstrations")
+            return summary
+        if summary.get("total", {}).get("episodes", 0) > 0:
+            raise SystemExit(
+                f"reproduce_table1: error: {data} holds {summary['total']['episodes']} "
+                f"demonstrations, the protocol {expected}; use another --out"
+            )
+    log(f"collect: {expected} demonstrations at positions {list(proto.positions)}")
+    t0 = time.perf_counter()
+    summary = collect(
+        data,
+        list(proto.positions),
+        proto.per_position,
+        proto.val_per_position,
+        proto.collect_seed,
+        progress=progress,
+    )
+    manifest.stage("collect", time.perf_counter() - t0, total=summary["total"])
+    return summary
+
+
+def _train_command(out: Path, proto: Protocol, encoder: str, each: bool, seed: int) -> list:
+    run = out / "runs" / proto.run_name(encoder, each, seed)
+    cmd = [
+        sys.executable,
+        "-m",
+        "learning.train",
+        "--data",
+        str(out / "data"),
+        "--preset",
+        proto.preset,
+        "--encoder",
+        encoder,
+        "--each-layer-input" if each else "--no-each-layer-input",
+        "--seed",
+        str(seed),
+        "--out",
+        str(run),
+        "--no-progress",
+    ]
+    if proto.config:
+        cmd += ["--config", proto.config]
+    if proto.epochs:
+        cmd += ["--epochs", str(proto.epochs)]
+    minutes = (proto.train_minutes or {}).get(encoder)
+    if minutes:
+        cmd += ["--max-minutes", f"{minutes:g}"]
+    if (run / "last.pt").exists():
+        cmd.append("--resume")
+    return cmd
+
+
+def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
+    """Train every (model, seed), seed-major (all four models of the first seed first), and
+    return the finished runs. No training starts once ``budget`` is spent; those left are
+    reported and run when the tool is started again."""
+    jobs = [(e, w, s) for s in proto.seeds for e, w in MODELS]
+    todo = [j for j in jobs if not (out / "runs" / proto.run_name(*j) / "done.json").exists()]
+    log(f"train: {len(jobs) - len(todo)} of {len(jobs)} trainings done; {len(todo)} to run")
+    env = dict(os.environ, OMP_NUM_THREADS=str(proto.threads), MKL_NUM_THREADS=str(proto.threads))
+    running: list[tuple[tuple, subprocess.Popen, float]] = []
+    t_stage = time.perf_counter()
+    while todo or running:
+        while todo and len(running) < proto.parallel and budget.left_minutes() > 0:
+            job = todo.pop(0)
+            run = out / "runs" / proto.run_name(*job)
+            run.mkdir(parents=True, exist_ok=True)
+            cmd = _train_command(out, proto, *job)
+            manifest.command(cmd)
+            log(f"train: start {run.name}" + (" (resumed)" if "--resume" in cmd else ""))
+            logf = (run / "train.log").open("a")
+            proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=logf, stderr=subprocess.STDOUT)
+            running.append((job, proc, time.perf_counter()))
+        if todo and not running:  # budget spent: leave the rest for the next invocation
+            log(f"train: wall budget spent; not started: {[proto.run_name(*j) for j in todo]}")
+            break
+        time.sleep(5)
+        for item in list(running):
+            job, proc, t0 = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            run = out / "runs" / proto.run_name(*job)
+            if proc.returncode != 0:
+                for _, other, _ in running:
+                    other.terminate()
+                raise SystemExit(
+                    f"reproduce_table1: error: training {run.name} failed "
+                    f"(exit {proc.returncode}); see {run / 'train.log'}"
+                )
+            history = _history(run)
+            info = {
+                "seconds": time.perf_counter() - t0,
+                "epochs": len(history),
+                "last_val": history[-1]["val_loss"] if history else None,
+                "best_val": min(r["val_loss"] for r in history) if history else None,
+            }
+            (run / "done.json").write_text(json.dumps(info, indent=1) + "\n")
+            log(f"train: {run.name} done: {info['epochs']} epochs, val {info['last_val']:.4g}")
+        if running and int(time.perf_counter() - t_stage) % 60 < 5:
+            states = ", ".join(
+                f"{proto.run_name(*j)} epoch {len(_history(_r(out, proto, j)))}"
+                for j, _, _ in running
+            )
+            log(f"train: {states}")
+    manifest.stage("train", time.perf_counter() - t_stage)
+    return finished_runs(out, proto)
+
+
+def finished_runs(out: Path, proto: Protocol) -> list[Path]:
+    """Runs with a finished training, in table order (model-major, then seed)."""
+    runs = [out / "runs" / proto.run_name(e, w, s) for e, w in MODELS for s in proto.seeds]
+    return [run for run in runs if (run / "done.json").exists()]
+
+
+def _r(out: Path, proto: Protocol, job) -> Path:
+    return out / "runs" / proto.run_name(*job)
+
+
+def _history(run: Path) -> list[dict]:
+    path = run / "log.csv"
+    if not path.exists():
+        return []
+    import csv
+
+    with path.open() as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def stage_eval(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress: bool):
+    from learning.evaluate import evaluate
+    from sim import GRID_POSITIONS
+
+    policies = [run / f"{proto.checkpoint}.pt" for run in runs]
+    positions = list(proto.eval_positions or GRID_POSITIONS)
+    log(
+        f"eval: {len(policies)} models x {len(positions)} positions x {proto.eval_trials} "
+        f"trials on {proto.workers} processes"
+    )
+    t0 = time.perf_counter()
+    manifest.command(
+        [
+            "bilateral-eval",
+            "--policy",
+            *policies,
+            "--trials",
+            proto.eval_trials,
+            "--seed",
+            proto.eval_seed,
+            "--workers",
+            proto.workers,
+            "--out",
+            out,
+            "--resume",
+        ]
+    )
+    report = evaluate(
+        policies,
+        positions,
+        proto.eval_trials,
+        out,
+        proto.workers,
+        proto.eval_seed,
+        progress=progress,
+        resume=True,
+        rollout_names=[run.name for run in runs],
+    )
+    manifest.stage("eval", time.perf_counter() - t0)
+    return report
+
+
+def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest) -> dict:
+    from learning.attribution import attribution_matrix, plot_matrix
+    from learning.checkpoint import policy_from_checkpoint
+
+    t0 = time.perf_counter()
+    adir = out / "attribution"
+    adir.mkdir(exist_ok=True)
+    shares = {}
+    for run in runs:
+        npy = adir / f"{run.name}.npy"
+        policy, _ = policy_from_checkpoint(run / f"{proto.checkpoint}.pt")
+        if not npy.exists():
+            rollouts = sorted((out / "rollouts" / run.name).glob("*.npz"))
+            log(f"attribution: {run.name} over {len(rollouts)} rollouts")
+            matrix = attribution_matrix(policy, rollouts, progress=False)
+            np.save(npy, matrix)
+            mask = "".join("1" if k else "0" for k in policy.cfg.mask())
+            plot_matrix(
+                matrix,
+                policy.cfg.lstm_layers,
+                adir / f"{run.name}.png",
+                f"{run.name}: {policy.cfg.encoder}, image input mask {mask} "
+                f"({len(rollouts)} rollouts)",
+            )
+        matrix = np.load(npy)
+        shares[run.name] = float(matrix[:, 24:56].max(axis=1).mean())
+    manifest.stage("attribution", time.perf_counter() - t0)
+    return shares
+
+
+# ------------------------------------------------------------------------------ report
+def positional_response(features: np.ndarray, window=(100, 150)) -> float:
+    """Mean follower theta_0 (base yaw, rad) over 50 Hz steps ``window`` (2-3 s: the approach
+    above the object). A policy that ignores the image gives the same value at every position."""
+    a, b = window
+    return float(np.mean(features[a:b, 0]))
+
+
+def response_slope(values: dict[float, list[float]]) -> float:
+    """Least-squares slope of theta_0 against object position [rad per grid unit]."""
+    xs = np.array([p for p, vs in values.items() for _ in vs])
+    ys = np.array([v for vs in values.values() for v in vs])
+    return float(np.polyfit(xs, ys, 1)[0]) if len(set(xs)) > 1 else float("nan")
+
+
+def demonstration_slope(data: Path) -> float:
+    from bilateral.storage import list_episodes, read_episode
+    from learning.dataset import BuilderConfig, episode_sequences
+
+    values: dict[float, list[float]] = {}
+    for path in list_episodes(data / "episodes"):
+        ep = read_episode(path)
+        (x, _, _, _), *_ = episode_sequences(ep, BuilderConfig(offsets=(0,)))
+        values.setdefault(float(ep.attrs["object_position"]), []).append(positional_response(x))
+    return response_slope(values)
+
+
+def write_report(out: Path, proto: Protocol, runs: list[Path], shares: dict, manifest: Manifest):
+    from controllers.safety import COMMAND_JUMP
+
+    t0 = time.perf_counter()
+    report = json.loads((out / "success.json").read_text())
+    positions = report["positions"]
+    by_run = {Path(path).parent.name: model for path, model in report["models"].items()}
+    runs = [run for run in runs if run.name in by_run]
+    _loss_figure(out / "loss.png", runs)
+    demo_slope = demonstration_slope(out / "data")
+    summary = json.loads((out / "data" / "summary.json").read_text())
+
+    head = "| model | each layer input | source | " + " | ".join(f"{p:g}" for p in positions)
+    lines = [
+        "# Table I reproduced in simulation",
+        "",
+        f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
+        f"`tools/reproduce_table1.py` (commit `{git_commit()}`); every command, setting and "
+        "stage time is in `manifest.json`.",
+        "",
+        f"Protocol: {summary['total']['episodes']} teleoperated demonstrations at positions "
+        f"{', '.join(f'{p:g}' for p in proto.positions)} "
+        f"({proto.per_position - proto.val_per_position} training + "
+        f"{proto.val_per_position} validation each; {summary['total']['lifted']} "
+        f"lifted); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
+        f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
+        f"{len(positions)} positions x {proto.eval_trials} trials with the same seeded "
+        "perturbations for every model. Success = the object lifted (paper, Task design).",
+        "",
+        "## Success rate [%]",
+        "",
+        head + " | total |",
+        "|" + "---|" * (len(positions) + 4),
+    ]
+    totals = {}
+    grid = [float(p) for p in PAPER_POSITIONS]
+    for encoder, each in MODELS:
+        label = (ENCODER_LABEL[encoder], "w/" if each else "w/o")
+        paper = PAPER_TABLE[(encoder, each)]
+        lines.append(
+            f"| {label[0]} | {label[1]} | paper | "
+            + " | ".join(f"{paper[grid.index(p)]:g}" if p in grid else "-" for p in positions)
+            + f" | {paper[-1]:.1f} |"
+        )
+        rates = []
+        for seed in proto.seeds:
+            model = by_run.get(proto.run_name(encoder, each, seed))
+            if model is None:
+                lines.append(f"| {label[0]} | {label[1]} | ours, seed {seed} | not run |")
+                continue
+            row = [100 * model["positions"][f"{p:g}"]["success_rate"] for p in positions]
+            rates.append(row + [100 * model["total"]])
+            lines.append(
+                f"| {label[0]} | {label[1]} | ours, seed {seed} | "
+                + " | ".join(f"{v:.0f}" for v in row)
+                + f" | {100 * model['total']:.1f} |"
+            )
+        if len(rates) > 1:
+            mean = np.mean(rates, axis=0)
+            lines.append(
+                f"| {label[0]} | {label[1]} | **ours, mean of {len(rates)} seeds** | "
+                + " | ".join(f"{v:.0f}" for v in mean[:-1])
+                + f" | **{mean[-1]:.1f}** |"
+            )
+        if rates:
+            totals[(encoder, each)] = [r[-1] for r in rates]
+    lines += [
+        "",
+        "Spread over training seeds (total success, %): "
+        + "; ".join(
+            f"{ENCODER_LABEL[e]} {'w/' if w else 'w/o'}: "
+            + ", ".join(f"{v:.1f}" for v in vals)
+            + f" (range {max(vals) - min(vals):.1f})"
+            for (e, w), vals in totals.items()
+        ),
+        "",
+        "![success per position](success.png)",
+        "",
+        "## Does the policy use the image? Diagnostics per run",
+        "",
+        "`theta_0 slope`: least-squares slope of the follower's base yaw during the approach "
+        "(mean over 2-3 s) against the object position, over all rollouts. The demonstrations' "
+        f"slope is **{demo_slope:.3f} rad per grid unit**; a policy that ignores the image and "
+        "repeats one motion has slope 0. `image attribution`: mean over outputs of the largest "
+        "image-feature entry of the row-normalised attribution matrix (1 = the image feature "
+        "is the row's largest input). `guard (jump)`: command-jump interventions of the "
+        "command guard per rollout, in failed / successful rollouts.",
+        "",
+        "| run | epochs | best val | last val | theta_0 slope | image attribution | "
+        "guard (jump) failed / ok | success |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for run in runs:
+        model = by_run[run.name]
+        history = _history(run)
+        values: dict[float, list[float]] = {}
+        jumps = {True: [], False: []}
+        for row in model["rollouts"]:
+            feats = np.load(out / "rollouts" / run.name / row["rollout"])["features"]
+            values.setdefault(row["position"], []).append(positional_response(feats))
+            jumps[bool(row["lifted"])].append(row["guard_events"].get(COMMAND_JUMP, 0))
+        slope = response_slope(values)
+        jf = f"{np.mean(jumps[False]):.1f}" if jumps[False] else "-"
+        jo = f"{np.mean(jumps[True]):.1f}" if jumps[True] else "-"
+        lines.append(
+            f"| {run.name} | {len(history)} | {min(r['val_loss'] for r in history):.4g} | "
+            f"{history[-1]['val_loss']:.4g} | {slope:.3f} | "
+            f"{shares.get(run.name, float('nan')):.2f}"
+            f" | {jf} / {jo} | {100 * model['total']:.1f} % |"
+        )
+    lines += ["", f"## Attribution matrices (seed {proto.seeds[0]})", ""]
+    for encoder, each in MODELS:
+        name = proto.run_name(encoder, each, proto.seeds[0])
+        if not (out / "attribution" / f"{name}.png").exists():
+            continue
+        lines += [
+            f"**{ENCODER_LABEL[encoder]}, {'with' if each else 'without'} each-layer input**",
+            "",
+            f"![attribution {name}](attribution/{name}.png)",
+            "",
+        ]
+    lines += ["## Loss curves", "", "![loss curves](loss.png)", ""]
+    analysis = out / "analysis.md"
+    if analysis.exists():
+        lines += [analysis.read_text().strip(), ""]
+    stages = manifest.data["stages"]
+    lines += [
+        "## Wall time per stage",
+        "",
+        "| stage | minutes |",
+        "|---|---|",
+        *[f"| {k} | {v['seconds'] / 60:.1f} |" for k, v in stages.items()],
+        f"| total | {sum(v['seconds'] for v in stages.values()) / 60:.1f} |",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    _copy_models(out, proto, runs)
+    manifest.stage("report", time.perf_counter() - t0)
+
+
+def _loss_figure(path: Path, runs: list[Path]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for run in runs:
+        history = _history(run)
+        if not history:
+            continue
+        ax = axes[0 if run.name.startswith("mlp") else 1]
+        style = "-" if "-w-" in run.name else "--"
+        ax.semilogy([r["val_loss"] for r in history], style, label=run.name)
+    for ax, title in zip(axes, ("CNN + MLP", "CNN + spatial softmax"), strict=True):
+        ax.set_title(f"{title}: validation MSE")
+        ax.set_xlabel("epoch")
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7)
+    axes[0].set_ylabel("MSE (denormalised, joint 2 excluded)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
+    """Weights-only copies of the evaluated checkpoints, when small enough to commit."""
+    import torch
+
+    models = out / "models"
+    models.mkdir(exist_ok=True)
+    for run in runs:
+        dst = models / f"{run.name}.pt"
+        if dst.exists():
+            continue
+        state = torch.load(run / f"{proto.checkpoint}.pt", map_location="cpu", weights_only=False)
+        state["optimizer"] = None
+        tmp = dst.with_suffix(".tmp")
+        torch.save(state, tmp)
+        if tmp.stat().st_size > MAX_COMMITTED_MB * 1e6:
+            tmp.unlink()
+            log(f"report: {run.name} checkpoint is over {MAX_COMMITTED_MB:g} MB; not copied")
+        else:
+            tmp.replace(dst)
+
+
+# --------------------------------------------------------------------------------- CLI
+def main(argv: list[str] | None = None) -> int:
+    from learning.config import PRESETS
+
+    parser = argparse.ArgumentParser(
+        prog="reproduce_table1",
+        description="The paper's Table I protocol end to end (collect, train 4 models x seeds, "
+        "evaluate 11 x 5, attribution, report); resumable.",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="experiment directory")
+    parser.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="table1",
+        help="model/training sizes: table1 (CPU reproduction, default) or paper (GPU)",
+    )
+    parser.add_argument("--config", type=Path, help="TOML overriding the preset for every model")
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=[0, 1], help="training seeds (default 0 1)"
+    )
+    parser.add_argument("--epochs", type=int, help="epochs per training (default: the preset's)")
+    parser.add_argument(
+        "--train-minutes",
+        type=float,
+        nargs=2,
+        metavar=("MLP", "SS"),
+        help="wall budget per training [min] for CNN+MLP and CNN+spatial softmax "
+        "(default 12 12 for table1, none for paper); 0 = no limit",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        choices=("last", "best"),
+        default="last",
+        help="checkpoint of each run to evaluate (default last; fixed before evaluating)",
+    )
+    parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
+    small = parser.add_argument_group(
+        "smaller runs (departing from the paper's protocol; for tests and quick looks)"
+    )
+    small.add_argument(
+        "--positions", type=float, nargs="+", help="demonstration positions (default 0 1 2 3 4)"
+    )
+    small.add_argument(
+        "--per-position",
+        type=int,
+        help="demonstrations per position, one of them validation (default 5)",
+    )
+    small.add_argument(
+        "--eval-positions", type=float, nargs="+", help="evaluation positions (default the 11)"
+    )
+    parser.add_argument("--eval-seed", type=int, default=0, help="base seed of the perturbations")
+    parser.add_argument("--workers", type=int, default=2, help="evaluation processes")
+    parser.add_argument("--parallel", type=int, default=2, help="trainings at a time")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per training")
+    parser.add_argument(
+        "--budget-minutes",
+        type=float,
+        help="wall budget of this invocation: no new stage or training starts after it "
+        "(run again to resume)",
+    )
+    parser.add_argument(
+        "--stages",
+        nargs="+",
+        choices=("collect", "train", "eval", "attribution", "report"),
+        default=["collect", "train", "eval", "attribution", "report"],
+        help="stages to run (default all, in order)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+    if args.trials < 1 or args.workers < 1 or args.parallel < 1 or args.threads < 1:
+        parser.error("--trials, --workers, --parallel and --threads must be >= 1")
+    if args.per_position is not None and args.per_position < 2:
+        parser.error("--per-position must be >= 2 (one validation demonstration per position)")
+    from sim.scene import PositionError, grid_to_xy
+
+    try:
+        for p in (args.positions or []) + (args.eval_positions or []):
+            grid_to_xy(p)
+    except PositionError as exc:
+        parser.error(str(exc))
+    if args.config is not None and not args.config.is_file():
+        parser.exit(2, f"reproduce_table1: error: --config {args.config}: no such file\n")
+    minutes = None
+    if args.train_minutes is not None:
+        minutes = {
+            "mlp": args.train_minutes[0] or None,
+            "spatial-softmax": args.train_minutes[1] or None,
+        }
+    elif args.preset != "table1":
+        minutes = {}
+    proto = Protocol(
+        preset=args.preset,
+        seeds=tuple(args.seeds),
+        epochs=args.epochs,
+        config=str(args.config.resolve()) if args.config else None,
+        checkpoint=args.checkpoint,
+        eval_positions=tuple(args.eval_positions) if args.eval_positions else None,
+        eval_trials=args.trials,
+        eval_seed=args.eval_seed,
+        workers=args.workers,
+        parallel=args.parallel,
+        threads=args.threads,
+    )
+    if minutes is not None:
+        proto.train_minutes = minutes
+    if args.positions:
+        proto.positions = tuple(args.positions)
+    if args.per_position:
+        proto.per_position = args.per_position
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = Manifest(out / "manifest.json", proto)
+    budget = Budget(args.budget_minutes)
+    runs = finished_runs(out, proto)
+    try:
+        if "collect" in args.stages:
+            budget.check("collect")
+            summary = stage_collect(out, proto, manifest, not args.no_progress)
+            manifest.data["dataset"] = summary
+            manifest.save()
+        if "train" in args.stages:
+            runs = stage_train(out, proto, manifest, budget)
+        shares = {}
+        if "eval" in args.stages:
+            budget.check("eval")
+            stage_eval(out, proto, runs, manifest, not args.no_progress)
+        if "attribution" in args.stages:
+            budget.check("attribution")
+            shares = stage_attribution(out, proto, runs, manifest)
+        if "report" in args.stages:
+            if not shares:
+                adir = out / "attribution"
+                shares = {
+                    p.stem: float(np.load(p)[:, 24:56].max(axis=1).mean())
+                    for p in adir.glob("*.npy")
+                }
+            write_report(out, proto, runs, shares, manifest)
+            log(f"report: {out / 'report.md'}")
+    except BudgetSpent as exc:
+        log(f"wall budget spent before stage {exc}; run the same command again to resume")
+        return 3
+    except KeyboardInterrupt:
+        log("interrupted; run the same command again to resume")
+        return 130
+    finally:
+        shutil.rmtree(out / "tmp", ignore_errors=True)
+    print((out / "success.md").read_text() if (out / "success.md").exists() else "")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
