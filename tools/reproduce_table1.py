@@ -229,17 +229,26 @@ def _train_command(out: Path, proto: Protocol, encoder: str, each: bool, seed: i
 
 def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
     """Train every (model, seed), seed-major (all four models of the first seed first), and
-    return the finished runs. No training starts once ``budget`` is spent; those left are
-    reported and run when the tool is started again."""
+    return the finished runs. Once ``budget`` is spent no new seed is begun (the models of a
+    seed already begun still are); those left are reported and run when the tool is started
+    again."""
     jobs = [(e, w, s) for s in proto.seeds for e, w in MODELS]
     todo = [j for j in jobs if not (out / "runs" / proto.run_name(*j) / "done.json").exists()]
     log(f"train: {len(jobs) - len(todo)} of {len(jobs)} trainings done; {len(todo)} to run")
     env = dict(os.environ, OMP_NUM_THREADS=str(proto.threads), MKL_NUM_THREADS=str(proto.threads))
     running: list[tuple[tuple, subprocess.Popen, float]] = []
+    # A seed whose first model has started is finished even past the budget, so a spent
+    # budget never leaves a table with some of one seed's four models.
+    started_seeds = {s for e, w, s in jobs if (out / "runs" / proto.run_name(e, w, s)).exists()}
     t_stage = time.perf_counter()
     while todo or running:
-        while todo and len(running) < proto.parallel and budget.left_minutes() > 0:
+        while (
+            todo
+            and len(running) < proto.parallel
+            and (budget.left_minutes() > 0 or todo[0][2] in started_seeds)
+        ):
             job = todo.pop(0)
+            started_seeds.add(job[2])
             run = out / "runs" / proto.run_name(*job)
             run.mkdir(parents=True, exist_ok=True)
             cmd = _train_command(out, proto, *job)
@@ -647,8 +656,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--budget-minutes",
         type=float,
-        help="wall budget of this invocation: no new stage or training starts after it "
-        "(run again to resume)",
+        help="wall budget of this invocation: after it no new training seed is begun (the "
+        "models of a seed already begun are finished) and no new stage starts; run again to "
+        "resume",
     )
     parser.add_argument(
         "--stages",
@@ -701,6 +711,23 @@ def main(argv: list[str] | None = None) -> int:
         proto.per_position = args.per_position
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    lock = out / ".lock"
+    if lock.exists():
+        try:
+            other = int(lock.read_text())
+            os.kill(other, 0)
+        except (ValueError, ProcessLookupError, PermissionError):
+            other = None
+        if other is not None:
+            parser.exit(2, f"reproduce_table1: error: {out} is in use by process {other}\n")
+    lock.write_text(str(os.getpid()))
+    try:
+        return _run(args, proto, out)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run(args, proto: Protocol, out: Path) -> int:
     manifest = Manifest(out / "manifest.json", proto)
     budget = Budget(args.budget_minutes)
     runs = finished_runs(out, proto)
