@@ -89,8 +89,21 @@ class TrainConfig:
     #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
     #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
     encoder_bf16: bool = False
+    #: Random temporal clipping (the paper's open question; 0 = off, the paper: whole padded
+    #: sequences). Each step draws one window length in [clip_min_steps, padded length] for the
+    #: batch and a start per sequence; the LSTM starts from zero at the window's start, so it
+    #: cannot count time from the start of the task.
+    clip_min_steps: int = 0
+    #: Image augmentation (0 = off): a random pad-and-crop shift of up to this many pixels
+    #: (edge pixels replicated), the same shift for every frame of a sequence; the sequences of
+    #: one demonstration in a batch share it, so each frame is still encoded once.
+    image_shift_px: int = 0
 
     def validate(self) -> None:
+        if self.clip_min_steps < 0:
+            raise ConfigError(f"clip_min_steps must be >= 0, got {self.clip_min_steps}")
+        if not 0 <= self.image_shift_px <= 16:
+            raise ConfigError(f"image_shift_px must be in 0..16, got {self.image_shift_px}")
         if self.input_noise_space not in NOISE_SPACES:
             raise ConfigError(
                 f"input_noise_space must be one of {NOISE_SPACES}, got {self.input_noise_space!r}"

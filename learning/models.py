@@ -63,6 +63,15 @@ def _compile_stack_step():
 _stack_step = _compile_stack_step()
 
 
+def shift_images(images: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
+    """(N, H, W, C) images moved down by ``dy`` and right by ``dx`` pixels (negative: up, left),
+    the uncovered border filled by replicating the edge pixels (pad-and-crop)."""
+    h, w = images.shape[-3], images.shape[-2]
+    rows = (torch.arange(h, device=images.device) - dy).clamp(0, h - 1)
+    cols = (torch.arange(w, device=images.device) - dx).clamp(0, w - 1)
+    return images[:, rows][:, :, cols]
+
+
 def _float32(t: torch.Tensor):
     """A context in which autocast is off (float32 math inside a bf16-autocast encoder)."""
     return torch.autocast(t.device.type, enabled=False)
@@ -212,14 +221,19 @@ class Policy(nn.Module):
         frames: torch.Tensor | None = None,
         image_index: torch.Tensor | None = None,
         bf16: bool = False,
+        image_shift: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
         precomputed features (B, T, 32), or as a frame store ``frames`` (F, 64, 64, 3) with
         ``image_index`` (B, T): then each distinct frame is encoded once, however many
-        sequences show it (the 10 phase offsets of a demonstration share their frames)."""
+        sequences show it (the 10 phase offsets of a demonstration share their frames).
+        ``image_shift`` (B, 2) integer (dy, dx) moves every frame of sequence b (training-time
+        augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once."""
         if features is not None:
             z = features
+        elif frames is not None and image_shift is not None:
+            z = self._encode_shifted(frames, image_index, image_shift, bf16)
         elif frames is not None:
             unique, inverse = torch.unique(image_index, return_inverse=True)
             z = self.encode(frames[unique], bf16)[inverse]
@@ -228,6 +242,20 @@ class Policy(nn.Module):
         x = (joints_raw - self.in_mean) / self.in_std
         y, _ = self.lstm(x, z)
         return y * self.out_std + self.out_mean
+
+    def _encode_shifted(self, frames, image_index, image_shift, bf16: bool) -> torch.Tensor:
+        span = 129  # shift codes for |dy|, |dx| <= 64
+        code = (image_shift[:, 0] + 64) * span + (image_shift[:, 1] + 64)
+        key = image_index * span * span + code.to(image_index.device)[:, None]
+        unique, inverse = torch.unique(key, return_inverse=True)
+        images = frames[unique // (span * span)]
+        shift = unique % (span * span)
+        dy, dx = shift // span - 64, shift % span - 64
+        shifted = torch.empty_like(images)
+        for a, b in torch.unique(torch.stack([dy, dx], 1), dim=0).tolist():
+            sel = (dy == a) & (dx == b)
+            shifted[sel] = shift_images(images[sel], a, b)
+        return self.encode(shifted, bf16)[inverse]
 
     # ----------------------------------------------------------------------- inference path
     def fuse(self) -> None:

@@ -15,7 +15,9 @@ class PipelineConfig:
     positions: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
     per_position: int = 3
     val_per_position: int = 1
-    preset: str = "cpu"
+    #: The configuration of the Table I reproduction (results/table1): the paper's 6 LSTM layers
+    #: at CPU widths, each-layer input, the last checkpoint.
+    preset: str = "table1"
     encoder: str = "mlp"
     each_layer_input: bool = True
     train_minutes: float = 8.0
@@ -24,6 +26,10 @@ class PipelineConfig:
     workers: int = 2
     video_position: float = 2.0
     seed: int = 0
+    #: Evaluated checkpoint. "last": the best-validation checkpoint favours models that ignore
+    #: the image (results/table1: best validation MSE 0.0038 without each-layer input vs 0.0047
+    #: with it, at 29.1 % vs 49.1 % success).
+    checkpoint: str = "last"
 
 
 def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
@@ -66,13 +72,18 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     positions = list(cfg.eval_positions or GRID_POSITIONS)
     log(f"[3/5] evaluating {len(positions)} positions x {cfg.eval_trials} trials ...")
     report = evaluate(
-        [run / "best.pt"], positions, cfg.eval_trials, out / "eval", cfg.workers, cfg.seed
+        [run / f"{cfg.checkpoint}.pt"],
+        positions,
+        cfg.eval_trials,
+        out / "eval",
+        cfg.workers,
+        cfg.seed,
     )
     times["evaluate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     log("[4/5] attribution matrix ...")
-    policy, state = policy_from_checkpoint(run / "best.pt")
+    policy, state = policy_from_checkpoint(run / f"{cfg.checkpoint}.pt")
     rollouts = sorted((out / "eval" / "rollouts" / "model0").glob("*.npz"))
     matrix = attribution_matrix(policy, rollouts)
     np.save(out / "attribution.npy", matrix)
@@ -141,7 +152,8 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         "|---|---|",
         *[f"| {k} | {v / 60:.1f} |" for k, v in times.items()],
         "",
-        "This is the `cpu` preset trained for minutes; the paper's models train 5000 epochs "
+        f"This is the `{cfg.preset}` preset trained for minutes (checkpoint `{cfg.checkpoint}`);"
+        " the paper's models train 5000 epochs "
         "(README: the paper-scale experiment).",
     ]
     path = out / "report.md"

@@ -88,6 +88,14 @@ def dataset_fingerprint(ts: TrainingSet) -> str:
     return h.hexdigest()[:16]
 
 
+def clip_windows(x, image_index, y, starts: np.ndarray, length: int):
+    """Each sequence b cut to its window [starts[b], starts[b] + length) (random temporal
+    clipping): inputs (B, T, 24), image indices (B, T), targets (B, T, 24)."""
+    t = torch.as_tensor(starts, device=x.device)[:, None] + torch.arange(length, device=x.device)
+    features = t[..., None].expand(-1, -1, x.shape[-1])
+    return x.gather(1, features), image_index.gather(1, t), y.gather(1, features)
+
+
 def masked_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     idx = torch.tensor(LOSS_FEATURES, device=pred.device)
     return torch.mean((pred.index_select(-1, idx) - target.index_select(-1, idx)) ** 2)
@@ -179,10 +187,36 @@ class Trainer:
             x = x + noise
         return x, self.image_index[rows_t], self.targets[rows_t]
 
-    def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor) -> torch.Tensor:
+    def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor, shift=None):
         return model(
-            x, frames=self.frames, image_index=image_index, bf16=self.config.train.encoder_bf16
+            x,
+            frames=self.frames,
+            image_index=image_index,
+            bf16=self.config.train.encoder_bf16,
+            image_shift=shift,
         )
+
+    def augmentation(self, epoch: int, step: int, rows: np.ndarray):
+        """The step's random windows ``(starts (B,), length)`` and image shifts ``(B, 2)`` for
+        the whole global batch (None when off), drawn from (seed, epoch, step): every rank draws
+        the same, and ``--resume`` repeats them."""
+        cfg = self.config.train
+        if not (cfg.clip_min_steps or cfg.image_shift_px):
+            return None, None
+        gen = np.random.default_rng([cfg.seed, epoch, step, 7])
+        windows = shifts = None
+        if cfg.clip_min_steps:
+            length = int(
+                gen.integers(min(cfg.clip_min_steps, self.data.seq_len), self.data.seq_len + 1)
+            )
+            starts = gen.integers(0, self.data.seq_len - length + 1, size=len(rows))
+            windows = (starts, length)
+        if cfg.image_shift_px:
+            n = cfg.image_shift_px
+            episodes = self.data.episode[rows]
+            per_episode = {e: gen.integers(-n, n + 1, size=2) for e in np.unique(episodes)}
+            shifts = np.stack([per_episode[e] for e in episodes]).astype(np.int64)
+        return windows, shifts
 
     def epoch_order(self, epoch: int) -> np.ndarray:
         """The epoch's sequence order. With ``offsets_per_batch`` = k > 1, consecutive groups of
@@ -220,7 +254,11 @@ class Trainer:
         mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
         self.model.train()
         x, image_index, y = self._batch(rows[mine], noise[mine])
-        loss = masked_mse(self._predict(self.model, x, image_index), y)
+        windows, shifts = self.augmentation(epoch, step, rows)
+        if windows is not None:
+            x, image_index, y = clip_windows(x, image_index, y, windows[0][mine], windows[1])
+        shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
+        loss = masked_mse(self._predict(self.model, x, image_index, shift), y)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()

@@ -521,3 +521,80 @@ def test_autonomous_policy_sees_the_builders_low_pass_filter(smoke_run, data):
     np.testing.assert_allclose(result.features, filtered[::10], atol=1e-5)
     omega_raw = result.raw_features[::10, 8:16]
     assert np.abs(result.features[:, 8:16] - omega_raw).max() > 1e-3  # really filtered
+
+
+def test_clip_windows_are_contiguous_slices_of_the_source(data, tmp_path):
+    from learning.train import clip_windows
+
+    base = preset("smoke")
+    config = Config(base.model, replace(base.train, clip_min_steps=30, batch_size=4))
+    trainer = Trainer(config, data, tmp_path, torch.device("cpu"))
+    rows = trainer.epoch_order(0)[:4]
+    (starts, length), shifts = trainer.augmentation(0, 0, rows)
+    assert shifts is None and 30 <= length <= data.seq_len
+    assert np.all(starts >= 0) and np.all(starts + length <= data.seq_len)
+    x, idx, y = trainer._batch(rows, None)
+    cx, cidx, cy = clip_windows(x, idx, y, starts, length)
+    for b, s in enumerate(starts):
+        assert torch.equal(cx[b], x[b, s : s + length])
+        assert torch.equal(cy[b], y[b, s : s + length])
+        assert torch.equal(cidx[b], idx[b, s : s + length])
+    (starts2, length2), _ = trainer.augmentation(0, 0, rows)
+    assert length2 == length and np.array_equal(starts2, starts)  # seeded: resume repeats it
+    trainer.train_step(0, 0)  # a clipped step runs end to end
+
+
+def test_image_shift_moves_the_image_and_replicates_the_edge():
+    from learning.models import shift_images
+
+    images = torch.zeros(1, 64, 64, 3, dtype=torch.uint8)
+    images[0, 20, 30] = 200
+    images[0, :, 0] = 50  # left edge column
+    moved = shift_images(images, 3, -2)
+    assert moved[0, 23, 28, 0] == 200 and moved[0, 20, 30, 0] == 0
+    moved = shift_images(images, 0, 4)
+    assert torch.all(moved[0, :, :5] == 50)  # uncovered columns copy the edge
+    assert torch.equal(shift_images(images, 0, 0), images)
+
+
+def test_shifted_training_encodes_the_shifted_frames(data, tmp_path):
+    torch.manual_seed(4)
+    policy = Policy(preset("smoke", "spatial-softmax").model).eval()
+    frames = torch.as_tensor(data.frames[:40])
+    index = torch.arange(40).reshape(2, 20)
+    shift = torch.tensor([[2, -3], [0, 1]])
+    joints = torch.randn(2, 20, 24)
+    from learning.models import shift_images
+
+    explicit = torch.stack([shift_images(frames[index[b]], *shift[b].tolist()) for b in range(2)])
+    with torch.no_grad():
+        a = policy(joints, frames=frames, image_index=index, image_shift=shift)
+        b = policy(joints, images=explicit)
+        c = policy(joints, frames=frames, image_index=index)
+    np.testing.assert_allclose(a.numpy(), b.numpy(), atol=1e-6)
+    assert not np.allclose(a.numpy(), c.numpy(), atol=1e-4)  # the shift changed the input
+
+
+def test_augmentation_off_is_todays_training(data, tmp_path):
+    """With both options at 0, a step is bit-identical to the default configuration's; with
+    the shift on it is not."""
+    base = preset("smoke")
+
+    def weights_after_step(train_cfg, out):
+        torch.manual_seed(0)
+        trainer = Trainer(Config(base.model, train_cfg), data, out, torch.device("cpu"))
+        trainer.train_step(0, 0)
+        return [p.detach().clone() for p in trainer.policy.parameters()]
+
+    # As bilateral-train does on a CPU: the gradient of the frame index (repeated frames) is
+    # otherwise summed in a thread-dependent order.
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        default = weights_after_step(base.train, tmp_path / "a")
+        off = replace(base.train, clip_min_steps=0, image_shift_px=0)
+        off = weights_after_step(off, tmp_path / "b")
+        shifted = weights_after_step(replace(base.train, image_shift_px=4), tmp_path / "c")
+    finally:
+        torch.use_deterministic_algorithms(False)
+    assert all(torch.equal(p, q) for p, q in zip(default, off, strict=True))
+    assert not all(torch.equal(p, q) for p, q in zip(default, shifted, strict=True))
