@@ -15,9 +15,10 @@ class PipelineConfig:
     positions: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
     per_position: int = 3
     val_per_position: int = 1
-    #: The configuration of the Table I reproduction (results/table1): the paper's 6 LSTM layers
-    #: at CPU widths, each-layer input, the last checkpoint.
-    preset: str = "table1"
+    #: Kept at ``cpu`` (4 x 96) with the best-validation checkpoint: one demo run with the
+    #: ``table1`` preset and ``last`` gave 31.8 % over 22 rollouts, against 36.4 % and 59.1 %
+    #: for earlier runs of this configuration (README).
+    preset: str = "cpu"
     encoder: str = "mlp"
     each_layer_input: bool = True
     train_minutes: float = 8.0
@@ -26,10 +27,9 @@ class PipelineConfig:
     workers: int = 2
     video_position: float = 2.0
     seed: int = 0
-    #: Evaluated checkpoint. "last": the best-validation checkpoint favours models that ignore
-    #: the image (results/table1: best validation MSE 0.0038 without each-layer input vs 0.0047
-    #: with it, at 29.1 % vs 49.1 % success).
-    checkpoint: str = "last"
+    #: Evaluated checkpoint, "best" or "last" (results/table1 evaluates "last": there the
+    #: best-validation criterion favours the model class that ignores the image).
+    checkpoint: str = "best"
 
 
 def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:

@@ -1,6 +1,6 @@
 """``make demo``: the project's main job, end to end on the built-in simulation.
 
-Collects a small teleoperated dataset, trains the ``table1`` preset with each-layer input for a
+Collects a small teleoperated dataset, trains the ``cpu`` preset with each-layer input for a
 bounded time, evaluates autonomous runs over the paper's 11 positions, computes the attribution
 matrix, records a video, and writes ``report.md`` into a new run directory (about 10 minutes on
 a 2-core machine). ``--quick`` shrinks every stage to a couple of minutes.
