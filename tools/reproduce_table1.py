@@ -75,7 +75,8 @@ class Protocol:
     collect_seed: int = 0
     seeds: tuple[int, ...] = (0, 1)
     #: Wall-time budget per training [min] by encoder (None: train the preset's epochs).
-    train_minutes: dict = field(default_factory=lambda: {"mlp": 12.0, "spatial-softmax": 12.0})
+    #: The committed results/table1 run: CNN+MLP its 300 epochs, spatial softmax 55 minutes.
+    train_minutes: dict = field(default_factory=lambda: {"mlp": None, "spatial-softmax": 55.0})
     epochs: int | None = None  # None: the preset's
     config: str | None = None  # TOML overriding the preset for every model
     checkpoint: str = "last"
@@ -626,7 +627,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs=2,
         metavar=("MLP", "SS"),
         help="wall budget per training [min] for CNN+MLP and CNN+spatial softmax "
-        "(default 12 12 for table1, none for paper); 0 = no limit",
+        "(default 0 55 for table1, as in results/table1; no limit for paper); 0 = no limit",
     )
     parser.add_argument(
         "--checkpoint",
