@@ -60,6 +60,20 @@ def test_resume_skips_finished_work_and_resumes_a_killed_training(trained):
     assert (run / "done.json").exists()
 
 
+def test_spent_budget_finishes_a_begun_seed_but_begins_no_new_one(trained):
+    out, _ = trained
+    for name in ("ss-wo-s0", "ss-w-s0"):
+        (out / "runs" / name / "done.json").unlink()  # seed 0 begun, two of its models unfinished
+    args = ["--out", out, *SMALL[:-1], "0", "1", "--stages", "train", "--budget-minutes", "0"]
+    result = _tool(*args)
+    assert result.returncode == 0, result.stderr
+    assert (
+        "start ss-wo-s0 (resumed)" in result.stdout and "start ss-w-s0 (resumed)" in result.stdout
+    )
+    assert "not started: ['mlp-wo-s1', 'mlp-w-s1', 'ss-wo-s1', 'ss-w-s1']" in result.stdout
+    assert not (out / "runs" / "mlp-wo-s1").exists()
+
+
 def test_eval_attribution_and_report(trained):
     out, _ = trained
     result = _tool(

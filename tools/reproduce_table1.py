@@ -38,7 +38,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads: headless rende
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
-import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -356,18 +355,17 @@ def stage_eval(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest,
     return report
 
 
-def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest) -> dict:
+def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest) -> None:
     from learning.attribution import attribution_matrix, plot_matrix
     from learning.checkpoint import policy_from_checkpoint
 
     t0 = time.perf_counter()
     adir = out / "attribution"
     adir.mkdir(exist_ok=True)
-    shares = {}
     for run in runs:
         npy = adir / f"{run.name}.npy"
-        policy, _ = policy_from_checkpoint(run / f"{proto.checkpoint}.pt")
         if not npy.exists():
+            policy, _ = policy_from_checkpoint(run / f"{proto.checkpoint}.pt")
             rollouts = sorted((out / "rollouts" / run.name).glob("*.npz"))
             log(f"attribution: {run.name} over {len(rollouts)} rollouts")
             matrix = attribution_matrix(policy, rollouts, progress=False)
@@ -380,10 +378,15 @@ def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Ma
                 f"{run.name}: {policy.cfg.encoder}, image input mask {mask} "
                 f"({len(rollouts)} rollouts)",
             )
-        matrix = np.load(npy)
-        shares[run.name] = float(matrix[:, 24:56].max(axis=1).mean())
     manifest.stage("attribution", time.perf_counter() - t0)
-    return shares
+
+
+def image_shares(out: Path) -> dict[str, float]:
+    """Per run: the mean over outputs of the largest image-feature attribution."""
+    return {
+        p.stem: float(np.load(p)[:, 24:56].max(axis=1).mean())
+        for p in (out / "attribution").glob("*.npy")
+    }
 
 
 # ------------------------------------------------------------------------------ report
@@ -413,10 +416,11 @@ def demonstration_slope(data: Path) -> float:
     return response_slope(values)
 
 
-def write_report(out: Path, proto: Protocol, runs: list[Path], shares: dict, manifest: Manifest):
+def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest):
     from controllers.safety import COMMAND_JUMP
 
     t0 = time.perf_counter()
+    shares = image_shares(out)
     report = json.loads((out / "success.json").read_text())
     positions = report["positions"]
     by_run = {Path(path).parent.name: model for path, model in report["models"].items()}
@@ -583,13 +587,15 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
     """Weights-only copies of the evaluated checkpoints, when small enough to commit."""
     import torch
 
+    from learning.checkpoint import load_checkpoint
+
     models = out / "models"
     models.mkdir(exist_ok=True)
     for run in runs:
         dst = models / f"{run.name}.pt"
         if dst.exists():
             continue
-        state = torch.load(run / f"{proto.checkpoint}.pt", map_location="cpu", weights_only=False)
+        state = load_checkpoint(run / f"{proto.checkpoint}.pt")
         state["optimizer"] = None
         tmp = dst.with_suffix(".tmp")
         torch.save(state, tmp)
@@ -740,21 +746,14 @@ def _run(args, proto: Protocol, out: Path) -> int:
             manifest.save()
         if "train" in args.stages:
             runs = stage_train(out, proto, manifest, budget)
-        shares = {}
         if "eval" in args.stages:
             budget.check("eval")
             stage_eval(out, proto, runs, manifest, not args.no_progress)
         if "attribution" in args.stages:
             budget.check("attribution")
-            shares = stage_attribution(out, proto, runs, manifest)
+            stage_attribution(out, proto, runs, manifest)
         if "report" in args.stages:
-            if not shares:
-                adir = out / "attribution"
-                shares = {
-                    p.stem: float(np.load(p)[:, 24:56].max(axis=1).mean())
-                    for p in adir.glob("*.npy")
-                }
-            write_report(out, proto, runs, shares, manifest)
+            write_report(out, proto, runs, manifest)
             log(f"report: {out / 'report.md'}")
     except BudgetSpent as exc:
         log(f"wall budget spent before stage {exc}; run the same command again to resume")
@@ -762,8 +761,6 @@ def _run(args, proto: Protocol, out: Path) -> int:
     except KeyboardInterrupt:
         log("interrupted; run the same command again to resume")
         return 130
-    finally:
-        shutil.rmtree(out / "tmp", ignore_errors=True)
     print((out / "success.md").read_text() if (out / "success.md").exists() else "")
     return 0
 
