@@ -58,15 +58,133 @@ PAPER_TABLE = {
     ("spatial-softmax", True): [100, 100, 100, 100, 100, 80, 100, 100, 80, 80, 100, 94.5],
 }
 PAPER_POSITIONS = (-0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
-MODELS = (("mlp", False), ("mlp", True), ("spatial-softmax", False), ("spatial-softmax", True))
 ENCODER_LABEL = {"mlp": "CNN + MLP", "spatial-softmax": "CNN + spatial softmax"}
 MAX_COMMITTED_MB = 5.0
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One model of a study: encoder, each-layer input, and the TOML fields set on top of the
+    preset (``[model]`` / ``[train]``). Runs are named ``<name>-s<seed>``."""
+
+    name: str
+    encoder: str
+    each: bool
+    label: str = ""
+    #: Where the image enters, by name (MASKS; resolved for the preset's number of layers);
+    #: "" = from ``each``.
+    mask: str = ""
+    train: tuple = ()  # ((field, value), ...) for [train]
+    #: Budget unit: once the wall budget is spent, a (group, seed) whose first training has
+    #: begun is still finished, no other is begun (Table I: one group, so a seed's four models
+    #: are always complete; the open questions: one group per question).
+    group: str = "table1"
+
+    def overrides(self, layers: int) -> dict:
+        """The TOML tables this variant sets, for a model of ``layers`` LSTM layers."""
+        parts = {}
+        if self.mask:
+            parts["model"] = {"feature_mask": list(MASKS[self.mask](layers))}
+        if self.train:
+            parts["train"] = dict(self.train)
+        return parts
+
+
+#: Image-input masks by name: one flag per LSTM layer, then the output layer's.
+MASKS = {
+    "output": lambda n: [False] * n + [True],
+    "first-output": lambda n: [True] + [False] * (n - 1) + [True],
+    "first-half": lambda n: [k < n // 2 for k in range(n)] + [False],
+    "second-half": lambda n: [k >= n // 2 for k in range(n)] + [False],
+}
+
+
+#: The paper's Table I: both encoders, without and with each-layer input.
+TABLE1 = (
+    Variant("mlp-wo", "mlp", False, "CNN + MLP, w/o"),
+    Variant("mlp-w", "mlp", True, "CNN + MLP, w/"),
+    Variant("ss-wo", "spatial-softmax", False, "CNN + spatial softmax, w/o"),
+    Variant("ss-w", "spatial-softmax", True, "CNN + spatial softmax, w/"),
+)
+
+#: Clipping window: at least 2 s of the 50 Hz sequences (README: random temporal clipping).
+CLIP_MIN_STEPS = 100
+#: Image shift: +-2 px, under half the object's ~6 px width; the object moves ~2.5 px per grid
+#: unit in the 64x64 image, so a larger shift would blur where it is (README: image shift).
+SHIFT_PX = 2
+
+
+#: The paper's open questions (Conclusion) and image augmentation, on the encoder that did
+#: better in results/table1 (CNN+MLP); the first and last masks are Table I's w/o and w/ runs.
+OPEN_QUESTIONS = (
+    Variant("mlp-wo", "mlp", False, "first layer only (= w/o)", group="layers"),
+    Variant("mlp-w", "mlp", True, "every layer + output (= w/)", group="layers"),
+    Variant(
+        "mlp-w-clip",
+        "mlp",
+        True,
+        "w/, clipped",
+        train=(("clip_min_steps", CLIP_MIN_STEPS),),
+        group="clip",
+    ),
+    Variant(
+        "mlp-wo-clip",
+        "mlp",
+        False,
+        "w/o, clipped",
+        train=(("clip_min_steps", CLIP_MIN_STEPS),),
+        group="clip",
+    ),
+    Variant("mlp-output", "mlp", True, "output layer only", mask="output", group="layers"),
+    Variant(
+        "mlp-first-output",
+        "mlp",
+        True,
+        "first layer + output",
+        mask="first-output",
+        group="layers",
+    ),
+    Variant(
+        "mlp-first-half",
+        "mlp",
+        True,
+        "first half of the LSTM layers",
+        mask="first-half",
+        group="layers",
+    ),
+    Variant(
+        "mlp-second-half",
+        "mlp",
+        True,
+        "second half of the LSTM layers",
+        mask="second-half",
+        group="layers",
+    ),
+    Variant(
+        "mlp-w-shift",
+        "mlp",
+        True,
+        f"w/, shift +-{SHIFT_PX} px",
+        train=(("image_shift_px", SHIFT_PX),),
+        group="shift",
+    ),
+    Variant(
+        "mlp-wo-shift",
+        "mlp",
+        False,
+        f"w/o, shift +-{SHIFT_PX} px",
+        train=(("image_shift_px", SHIFT_PX),),
+        group="shift",
+    ),
+)
+STUDIES = {"table1": TABLE1, "open-questions": OPEN_QUESTIONS}
 
 
 @dataclass
 class Protocol:
     """Every setting of one reproduction; saved in the manifest."""
 
+    study: str = "table1"  # the models: STUDIES[study]
     preset: str = "table1"
     positions: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
     per_position: int = 5  # paper: 4 training + 1 validation per position
@@ -85,9 +203,19 @@ class Protocol:
     workers: int = 2
     parallel: int = 2  # trainings at a time
     threads: int = 1  # torch threads per training
+    #: Demonstrations from another experiment directory (same protocol) instead of OUT/data.
+    data: str | None = None
+    #: Finished runs of an experiment on the same data to reuse by name (same configuration).
+    reuse: str | None = None
 
-    def run_name(self, encoder: str, each: bool, seed: int) -> str:
-        return f"{'mlp' if encoder == 'mlp' else 'ss'}-{'w' if each else 'wo'}-s{seed}"
+    def variants(self) -> tuple[Variant, ...]:
+        return STUDIES[self.study]
+
+    def run_name(self, variant: Variant, seed: int) -> str:
+        return f"{variant.name}-s{seed}"
+
+    def data_dir(self, out: Path) -> Path:
+        return Path(self.data) if self.data else out / "data"
 
 
 def log(message: str) -> None:
@@ -169,7 +297,7 @@ class BudgetSpent(RuntimeError):
 def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool) -> dict:
     from bilateral.collect import collect
 
-    data = out / "data"
+    data = proto.data_dir(out)
     expected = len(proto.positions) * proto.per_position
     summary_path = data / "summary.json"
     if summary_path.exists():
@@ -177,11 +305,13 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
         if summary.get("total", {}).get("episodes") == expected:
             log(f"collect: {data} already holds {expected} demonstrations")
             return summary
-        if summary.get("total", {}).get("episodes", 0) > 0:
+        if summary.get("total", {}).get("episodes", 0) > 0 or proto.data:
             raise SystemExit(
                 f"reproduce_table1: error: {data} holds {summary['total']['episodes']} "
                 f"demonstrations, the protocol {expected}; use another --out"
             )
+    if proto.data:
+        raise SystemExit(f"reproduce_table1: error: --data {data}: no summary.json there")
     log(f"collect: {expected} demonstrations at positions {list(proto.positions)}")
     t0 = time.perf_counter()
     summary = collect(
@@ -196,30 +326,73 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
     return summary
 
 
-def _train_command(out: Path, proto: Protocol, encoder: str, each: bool, seed: int) -> list:
-    run = out / "runs" / proto.run_name(encoder, each, seed)
+def variant_config(out: Path, proto: Protocol, variant: Variant) -> Path | None:
+    """The TOML given to ``bilateral-train`` for a variant: the protocol's ``--config`` with the
+    variant's fields set on top (``OUT/configs/<name>.toml``); None when neither sets any."""
+    import tomllib
+
+    from learning.config import preset
+
+    merged: dict = {}
+    config = preset(proto.preset, variant.encoder, variant.each)
+    if proto.config:
+        merged = tomllib.loads(Path(proto.config).read_text())
+        config = config.overridden(proto.config)
+    for section, values in variant.overrides(config.model.lstm_layers).items():
+        merged.setdefault(section, {}).update(values)
+    if not merged:
+        return None
+    path = out / "configs" / f"{variant.name}.toml"
+    path.parent.mkdir(exist_ok=True)
+    text = write_toml(merged)
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+    return path
+
+
+def write_toml(data: dict) -> str:
+    """Tables of scalars and lists (what a configuration holds) as TOML."""
+
+    def value(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, str):
+            return json.dumps(v)
+        return repr(v)
+
+    lines = []
+    for section, values in data.items():
+        lines += [f"[{section}]", *(f"{k} = {value(v)}" for k, v in values.items()), ""]
+    return "\n".join(lines)
+
+
+def _train_command(out: Path, proto: Protocol, variant: Variant, seed: int) -> list:
+    run = out / "runs" / proto.run_name(variant, seed)
     cmd = [
         sys.executable,
         "-m",
         "learning.train",
         "--data",
-        str(out / "data"),
+        str(proto.data_dir(out)),
         "--preset",
         proto.preset,
         "--encoder",
-        encoder,
-        "--each-layer-input" if each else "--no-each-layer-input",
+        variant.encoder,
+        "--each-layer-input" if variant.each else "--no-each-layer-input",
         "--seed",
         str(seed),
         "--out",
         str(run),
         "--no-progress",
     ]
-    if proto.config:
-        cmd += ["--config", proto.config]
+    config = variant_config(out, proto, variant)
+    if config is not None:
+        cmd += ["--config", str(config)]
     if proto.epochs:
         cmd += ["--epochs", str(proto.epochs)]
-    minutes = (proto.train_minutes or {}).get(encoder)
+    minutes = (proto.train_minutes or {}).get(variant.encoder)
     if minutes:
         cmd += ["--max-minutes", f"{minutes:g}"]
     if (run / "last.pt").exists():
@@ -227,29 +400,80 @@ def _train_command(out: Path, proto: Protocol, encoder: str, each: bool, seed: i
     return cmd
 
 
+def expected_config(out: Path, proto: Protocol, variant: Variant, seed: int) -> dict:
+    """The configuration ``bilateral-train`` writes to ``config.json`` for this job."""
+    from dataclasses import replace
+
+    from learning.config import Config, preset
+
+    config = preset(proto.preset, variant.encoder, variant.each)
+    toml = variant_config(out, proto, variant)
+    if toml is not None:
+        config = config.overridden(toml)
+    overrides = {"seed": seed, "max_minutes": (proto.train_minutes or {}).get(variant.encoder)}
+    if proto.epochs:
+        overrides["epochs"] = proto.epochs
+    config = Config(config.model, replace(config.train, **overrides))
+    return json.loads(json.dumps(config.to_dict()))
+
+
+def reuse_runs(out: Path, proto: Protocol, jobs: list, manifest: Manifest) -> None:
+    """Copy finished runs of ``proto.reuse`` that this study needs: same name, same
+    configuration, trained on a dataset with the same summary. Anything else is trained."""
+    import shutil
+
+    from learning.config import Config
+
+    src_root = Path(proto.reuse)
+    src_data = json.loads((src_root / "manifest.json").read_text()).get("protocol", {})
+    src_summary = Path(src_data.get("data") or src_root / "data") / "summary.json"
+    ours = proto.data_dir(out) / "summary.json"
+    if not (src_summary.exists() and ours.exists()):
+        raise SystemExit(f"reproduce_table1: error: --reuse {src_root}: no dataset summary")
+    same_data = json.loads(src_summary.read_text()) == json.loads(ours.read_text())
+    for variant, seed in jobs:
+        name = proto.run_name(variant, seed)
+        src, dst = src_root / "runs" / name, out / "runs" / name
+        if dst.exists() or not (src / "done.json").exists():
+            continue
+        # Fields added since that run was trained take their defaults (off = the same training).
+        config = Config.from_dict(json.loads((src / "config.json").read_text()), str(src))
+        config = json.loads(json.dumps(config.to_dict()))
+        if not same_data or config != expected_config(out, proto, variant, seed):
+            log(f"train: {src} differs from {name} (data or configuration); not reused")
+            continue
+        shutil.copytree(src, dst)
+        (dst / "REUSED_FROM.txt").write_text(f"{src.resolve()}\n")
+        manifest.data.setdefault("reused", {})[name] = str(src)
+        manifest.save()
+        log(f"train: {name} reused from {src}")
+
+
 def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
-    """Train every (model, seed), seed-major (all four models of the first seed first), and
-    return the finished runs. Once ``budget`` is spent no new seed is begun (the models of a
-    seed already begun still are); those left are reported and run when the tool is started
-    again."""
-    jobs = [(e, w, s) for s in proto.seeds for e, w in MODELS]
-    todo = [j for j in jobs if not (out / "runs" / proto.run_name(*j) / "done.json").exists()]
+    """Train every (variant, seed), seed-major (all models of the first seed first), and
+    return the finished runs. Once ``budget`` is spent no new (group, seed) is begun (the
+    models of one already begun still are); those left are reported and run when the tool is
+    started again."""
+    jobs = [(v, s) for s in proto.seeds for v in proto.variants()]
+    if proto.reuse:
+        reuse_runs(out, proto, jobs, manifest)
+    todo = [j for j in jobs if not (_r(out, proto, j) / "done.json").exists()]
     log(f"train: {len(jobs) - len(todo)} of {len(jobs)} trainings done; {len(todo)} to run")
     env = dict(os.environ, OMP_NUM_THREADS=str(proto.threads), MKL_NUM_THREADS=str(proto.threads))
     running: list[tuple[tuple, subprocess.Popen, float]] = []
-    # A seed whose first model has started is finished even past the budget, so a spent
-    # budget never leaves a table with some of one seed's four models.
-    started_seeds = {s for e, w, s in jobs if (out / "runs" / proto.run_name(e, w, s)).exists()}
+    # A (group, seed) whose first model has started is finished even past the budget, so a
+    # spent budget never leaves a table with some of one seed's models.
+    started = {(v.group, s) for v, s in jobs if _r(out, proto, (v, s)).exists()}
     t_stage = time.perf_counter()
     while todo or running:
         while (
             todo
             and len(running) < proto.parallel
-            and (budget.left_minutes() > 0 or todo[0][2] in started_seeds)
+            and (budget.left_minutes() > 0 or (todo[0][0].group, todo[0][1]) in started)
         ):
             job = todo.pop(0)
-            started_seeds.add(job[2])
-            run = out / "runs" / proto.run_name(*job)
+            started.add((job[0].group, job[1]))
+            run = _r(out, proto, job)
             run.mkdir(parents=True, exist_ok=True)
             cmd = _train_command(out, proto, *job)
             manifest.command(cmd)
@@ -258,7 +482,7 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
             proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=logf, stderr=subprocess.STDOUT)
             running.append((job, proc, time.perf_counter()))
         if todo and not running:  # budget spent: leave the rest for the next invocation
-            log(f"train: wall budget spent; not started: {[proto.run_name(*j) for j in todo]}")
+            log(f"train: wall budget spent; not started: {[_r(out, proto, j).name for j in todo]}")
             break
         time.sleep(5)
         for item in list(running):
@@ -266,7 +490,7 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
             if proc.poll() is None:
                 continue
             running.remove(item)
-            run = out / "runs" / proto.run_name(*job)
+            run = _r(out, proto, job)
             if proc.returncode != 0:
                 for _, other, _ in running:
                     other.terminate()
@@ -285,7 +509,7 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
             log(f"train: {run.name} done: {info['epochs']} epochs, val {info['last_val']:.4g}")
         if running and int(time.perf_counter() - t_stage) % 60 < 5:
             states = ", ".join(
-                f"{proto.run_name(*j)} epoch {len(_history(_r(out, proto, j)))}"
+                f"{_r(out, proto, j).name} epoch {len(_history(_r(out, proto, j)))}"
                 for j, _, _ in running
             )
             log(f"train: {states}")
@@ -294,8 +518,8 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
 
 
 def finished_runs(out: Path, proto: Protocol) -> list[Path]:
-    """Runs with a finished training, in table order (model-major, then seed)."""
-    runs = [out / "runs" / proto.run_name(e, w, s) for e, w in MODELS for s in proto.seeds]
+    """Runs with a finished training, in table order (variant-major, then seed)."""
+    runs = [_r(out, proto, (v, s)) for v in proto.variants() for s in proto.seeds]
     return [run for run in runs if (run / "done.json").exists()]
 
 
@@ -417,25 +641,23 @@ def demonstration_slope(data: Path) -> float:
 
 
 def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest):
-    from controllers.safety import COMMAND_JUMP
-
     t0 = time.perf_counter()
-    shares = image_shares(out)
     report = json.loads((out / "success.json").read_text())
-    positions = report["positions"]
     by_run = {Path(path).parent.name: model for path, model in report["models"].items()}
     runs = [run for run in runs if run.name in by_run]
     _loss_figure(out / "loss.png", runs)
-    demo_slope = demonstration_slope(out / "data")
-    summary = json.loads((out / "data" / "summary.json").read_text())
-
-    head = "| model | each layer input | source | " + " | ".join(f"{p:g}" for p in positions)
+    summary = json.loads((proto.data_dir(out) / "summary.json").read_text())
+    title = (
+        "Table I reproduced in simulation"
+        if proto.study == "table1"
+        else ("The paper's open questions, answered with the Table I protocol")
+    )
     lines = [
-        "# Table I reproduced in simulation",
+        f"# {title}",
         "",
         f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
-        f"`tools/reproduce_table1.py` (commit `{git_commit()}`); every command, setting and "
-        "stage time is in `manifest.json`.",
+        f"`tools/reproduce_table1.py --study {proto.study}` (commit `{git_commit()}`); every "
+        "command, setting and stage time is in `manifest.json`.",
         "",
         f"Protocol: {summary['total']['episodes']} teleoperated demonstrations at positions "
         f"{', '.join(f'{p:g}' for p in proto.positions)} "
@@ -443,9 +665,29 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         f"{proto.val_per_position} validation each; {summary['total']['lifted']} "
         f"lifted); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
         f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
-        f"{len(positions)} positions x {proto.eval_trials} trials with the same seeded "
-        "perturbations for every model. Success = the object lifted (paper, Task design).",
+        f"{len(report['positions'])} positions x {proto.eval_trials} trials with the same "
+        "seeded perturbations for every model. Success = the object lifted (paper, Task "
+        "design).",
         "",
+    ]
+    if proto.study == "table1":
+        lines += _table1_section(proto, report["positions"], by_run)
+    else:
+        lines += _questions_section(out, proto, report["positions"], by_run)
+    lines += ["![success per position](success.png)", ""]
+    lines += _diagnostics_section(out, proto, runs, by_run)
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    _copy_models(out, proto, runs)
+    manifest.stage("report", time.perf_counter() - t0)
+
+
+def _rates(model: dict, positions: list) -> list[float]:
+    return [100 * model["positions"][f"{p:g}"]["success_rate"] for p in positions]
+
+
+def _table1_section(proto: Protocol, positions: list, by_run: dict) -> list[str]:
+    head = "| model | each layer input | source | " + " | ".join(f"{p:g}" for p in positions)
+    lines = [
         "## Success rate [%]",
         "",
         head + " | total |",
@@ -453,7 +695,8 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     ]
     totals = {}
     grid = [float(p) for p in PAPER_POSITIONS]
-    for encoder, each in MODELS:
+    for variant in proto.variants():
+        encoder, each = variant.encoder, variant.each
         label = (ENCODER_LABEL[encoder], "w/" if each else "w/o")
         paper = PAPER_TABLE[(encoder, each)]
         lines.append(
@@ -463,11 +706,11 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         )
         rates = []
         for seed in proto.seeds:
-            model = by_run.get(proto.run_name(encoder, each, seed))
+            model = by_run.get(proto.run_name(variant, seed))
             if model is None:
                 lines.append(f"| {label[0]} | {label[1]} | ours, seed {seed} | not run |")
                 continue
-            row = [100 * model["positions"][f"{p:g}"]["success_rate"] for p in positions]
+            row = _rates(model, positions)
             rates.append(row + [100 * model["total"]])
             lines.append(
                 f"| {label[0]} | {label[1]} | ours, seed {seed} | "
@@ -482,19 +725,91 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
                 + f" | **{mean[-1]:.1f}** |"
             )
         if rates:
-            totals[(encoder, each)] = [r[-1] for r in rates]
-    lines += [
-        "",
-        "Spread over training seeds (total success, %): "
-        + "; ".join(
-            f"{ENCODER_LABEL[e]} {'w/' if w else 'w/o'}: "
-            + ", ".join(f"{v:.1f}" for v in vals)
-            + f" (range {max(vals) - min(vals):.1f})"
-            for (e, w), vals in totals.items()
-        ),
-        "",
-        "![success per position](success.png)",
-        "",
+            totals[variant.label] = [r[-1] for r in rates]
+    lines += ["", _spread_line(totals), ""]
+    return lines
+
+
+def _spread_line(totals: dict[str, list[float]]) -> str:
+    return "Spread over training seeds (total success, %): " + "; ".join(
+        f"{label}: " + ", ".join(f"{v:.1f}" for v in vals) + f" (range {max(vals) - min(vals):.1f})"
+        for label, vals in totals.items()
+    )
+
+
+#: The open questions' tables: title and the variants in each (the baselines first).
+QUESTIONS = (
+    (
+        "layers",
+        "Which layers need the image?",
+        ("mlp-wo", "mlp-output", "mlp-first-output", "mlp-first-half", "mlp-second-half", "mlp-w"),
+    ),
+    (
+        "clip",
+        "Does random temporal clipping help?",
+        ("mlp-wo", "mlp-wo-clip", "mlp-w", "mlp-w-clip"),
+    ),
+    (
+        "shift",
+        "Does image-shift augmentation help?",
+        ("mlp-wo", "mlp-wo-shift", "mlp-w", "mlp-w-shift"),
+    ),
+)
+
+
+def _questions_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
+    variants = {v.name: v for v in proto.variants()}
+    lines = []
+    for _, title, names in QUESTIONS:
+        lines += [
+            f"## {title}",
+            "",
+            "| model | image input mask (LSTM layers, output) | seed | "
+            + " | ".join(f"{p:g}" for p in positions)
+            + " | total |",
+            "|" + "---|" * (len(positions) + 4),
+        ]
+        totals = {}
+        for name in names:
+            variant = variants[name]
+            mask = _variant_mask(out, proto, variant)
+            extra = ", ".join(f"{k} {v}" for k, v in variant.train)
+            label = variant.label + (f" ({extra})" if extra else "")
+            rates = []
+            for seed in proto.seeds:
+                model = by_run.get(proto.run_name(variant, seed))
+                if model is None:
+                    lines.append(f"| {label} | {mask} | {seed} | not run |")
+                    continue
+                rates.append(100 * model["total"])
+                lines.append(
+                    f"| {label} | {mask} | {seed} | "
+                    + " | ".join(f"{v:.0f}" for v in _rates(model, positions))
+                    + f" | {100 * model['total']:.1f} |"
+                )
+            if len(rates) > 1:
+                lines.append(f"| {label} | {mask} | mean | | **{np.mean(rates):.1f}** |")
+            if rates:
+                totals[label] = rates
+        lines += [""]
+        if any(len(v) > 1 for v in totals.values()):
+            lines += [_spread_line(totals), ""]
+    return lines
+
+
+def _variant_mask(out: Path, proto: Protocol, variant: Variant) -> str:
+    from learning.config import Config
+
+    config = Config.from_dict(expected_config(out, proto, variant, proto.seeds[0]))
+    return "".join("1" if f else "0" for f in config.model.mask())
+
+
+def _diagnostics_section(out: Path, proto: Protocol, runs: list[Path], by_run: dict) -> list:
+    from controllers.safety import COMMAND_JUMP
+
+    shares = image_shares(out)
+    demo_slope = demonstration_slope(proto.data_dir(out))
+    lines = [
         "## Does the policy use the image? Diagnostics per run",
         "",
         "`theta_0 slope`: least-squares slope of the follower's base yaw during the approach "
@@ -528,12 +843,12 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
             f" | {jf} / {jo} | {100 * model['total']:.1f} % |"
         )
     lines += ["", f"## Attribution matrices (seed {proto.seeds[0]})", ""]
-    for encoder, each in MODELS:
-        name = proto.run_name(encoder, each, proto.seeds[0])
+    for variant in proto.variants():
+        name = proto.run_name(variant, proto.seeds[0])
         if not (out / "attribution" / f"{name}.png").exists():
             continue
         lines += [
-            f"**{ENCODER_LABEL[encoder]}, {'with' if each else 'without'} each-layer input**",
+            f"**{variant.label}** (`{name}`)",
             "",
             f"![attribution {name}](attribution/{name}.png)",
             "",
@@ -542,7 +857,7 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     analysis = out / "analysis.md"
     if analysis.exists():
         lines += [analysis.read_text().strip(), ""]
-    stages = manifest.data["stages"]
+    stages = json.loads((out / "manifest.json").read_text())["stages"]
     lines += [
         "## Wall time per stage",
         "",
@@ -552,9 +867,7 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         f"| total | {sum(v['seconds'] for v in stages.values()) / 60:.1f} |",
         "",
     ]
-    (out / "report.md").write_text("\n".join(lines) + "\n")
-    _copy_models(out, proto, runs)
-    manifest.stage("report", time.perf_counter() - t0)
+    return lines
 
 
 def _loss_figure(path: Path, runs: list[Path]) -> None:
@@ -616,6 +929,26 @@ def main(argv: list[str] | None = None) -> int:
         "evaluate 11 x 5, attribution, report); resumable.",
     )
     parser.add_argument("--out", type=Path, required=True, help="experiment directory")
+    parser.add_argument(
+        "--study",
+        choices=tuple(STUDIES),
+        default="table1",
+        help="the models: table1 (the paper's four, default) or open-questions (image input "
+        "at some layers only, random temporal clipping, image shift; CNN+MLP)",
+    )
+    parser.add_argument(
+        "--data",
+        type=Path,
+        help="use the demonstrations of this directory (with summary.json; e.g. "
+        "results/table1/data) instead of collecting OUT/data",
+    )
+    parser.add_argument(
+        "--reuse",
+        type=Path,
+        help="experiment directory whose finished runs of the same name, configuration and "
+        "dataset are copied instead of retrained (e.g. results/table1 for the open questions' "
+        "w/ and w/o rows)",
+    )
     parser.add_argument(
         "--preset",
         choices=PRESETS,
@@ -689,6 +1022,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     if args.config is not None and not args.config.is_file():
         parser.exit(2, f"reproduce_table1: error: --config {args.config}: no such file\n")
+    if args.data is not None and not (args.data / "summary.json").is_file():
+        parser.exit(2, f"reproduce_table1: error: --data {args.data}: no summary.json there\n")
+    if args.reuse is not None and not (args.reuse / "manifest.json").is_file():
+        parser.exit(2, f"reproduce_table1: error: --reuse {args.reuse}: no manifest.json there\n")
     minutes = None
     if args.train_minutes is not None:
         minutes = {
@@ -698,6 +1035,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.preset != "table1":
         minutes = {}
     proto = Protocol(
+        study=args.study,
+        data=str(args.data.resolve()) if args.data else None,
+        reuse=str(args.reuse.resolve()) if args.reuse else None,
         preset=args.preset,
         seeds=tuple(args.seeds),
         epochs=args.epochs,
