@@ -118,3 +118,49 @@ def test_bad_input_is_an_error(tmp_path):
     assert result.returncode == 2 and "7" in result.stderr
     result = _tool("--out", tmp_path / "x", "--config", tmp_path / "missing.toml")
     assert result.returncode == 2 and "missing.toml" in result.stderr
+
+
+def test_open_questions_reuse_table1_runs_and_train_the_variants(trained, tmp_path):
+    table1, _ = trained
+    out = tmp_path / "oq"
+    variants = ["mlp-wo", "mlp-w", "mlp-first-output", "mlp-w-clip"]
+    result = _tool(
+        "--study", "open-questions", "--out", out, "--data", table1 / "data", "--reuse", table1,
+        *SMALL, "--variants", *variants, "--stages", "collect", "train", "eval", "report",
+        "--eval-positions", "2", "--trials", "1", "--workers", "1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert not (out / "data").exists()  # the given demonstrations were used, none collected
+    for name in ("mlp-wo-s0", "mlp-w-s0"):  # same data and configuration: copied, not trained
+        source = (out / "runs" / name / "REUSED_FROM.txt").read_text().strip()
+        assert source == str((table1 / "runs" / name).resolve())
+        assert (out / "runs" / name / "log.csv").read_text() == (
+            table1 / "runs" / name / "log.csv"
+        ).read_text()
+    assert "2 of 4 trainings done; 2 to run" in result.stdout
+    config = json.loads((out / "runs" / "mlp-first-output-s0" / "config.json").read_text())
+    assert config["model"]["feature_mask"] == [True, False, True]  # smoke: 2 LSTM layers
+    assert config["train"]["clip_min_steps"] == 0
+    clip = json.loads((out / "runs" / "mlp-w-clip-s0" / "config.json").read_text())
+    assert clip["train"]["clip_min_steps"] == 100 and clip["model"]["feature_mask"] is None
+    report = (out / "report.md").read_text()
+    for title in ("Which layers need the image?", "random temporal clipping", "image-shift"):
+        assert title in report
+    assert "| first layer + output | 101 | 0 |" in report
+    assert "| output layer only | 001 | 0 | not run |" in report
+    assert len(json.loads((out / "success.json").read_text())["models"]) == 4
+
+
+def test_a_run_with_another_configuration_is_not_reused(trained, tmp_path):
+    table1, _ = trained
+    out = tmp_path / "other"
+    result = _tool(
+        "--study", "open-questions", "--out", out, "--data", table1 / "data", "--reuse", table1,
+        *SMALL, "--epochs", "2", "--variants", "mlp-w", "--stages", "train",
+        "--budget-minutes", "0",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "differs from mlp-w-s0" in result.stdout
+    assert not (out / "runs" / "mlp-w-s0").exists()
+    bad = _tool("--study", "open-questions", "--out", out, "--variants", "ss-w")
+    assert bad.returncode == 2 and "ss-w" in bad.stderr

@@ -207,9 +207,11 @@ class Protocol:
     data: str | None = None
     #: Finished runs of an experiment on the same data to reuse by name (same configuration).
     reuse: str | None = None
+    #: Only these variants of the study (None: all of them).
+    only: tuple[str, ...] | None = None
 
     def variants(self) -> tuple[Variant, ...]:
-        return STUDIES[self.study]
+        return tuple(v for v in STUDIES[self.study] if self.only is None or v.name in self.only)
 
     def run_name(self, variant: Variant, seed: int) -> str:
         return f"{variant.name}-s{seed}"
@@ -758,7 +760,7 @@ QUESTIONS = (
 
 
 def _questions_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
-    variants = {v.name: v for v in proto.variants()}
+    variants = {v.name: v for v in STUDIES[proto.study]}
     lines = []
     for _, title, names in QUESTIONS:
         lines += [
@@ -937,6 +939,14 @@ def main(argv: list[str] | None = None) -> int:
         "at some layers only, random temporal clipping, image shift; CNN+MLP)",
     )
     parser.add_argument(
+        "--variants",
+        nargs="+",
+        metavar="NAME",
+        help="only these models of the study (default all; names as in OUT/runs without -s<seed>: "
+        + "; ".join(f"{k}: {' '.join(v.name for v in vs)}" for k, vs in STUDIES.items())
+        + ")",
+    )
+    parser.add_argument(
         "--data",
         type=Path,
         help="use the demonstrations of this directory (with summary.json; e.g. "
@@ -1022,6 +1032,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     if args.config is not None and not args.config.is_file():
         parser.exit(2, f"reproduce_table1: error: --config {args.config}: no such file\n")
+    names = {v.name for v in STUDIES[args.study]}
+    if args.variants and not set(args.variants) <= names:
+        parser.error(
+            f"--variants: {sorted(set(args.variants) - names)} not in study {args.study} "
+            f"({' '.join(sorted(names))})"
+        )
     if args.data is not None and not (args.data / "summary.json").is_file():
         parser.exit(2, f"reproduce_table1: error: --data {args.data}: no summary.json there\n")
     if args.reuse is not None and not (args.reuse / "manifest.json").is_file():
@@ -1036,6 +1052,7 @@ def main(argv: list[str] | None = None) -> int:
         minutes = {}
     proto = Protocol(
         study=args.study,
+        only=tuple(args.variants) if args.variants else None,
         data=str(args.data.resolve()) if args.data else None,
         reuse=str(args.reuse.resolve()) if args.reuse else None,
         preset=args.preset,
