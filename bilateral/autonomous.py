@@ -23,7 +23,7 @@ import torch
 
 from bilateral.link import FOLLOWER, POLICY
 from bilateral.recorder import TICKS_PER_FRAME
-from bilateral.session import LINK_TIMEOUT, Watchdog, WatchedReceiver
+from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
 from bilateral.task import START_POSE
 from controllers.filters import SignalLowPass
 from controllers.hybrid import HybridController
@@ -58,13 +58,13 @@ def run_policy(
     link=None,
     params: ControllerParams | None = None,
     stop=None,
-    watchdog: tuple[int, int | None] | None = None,
+    watchdog: tuple[int, int | None, int] | None = None,
 ) -> RunResult:
     """One autonomous rollout of ``policy`` (see module docstring).
 
     ``prediction_hook(step, prediction) -> prediction`` can alter the policy's output (tests
     inject NaN with it); ``link`` (a :mod:`bilateral.link` link) carries the command from the
-    policy to the follower, with the watchdog ``(timeout_ticks, rearm_after)``.
+    policy to the follower, with the watchdog ``(timeout_ticks, rearm_after, max_age_ticks)``.
     """
     from sim.render import Camera
     from sim.scene import Scene
@@ -103,7 +103,7 @@ def run_policy(
     receiver = None
     if link is not None:
         receiver = WatchedReceiver(
-            link, FOLLOWER, Watchdog(*(watchdog or (10, None))), np.concatenate(cmd)
+            link, FOLLOWER, Watchdog(*(watchdog or (10, None, 25))), np.concatenate(cmd)
         )
     for k in range(n_ticks):
         if stop is not None and stop():
@@ -131,14 +131,12 @@ def run_policy(
             step += 1
             lifted = lifted or scene.lifted()
         if receiver is not None:  # the policy streams its current command every tick
-            link.send(POLICY, k, np.concatenate(cmd))
+            link.send(POLICY, k, np.concatenate(cmd))  # finite: the guard holds NaN commands
             event = receiver.poll(k)
-            if event == "timeout":
-                follower.safety.trip(0, LINK_TIMEOUT, k)
-                link_events.append(
-                    {"tick": k, "event": LINK_TIMEOUT, "last_frame_tick": receiver.last_rx}
-                )
-            elif event == "rearm":
+            if event in (LINK_TIMEOUT, STALE_COMMAND):
+                follower.safety.trip(0, event, k)
+                link_events.append({"tick": k, "event": event, "last_frame_tick": receiver.last_rx})
+            elif event == "rearm" and follower.safety.only_link_trips(0):
                 follower.rearm()
                 link_events.append({"tick": k, "event": "rearmed"})
             v = receiver.values
@@ -252,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
                 interpolate=args.interpolate,
                 stop=stop,
                 link=link,
-                watchdog=(watchdog.timeout_ticks, watchdog.rearm_after),
+                watchdog=(watchdog.timeout_ticks, watchdog.rearm_after, watchdog.max_age_ticks),
             )
     finally:
         if link is not None:

@@ -16,16 +16,24 @@ Arbitration IDs (11 bit): ``0x100 | sender << 4 | part`` with sender 0 = leader,
 Values: theta int16 at 1e-4 rad (+-3.2767 rad), omega int16 at 1e-3 rad/s (+-32.767 rad/s),
 tau^res int16 at 1e-3 Nm (+-32.767 Nm), little endian, joints 0-7.
 
-- CAN-FD (64 bytes): seq u16 | tick u32 | theta[8] | omega[8] | tau[8] (i16) | reserved 6 |
-  CRC-32 u32 over bytes 0..59.
+- CAN-FD (64 bytes): seq u16 | tick u32 | theta[8] | omega[8] | tau[8] (i16) | flags u8
+  (bit 0: the sender is in its safe state) | reserved 5 | CRC-32 u32 over bytes 0..59.
 - Classic CAN (8 frames of 8 bytes): seq (5 bits) << 3 | part (3 bits) | three i16 values
   (values 3 part .. 3 part + 2 of the 24 in the order theta, omega, tau) | CRC-8 over bytes
   0..6. A message is accepted only when all 8 parts with the same seq arrived intact. Classic
   CAN cannot carry this at 500 Hz in both directions (tools/can_busload.py): run it at 250 Hz
   (``link_period=2``), the receiver holding the last command in between.
 
-The receiver rejects (and counts) frames with an unknown ID, a bad length, a bad integrity
-check, or a sequence number that is not newer than the last accepted one (stale or repeated).
+Ordering and freshness: the sequence number and the tick are stamped when the sender hands a
+message to the link (:meth:`Link.send`), before any fault injection, so a message that a delay or
+jitter overtakes keeps its older stamp. Every receiver (in process and CAN) rejects a message that
+is not newer than the last one it accepted (``rejected["stale or reordered"]``) and reports how
+old the accepted ones were (``age_ticks``: receive tick - send tick). Non-finite values are
+refused at the sender (:class:`NonFiniteMessage`) instead of being quantised.
+
+The receiver also rejects (and counts) frames with an unknown ID, a bad length or a bad
+integrity check. :meth:`Link.reset` (called by the session's reset) drops everything in flight,
+so no frame of one episode reaches the next.
 """
 
 from __future__ import annotations
@@ -43,6 +51,13 @@ SCALE = np.repeat([1e-4, 1e-3, 1e-3], 8)  # theta, omega, tau per LSB
 _FD_HEAD = struct.Struct("<HI")
 _FD_SIZE = 64
 _CLASSIC_PARTS = 8
+#: Message flag bits.
+FLAG_SAFE = 1  # the sender is in its safe state: its force is not a command for the peer
+STALE = "stale or reordered"
+
+
+class NonFiniteMessage(ValueError):
+    """A message with NaN/Inf values was handed to a link (refused, not sent)."""
 
 
 @dataclass
@@ -53,6 +68,7 @@ class Message:
     seq: int
     tick: int
     values: np.ndarray  # (24,) theta[8], omega[8], tau[8] in SI units
+    flags: int = 0  # FLAG_SAFE
 
     @property
     def theta(self) -> np.ndarray:
@@ -74,9 +90,17 @@ class LinkStats:
     rejected: dict = field(default_factory=dict)
     dropped: int = 0  # by fault injection
     outage_dropped: int = 0
+    max_age_ticks: int = 0  # oldest accepted message (receive tick - send tick)
+    _age_sum: int = 0
+    _aged: int = 0
 
     def reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def age(self, ticks: int) -> None:
+        self.max_age_ticks = max(self.max_age_ticks, ticks)
+        self._age_sum += ticks
+        self._aged += 1
 
     def as_dict(self) -> dict:
         return {
@@ -85,6 +109,10 @@ class LinkStats:
             "rejected": dict(self.rejected),
             "dropped": self.dropped,
             "outage_dropped": self.outage_dropped,
+            "age_ticks": {
+                "max": self.max_age_ticks,
+                "mean": self._age_sum / self._aged if self._aged else None,
+            },
         }
 
 
@@ -109,9 +137,15 @@ class FrameCodec:
         return np.clip(q, -32768, 32767).astype("<i2")
 
     def encode(self, msg: Message) -> list[tuple[int, bytes]]:
+        if not np.isfinite(msg.values).all():
+            raise NonFiniteMessage(
+                f"message of sender {msg.sender} at tick {msg.tick} has non-finite values "
+                f"at {np.flatnonzero(~np.isfinite(msg.values)).tolist()}; not encoded"
+            )
         q = self.quantise(msg.values)
         if self.fd:
             body = _FD_HEAD.pack(msg.seq & 0xFFFF, msg.tick & 0xFFFFFFFF) + q.tobytes()
+            body += bytes([msg.flags & 0xFF])
             body += bytes(_FD_SIZE - 4 - len(body))
             return [(BASE_ID | msg.sender << 4, body + struct.pack("<I", zlib.crc32(body)))]
         frames = []
@@ -122,7 +156,7 @@ class FrameCodec:
         return frames
 
     def decode_fd(self, arbitration_id: int, data: bytes, stats: LinkStats):
-        """(sender, seq, tick, values) or None (counted in ``stats``)."""
+        """(sender, seq, tick, values, flags) or None (counted in ``stats``)."""
         if arbitration_id & ~0x3F != BASE_ID or arbitration_id & 0xF:
             stats.reject("unknown id")
             return None
@@ -134,7 +168,8 @@ class FrameCodec:
             return None
         seq, tick = _FD_HEAD.unpack_from(data)
         q = np.frombuffer(data, "<i2", 24, _FD_HEAD.size)
-        return (arbitration_id >> 4) & 0x3, seq, tick, q * SCALE
+        flags = data[_FD_HEAD.size + 48]
+        return (arbitration_id >> 4) & 0x3, seq, tick, q * SCALE, flags
 
     def decode_classic(self, arbitration_id: int, data: bytes, stats: LinkStats):
         """(sender, seq, part, q3) or None."""
@@ -151,24 +186,66 @@ class FrameCodec:
         return (arbitration_id >> 4) & 0x3, data[0] >> 3, part, np.frombuffer(data, "<i2", 3, 1)
 
 
-def _newer(seq: int, last: int | None, modulo: int) -> bool:
-    """Sequence numbers wrap; 'newer' = ahead by less than half the range."""
-    if last is None:
-        return True
-    return 0 < (seq - last) % modulo < modulo // 2
-
-
 class Link:
-    """Interface. ``side`` is the receiving side (LEADER or FOLLOWER)."""
+    """Interface. ``receiver`` is the receiving side (LEADER or FOLLOWER).
+
+    Subclasses implement :meth:`transmit` (put a stamped message on the medium) and
+    :meth:`receive`; stamping, the freshness check and the statistics are shared."""
 
     stats: dict[int, LinkStats]
 
-    def send(self, sender: int, tick: int, values: np.ndarray) -> None:
+    def __init__(self) -> None:
+        self._seq = {LEADER: 0, FOLLOWER: 0, POLICY: 0}
+        self._last: dict[tuple[int, int], int] = {}  # (receiver, sender) -> last accepted seq
+        self.stats = {LEADER: LinkStats(), FOLLOWER: LinkStats()}
+
+    def stamp(self, sender: int, tick: int, values: np.ndarray, flags: int = 0) -> Message:
+        """The message as the sender hands it over: next sequence number, send tick.
+
+        Raises :class:`NonFiniteMessage` for NaN/Inf values (nothing is sent)."""
+        values = np.array(values, dtype=float)
+        if not np.isfinite(values).all():
+            raise NonFiniteMessage(
+                f"message of sender {sender} at tick {tick} has non-finite values at "
+                f"{np.flatnonzero(~np.isfinite(values)).tolist()}; not sent"
+            )
+        self._seq[sender] += 1
+        return Message(sender, self._seq[sender], tick, values, flags)
+
+    def send(self, sender: int, tick: int, values: np.ndarray, flags: int = 0) -> None:
+        self.transmit(self.stamp(sender, tick, values, flags))
+
+    def transmit(self, msg: Message) -> None:
         raise NotImplementedError
 
     def receive(self, receiver: int, tick: int) -> Message | None:
-        """The newest message for ``receiver`` delivered by ``tick``; None if nothing new."""
+        """The newest fresh message for ``receiver`` delivered by ``tick``; None if nothing new."""
         raise NotImplementedError
+
+    def _fresh(self, receiver: int, sender: int, seq: int, modulo: int | None = None) -> bool:
+        """Accept ``seq`` only when newer than the last one accepted from ``sender`` (sequence
+        numbers wrap at ``modulo``: newer = ahead by less than half the range)."""
+        last = self._last.get((receiver, sender))
+        newer = last is None or (
+            seq > last if modulo is None else 0 < (seq - last) % modulo < modulo // 2
+        )
+        if not newer:
+            self.stats[receiver].reject(STALE)
+            return False
+        self._last[receiver, sender] = seq
+        return True
+
+    def _accepted(self, receiver: int, msg: Message, tick: int) -> Message:
+        stats = self.stats[receiver]
+        stats.received += 1
+        if msg.tick >= 0:  # classic CAN carries no tick
+            stats.age(tick - msg.tick)
+        return msg
+
+    def reset(self) -> None:
+        """Drop everything in flight and forget the last accepted sequence numbers (a new
+        episode); the statistics are kept, sequence numbers keep counting."""
+        self._last = {}
 
     def close(self) -> None:
         pass
@@ -185,20 +262,27 @@ class LocalLink(Link):
     """In-process link: a message is available to its peer in the same tick."""
 
     def __init__(self) -> None:
+        super().__init__()
         self._box: dict[int, Message | None] = {LEADER: None, FOLLOWER: None}
-        self._seq = {LEADER: 0, FOLLOWER: 0, POLICY: 0}
-        self.stats = {LEADER: LinkStats(), FOLLOWER: LinkStats()}
 
-    def send(self, sender, tick, values) -> None:
-        self._seq[sender] += 1
-        self._box[PEER[sender]] = Message(sender, self._seq[sender], tick, np.array(values))
-        self.stats[PEER[sender]].sent += 1
+    def transmit(self, msg: Message) -> None:
+        receiver = PEER[msg.sender]
+        self.stats[receiver].sent += 1
+        box = self._box[receiver]
+        if box is not None and box.sender == msg.sender and box.seq > msg.seq:
+            self.stats[receiver].reject(STALE)  # overtaken in flight: the newer one stays
+        else:
+            self._box[receiver] = msg  # an unread older message is superseded
 
     def receive(self, receiver, tick):
         msg, self._box[receiver] = self._box[receiver], None
-        if msg is not None:
-            self.stats[receiver].received += 1
-        return msg
+        if msg is None or not self._fresh(receiver, msg.sender, msg.seq):
+            return None
+        return self._accepted(receiver, msg, tick)
+
+    def reset(self) -> None:
+        super().reset()
+        self._box = {LEADER: None, FOLLOWER: None}
 
 
 class CanLink(Link):
@@ -209,6 +293,7 @@ class CanLink(Link):
     ) -> None:
         import can
 
+        super().__init__()
         self._can = can
         self.codec = FrameCodec(fd)
         self.fd = fd
@@ -217,15 +302,11 @@ class CanLink(Link):
             kwargs.setdefault("fd", fd)
         self._bus = {LEADER: can.Bus(**kwargs), FOLLOWER: can.Bus(**kwargs)}
         self._sender_bus = {LEADER: LEADER, FOLLOWER: FOLLOWER, POLICY: LEADER}
-        self._seq = {LEADER: 0, FOLLOWER: 0, POLICY: 0}
-        self._last_seq: dict[int, int | None] = {LEADER: None, FOLLOWER: None}
-        self._parts: dict[int, dict] = {LEADER: {}, FOLLOWER: {}}
-        self.stats = {LEADER: LinkStats(), FOLLOWER: LinkStats()}
+        #: Classic CAN reassembly, keyed by (receiver, sender): parts of two senders never mix.
+        self._parts: dict[tuple[int, int], dict] = {}
 
-    def send(self, sender, tick, values) -> None:
-        self._seq[sender] += 1
-        msg = Message(sender, self._seq[sender], tick, values)
-        bus = self._bus[self._sender_bus[sender]]
+    def transmit(self, msg: Message) -> None:
+        bus = self._bus[self._sender_bus[msg.sender]]
         for arbitration_id, data in self.codec.encode(msg):
             bus.send(
                 self._can.Message(
@@ -236,7 +317,7 @@ class CanLink(Link):
                     is_extended_id=False,
                 )
             )
-        self.stats[PEER[sender]].sent += 1
+        self.stats[PEER[msg.sender]].sent += 1
 
     def send_raw(self, from_side: int, arbitration_id: int, data: bytes, fd: bool) -> None:
         """Put any frame on the bus (tests: fuzzing)."""
@@ -253,9 +334,7 @@ class CanLink(Link):
             accepted = self._accept(receiver, frame, stats)
             if accepted is not None:
                 newest = accepted
-        if newest is not None:
-            stats.received += 1
-        return newest
+        return None if newest is None else self._accepted(receiver, newest, tick)
 
     def _accept(self, receiver: int, frame, stats: LinkStats) -> Message | None:
         data = bytes(frame.data)
@@ -263,14 +342,14 @@ class CanLink(Link):
             decoded = self.codec.decode_fd(frame.arbitration_id, data, stats)
             if decoded is None:
                 return None
-            sender, seq, tick, values = decoded
+            sender, seq, tick, values, flags = decoded
             modulo = 1 << 16
         else:
             decoded = self.codec.decode_classic(frame.arbitration_id, data, stats)
             if decoded is None:
                 return None
             sender, seq, part, q = decoded
-            pending = self._parts[receiver]
+            pending = self._parts.setdefault((receiver, sender), {})
             if pending.get("seq") != seq:
                 pending.clear()
                 pending["seq"] = seq
@@ -279,15 +358,20 @@ class CanLink(Link):
                 return None
             values = np.concatenate([pending[k] for k in range(_CLASSIC_PARTS)]) * SCALE
             pending.clear()
-            tick, modulo = -1, 1 << 5
+            tick, modulo, flags = -1, 1 << 5, 0  # no room for a tick or flags in 8 x 8 bytes
         if PEER.get(sender) != receiver:
             stats.reject("wrong direction")
             return None
-        if not _newer(seq, self._last_seq[receiver], modulo):
-            stats.reject("stale or repeated seq")
+        if not self._fresh(receiver, sender, seq, modulo):
             return None
-        self._last_seq[receiver] = seq
-        return Message(sender, seq, tick, values)
+        return Message(sender, seq, tick, values, flags)
+
+    def reset(self) -> None:
+        super().reset()
+        self._parts.clear()
+        for bus in self._bus.values():  # frames of the last episode still on the bus
+            while bus.recv(0.0) is not None:
+                pass
 
     def close(self) -> None:
         for bus in self._bus.values():
@@ -315,7 +399,12 @@ class Faults:
 
 
 class FaultyLink(Link):
-    """Delays, jitters, drops and blacks out the messages of an inner link (2 ms ticks)."""
+    """Delays, jitters, drops and blacks out the messages of an inner link (2 ms ticks).
+
+    Messages are stamped by the inner link before they are delayed, so jitter really reorders
+    them and the receiver's freshness check sees it. Outage times are relative to the start of
+    the episode (the session's tick restarts at every reset), so an outage recurs in every
+    episode of a run; :meth:`reset` drops the messages still delayed."""
 
     def __init__(self, inner: Link, faults: Faults, tick_s: float = 0.002) -> None:
         faults.validate()
@@ -328,7 +417,8 @@ class FaultyLink(Link):
         t = tick * self.tick_s
         return any(start <= t < start + duration for start, duration in self.faults.outages)
 
-    def send(self, sender, tick, values) -> None:
+    def send(self, sender, tick, values, flags: int = 0) -> None:
+        msg = self.inner.stamp(sender, tick, values, flags)
         f = self.faults
         if self._in_outage(tick):
             self.stats[PEER[sender]].outage_dropped += 1
@@ -338,20 +428,26 @@ class FaultyLink(Link):
             return
         delay = f.delay_ms + (self._rng.uniform(-f.jitter_ms, f.jitter_ms) if f.jitter_ms else 0)
         due = tick + max(0, int(round(delay * 1e-3 / self.tick_s)))
-        self._queue.append((due, sender, tick, np.array(values, float)))
+        self._queue.append((due, msg))
         self._release(tick)
 
+    def stamp(self, sender, tick, values, flags: int = 0) -> Message:
+        return self.inner.stamp(sender, tick, values, flags)
+
     def _release(self, tick: int) -> None:
-        # Jitter can reorder; the inner link's sequence check then rejects the stale one.
         ready = [m for m in self._queue if m[0] <= tick]
         for m in ready:
             self._queue.remove(m)
-        for _, sender, sent_tick, values in sorted(ready, key=lambda m: m[0]):
-            self.inner.send(sender, sent_tick, values)
+        for _, msg in sorted(ready, key=lambda m: m[0]):  # in arrival order, not send order
+            self.inner.transmit(msg)
 
     def receive(self, receiver, tick):
         self._release(tick)
         return self.inner.receive(receiver, tick)
+
+    def reset(self) -> None:
+        self._queue.clear()
+        self.inner.reset()
 
     def close(self) -> None:
         self.inner.close()
@@ -422,10 +518,17 @@ def add_link_arguments(parser) -> None:
         help="safe state after this long without a fresh frame (default 20)",
     )
     group.add_argument(
+        "--max-age-ms",
+        type=float,
+        default=50.0,
+        help="safe state when the applied command was sent longer ago than this (default 50)",
+    )
+    group.add_argument(
         "--rearm-after",
         type=int,
         default=None,
-        help="unattended runs: leave the safe state after N good frames",
+        help="unattended runs: leave a safe state caused by the link only (timeout, stale "
+        "command) after N good frames; other trips always need an explicit re-arm",
     )
 
 
@@ -442,7 +545,11 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
     )
     try:
         faults.validate()
-        watchdog = Watchdog(max(1, int(round(args.watchdog_ms / 2.0))), args.rearm_after)
+        watchdog = Watchdog(
+            max(1, int(round(args.watchdog_ms / 2.0))),
+            args.rearm_after,
+            max(1, int(round(args.max_age_ms / 2.0))),
+        )
     except ValueError as exc:
         parser.error(str(exc))
     injected = bool(faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages)

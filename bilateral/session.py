@@ -18,56 +18,77 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bilateral.link import FOLLOWER, LEADER, Link
+from bilateral.link import FLAG_SAFE, FOLLOWER, LEADER, Link, NonFiniteMessage
 from controllers.hybrid import FourChannelBilateral
 from controllers.params import ControllerParams
+from controllers.safety import LINK_TIMEOUT, NONFINITE_COMMAND, STALE_COMMAND
 from robot_model.dynamics import ArmDynamics
 from sim.scene import CONTROL_PERIOD, Scene
 
-LINK_TIMEOUT = "link timeout"
+__all__ = ["LINK_TIMEOUT", "STALE_COMMAND", "BilateralSession", "Watchdog", "WatchedReceiver"]
 
 
 @dataclass
 class Watchdog:
-    """Trips a side to its safe state after ``timeout_ticks`` without a fresh frame; re-arms
-    after ``rearm_after`` consecutive good frames when set (unattended runs), else only by an
-    explicit :meth:`BilateralSession.rearm`."""
+    """Trips a side to its safe state after ``timeout_ticks`` without a fresh frame, or when
+    the command it applies is older than ``max_age_ticks`` (sent that many ticks ago: a link
+    that delivers, but late). When ``rearm_after`` is set (unattended runs), a side tripped
+    *only* by the link is re-armed after that many consecutive good frames; every other trip
+    (emergency stop, velocity, NaN, limits) needs an explicit :meth:`BilateralSession.rearm`."""
 
     timeout_ticks: int = 10  # 20 ms
     rearm_after: int | None = None
+    max_age_ticks: int = 25  # 50 ms
 
     def __post_init__(self) -> None:
         if self.timeout_ticks < 1:
             raise ValueError("watchdog timeout must be at least one tick (2 ms)")
         if self.rearm_after is not None and self.rearm_after < 1:
             raise ValueError("rearm_after must be >= 1 frame")
+        if self.max_age_ticks < 1:
+            raise ValueError("the largest command age must be at least one tick (2 ms)")
 
 
 class WatchedReceiver:
-    """One receiving end of a link with its watchdog: the newest values received and the fault
-    transitions of the side ("timeout" after ``timeout_ticks`` without a fresh frame, "rearm"
-    after ``rearm_after`` consecutive good frames when set)."""
+    """One receiving end of a link with its watchdog: the newest values received, the age of
+    the applied command, and the fault transitions of the side: LINK_TIMEOUT after
+    ``timeout_ticks`` without a fresh frame, STALE_COMMAND when the applied command was sent
+    more than ``max_age_ticks`` ago, "rearm" after ``rearm_after`` consecutive good frames
+    when set."""
 
     def __init__(self, link: Link, side: int, watchdog: Watchdog, initial: np.ndarray) -> None:
         self.link, self.side, self.watchdog = link, side, watchdog
         self.values = np.array(initial, dtype=float)
+        self.flags = 0
         self.last_rx, self.good, self.tripped = 0, 0, False
+        self.sent_tick: int | None = None  # send tick of the applied command (None: unknown)
+        self.max_age_ticks = 0
+
+    def age(self, tick: int) -> int:
+        """Ticks since the applied command was sent (since it was received when the frames
+        carry no tick: classic CAN)."""
+        return tick - (self.sent_tick if self.sent_tick is not None else self.last_rx)
 
     def poll(self, tick: int) -> str | None:
         msg = self.link.receive(self.side, tick)
         if msg is not None:
-            self.values, self.last_rx = msg.values, tick
+            self.values, self.flags, self.last_rx = msg.values, msg.flags, tick
+            self.sent_tick = msg.tick if msg.tick >= 0 else None
+        age = self.age(tick)
+        self.max_age_ticks = max(self.max_age_ticks, age)
+        fresh = msg is not None and age <= self.watchdog.max_age_ticks
+        if fresh:
             self.good += 1
             rearm = self.watchdog.rearm_after
             if self.tripped and rearm and self.good >= rearm:
                 self.tripped = False
                 return "rearm"
             return None
-        if tick - self.last_rx >= self.watchdog.timeout_ticks:
+        if msg is not None or tick - self.last_rx >= self.watchdog.timeout_ticks:
             self.good = 0
             if not self.tripped:
                 self.tripped = True
-                return "timeout"
+                return LINK_TIMEOUT if msg is None else STALE_COMMAND
         return None
 
 
@@ -110,6 +131,7 @@ class BilateralSession:
         self.operator_torque[:] = 0.0
         ctl = self.controller
         if self.link is not None:  # each side starts holding the other's start pose
+            self.link.reset()  # nothing of the last episode is still in flight
             self._receivers = [
                 WatchedReceiver(
                     self.link,
@@ -129,13 +151,29 @@ class BilateralSession:
         return self.scene.time
 
     def rearm(self, side: int | None = None) -> None:
-        """Leave the safe state (both sides when ``side`` is None)."""
+        """Leave the safe state, whatever the trip (both sides when ``side`` is None): the
+        explicit re-arm by a person. Bumpless (controllers.hybrid: the command ramps)."""
         sides = (LEADER, FOLLOWER) if side is None else (side,)
         for s in sides:
             self.controller.rearm(s)
             if self._receivers:
                 self._receivers[s].tripped = False
             self.link_events.append({"tick": self.tick_index, "side": s, "event": "rearmed"})
+
+    def _unattended_rearm(self, side: int) -> None:
+        """The link came back: re-arm ``side`` only if the link is all it tripped for."""
+        safety = self.controller.safety
+        if safety.only_link_trips(side):
+            self.rearm(side)
+        elif safety.safe[side]:
+            self.link_events.append(
+                {
+                    "tick": self.tick_index,
+                    "side": side,
+                    "event": "rearm refused",
+                    "reasons": sorted(safety.reasons[side]),
+                }
+            )
 
     def emergency_stop(self) -> None:
         """Both arms to their safe state now (damped hold, zero force command)."""
@@ -148,23 +186,34 @@ class BilateralSession:
         if k % self.link_period == 0:
             for side in (LEADER, FOLLOWER):
                 out = self._out
-                out[:8], out[8:16], out[16:] = r.theta[side], r.omega[side], r.tau_res[side]
-                link.send(side, k, out)
+                out[:8] = r.theta[side]
+                safe = bool(ctl.safety.safe[side])
+                if safe:  # a side in its safe state commands no velocity or force (hybrid)
+                    out[8:] = 0.0
+                else:
+                    out[8:16], out[16:] = r.omega[side], r.tau_res[side]
+                try:
+                    link.send(side, k, out, FLAG_SAFE if safe else 0)
+                except NonFiniteMessage:
+                    ctl.safety.trip(side, NONFINITE_COMMAND, k)
         for side, receiver in enumerate(self._receivers):
             event = receiver.poll(k)
-            if event == "timeout":
-                ctl.safety.trip(side, LINK_TIMEOUT, k)
+            if event in (LINK_TIMEOUT, STALE_COMMAND):
+                ctl.safety.trip(side, event, k)
                 self.link_events.append(
                     {
                         "tick": k,
                         "side": side,
-                        "event": LINK_TIMEOUT,
+                        "event": event,
                         "last_frame_tick": receiver.last_rx,
+                        "command_age_ticks": receiver.age(k),
                     }
                 )
             elif event == "rearm":
-                self.rearm(side)
+                self._unattended_rearm(side)
             self._cmd[side] = receiver.values
+            if receiver.flags & FLAG_SAFE:  # the peer is in its safe state (also sent as 0)
+                self._cmd[side, 8:] = 0.0
         cmd = self._cmd
         return ctl.control(cmd[:, :8], cmd[:, 8:16], cmd[:, 16:])
 
@@ -219,4 +268,6 @@ class BilateralSession:
             "stats": self.link.report(),
             "events": list(self.link_events),
             "watchdog_ms": self.watchdog.timeout_ticks * CONTROL_PERIOD * 1e3,
+            "max_command_age_ms": self.watchdog.max_age_ticks * CONTROL_PERIOD * 1e3,
+            "applied_command_age_ticks": {str(r.side): r.max_age_ticks for r in self._receivers},
         }

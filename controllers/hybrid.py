@@ -22,7 +22,15 @@ follower of a bilateral pair cost one set of numpy operations per tick. Each tic
 
 Joint 2 is locked: its command is always (0, 0, 0) and its force gain is 0 (pure position
 control, paper: Experimental setup). Arms in the safe state get a damped hold at the angle where
-they tripped, gravity from the model, and no force term.
+they tripped, gravity from the model, and no force term. Re-arming is bumpless: over
+``rearm_ramp_s`` the position command moves from the held pose to the live command and the
+velocity and force terms fade in from zero.
+
+Safe-state coupling (bilateral pair): a side in its safe state is not a source of commands for
+its peer. Its response still reports its angle, but its velocity and reaction torque are sent
+as zero, so the healthy side position-tracks the held pose with no velocity or force command:
+the operator feels the frozen follower as a stiff spring and the follower's contact forces do
+not drive the leader.
 """
 
 from __future__ import annotations
@@ -114,6 +122,9 @@ class HybridController:
         self._zeros = np.zeros(shape)
         self._hold = np.zeros(shape)
         self._hold_set = np.zeros(n_arms, dtype=bool)
+        self.ramp_ticks = max(1, int(round(p.rearm_ramp_s / p.Ts)))
+        self._ramp_left = np.zeros(n_arms, dtype=int)  # ticks left of a re-arm ramp
+        self._ramp_from = np.zeros(shape)
         self.response = Response(self.theta, self.omega, self.tau_res)
         self.tick = 0
 
@@ -134,6 +145,7 @@ class HybridController:
         self.alpha[:] = 0.0
         self.safety.reset(theta)
         self._hold_set[:] = False
+        self._ramp_left[:] = 0
         self.tick = 0
 
     # --------------------------------------------------------------------- measurement side
@@ -196,17 +208,32 @@ class HybridController:
             for row in self._commands:
                 self.safety.check_finite(row, self.tick, NONFINITE_COMMAND)
             np.nan_to_num(self._commands, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        ramping = np.flatnonzero(self._ramp_left) if self._ramp_left.any() else None
+        if ramping is not None:
+            share = self._ramp_commands(ramping)
         self.safety.limit_command(sig[self.THETA_CMD], self.tick)
         tau = self.tau_ref
         np.multiply(self._law_rows, self._weights, out=self._terms)
         np.add.reduce(self._terms, axis=0, out=tau)
         if self.safety.any_safe:
             self._safe_hold(tau)
+        if ramping is not None:  # the torque moves from the hold's to the law's
+            for arm, s in zip(ramping, share, strict=True):
+                hold = self._hold_torque(arm, self._ramp_from[arm])
+                tau[arm] = (1.0 - s) * hold + s * tau[arm]
+            self._ramp_left[ramping] -= 1
         self.safety.clip(tau)
         sig[self.DOB_IN] += tau  # the DOB sees the applied torque
         self._filters.update(sig[self.THETA :])
         self.tick += 1
         return tau
+
+    def _hold_torque(self, arm: int, pose: np.ndarray) -> np.ndarray:
+        return (
+            self.dynamics[arm].gravity(pose)
+            + self.kp * (pose - self.theta[arm])
+            - self.safe_kd * self.omega[arm]
+        )
 
     def _safe_hold(self, tau: np.ndarray) -> None:
         """Damped position hold at the trip angle with model gravity; no force term."""
@@ -214,19 +241,40 @@ class HybridController:
             if not self._hold_set[arm]:
                 self._hold[arm] = self.theta[arm]
                 self._hold_set[arm] = True
-            tau[arm] = (
-                self.dynamics[arm].gravity(self._hold[arm])
-                + self.kp * (self._hold[arm] - self.theta[arm])
-                - self.safe_kd * self.omega[arm]
-            )
+            tau[arm] = self._hold_torque(arm, self._hold[arm])
+
+    def _ramp_commands(self, ramping: np.ndarray) -> np.ndarray:
+        """Blend the commands of re-armed arms from the held pose (share s = 0) to the live
+        ones (s = 1); returns s per ramping arm."""
+        sig = self.signals
+        share = 1.0 - (self._ramp_left[ramping] - 1) / self.ramp_ticks
+        for arm, s in zip(ramping, share, strict=True):
+            start = self._ramp_from[arm]
+            sig[self.THETA_CMD, arm] = start + s * (sig[self.THETA_CMD, arm] - start)
+            sig[self.OMEGA_CMD, arm] *= s
+            # -Kf/2 (tau^cmd + tau^res) becomes s times itself: the force term fades in.
+            sig[self.TAU_CMD, arm] = s * sig[self.TAU_CMD, arm] - (1.0 - s) * self.tau_res[arm]
+        return share
 
     def rearm(self, arm: int | None = None) -> None:
-        """Leave the safe state; the observers have kept running, so there is no jump."""
+        """Leave the safe state, bumplessly: the command ramps from the held pose to the live
+        one over ``rearm_ramp_s`` (the observers have kept running)."""
+        for a in range(self.n_arms) if arm is None else (arm,):
+            if self.safety.safe[a]:
+                self._ramp_from[a] = self._hold[a] if self._hold_set[a] else self.theta[a]
+                self._ramp_left[a] = self.ramp_ticks
+            self._hold_set[a] = False
         self.safety.rearm(arm)
-        if arm is None:
-            self._hold_set[:] = False
-        else:
-            self._hold_set[arm] = False
+
+    def peer_commands(self, r: Response, out: np.ndarray) -> np.ndarray:
+        """The 4-channel commands (3, 2, 8) of a pair from the responses: each side gets the
+        other's (theta, omega, tau^res), with omega and tau^res zero from a side in its safe
+        state (module docstring: safe-state coupling)."""
+        out[0], out[1], out[2] = r.theta[::-1], r.omega[::-1], r.tau_res[::-1]
+        if self.safety.any_safe:
+            for arm in np.flatnonzero(self.safety.safe):
+                out[1:, 1 - arm] = 0.0
+        return out
 
 
 class FourChannelBilateral:
@@ -243,6 +291,7 @@ class FourChannelBilateral:
         self, params: ControllerParams | None = None, dynamics: list[ArmDynamics] | None = None
     ) -> None:
         self.controller = HybridController(params, n_arms=2, dynamics=dynamics)
+        self._cmd = np.zeros((3, 2, spec.N_JOINTS))
 
     def reset(self, theta: np.ndarray) -> None:
         self.controller.reset(theta)
@@ -250,4 +299,5 @@ class FourChannelBilateral:
     def step(self, theta: np.ndarray) -> np.ndarray:
         """Torque references (2, 8) [Nm] from the measured angles (2, 8) [rad]."""
         r = self.controller.observe(theta)
-        return self.controller.control(r.theta[::-1], r.omega[::-1], r.tau_res[::-1])
+        cmd = self.controller.peer_commands(r, self._cmd)
+        return self.controller.control(cmd[0], cmd[1], cmd[2])

@@ -31,8 +31,12 @@ _KP = (256, 196, 961, 144, 289, 324, 144, 324)  # 1/s^2 (= wn^2)
 _KD = (40, 28, 66, 24, 34, 36, 24, 36)  # 1/s (~ 2 wn)
 _KF = (0.7, 0.7, 1.0, 1.0, 0.8, 1.0, 0.8, 1.0)
 _G = (15, 15, 20, 20, 20, 20, 20, 20)  # rad/s, DOB/RFOB/pseudo-derivative cutoff
-_VLIM = (6, 6, 2, 6, 8, 8, 20, 20)  # rad/s, velocity abort limit
+# rad/s, velocity abort limit: the servos' rated 4.817 rad/s (robot_model.spec.VELOCITY_LIMIT) on
+# joints 0-6, 2 on the locked joint; the simulated gripper has no speed limit and its
+# demonstrations close at up to 7.7 rad/s, so its abort stays at 10 (README: safety).
 # fmt: on
+_V = spec.VELOCITY_LIMIT
+_VLIM = (_V, _V, 2.0, _V, _V, _V, _V, 10.0)
 
 #: Gains the simulated arms need to meet the tracking bounds of the test suite. The simulated
 #: servos carry the URDF's 0.2 Nm Coulomb friction; with the reference gains the position
@@ -102,6 +106,9 @@ class ControllerParams:
     #: Largest change of a position command from one tick to the next [rad]; larger steps are
     #: rate-limited (a policy's 20 ms step at the servo velocity limit is ~0.1 rad).
     max_command_step: float = 0.12
+    #: Bumpless re-arm: after leaving the safe state the command ramps from the held pose to
+    #: the live one (and the force command from 0) over this long [s].
+    rearm_ramp_s: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ARRAY_FIELDS:
@@ -131,6 +138,7 @@ class ControllerParams:
             "safe_damping",
             "soft_limit_margin",
             "max_command_step",
+            "rearm_ramp_s",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

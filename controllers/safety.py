@@ -26,6 +26,11 @@ NONFINITE_MEASUREMENT = "non-finite measurement"
 NONFINITE_COMMAND = "non-finite command"
 VELOCITY_LIMIT = "velocity limit"
 EMERGENCY_STOP = "emergency stop"
+LINK_TIMEOUT = "link timeout"
+STALE_COMMAND = "stale command"
+#: The trips an unattended re-arm may clear (the link came back); every other reason needs an
+#: explicit re-arm by a person.
+LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND})
 #: Interventions that do not trip the arm.
 TORQUE_CLIPPED = "torque clipped"
 COMMAND_SOFT_LIMIT = "command clamped to soft limits"
@@ -70,6 +75,8 @@ class SafetyLayer:
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
         self.any_safe = False  # mirrors safe.any(), read every tick
+        #: Every reason each arm tripped for since it was last re-armed.
+        self.reasons: list[set[str]] = [set() for _ in range(n_arms)]
         self.events: list[SafetyEvent] = []
         self.counts: dict[str, int] = {}
         self._ratio = np.zeros((n_arms, self.torque_clip.size))
@@ -81,6 +88,8 @@ class SafetyLayer:
         command-step check (the arms' start angles)."""
         self.safe[:] = False
         self.any_safe = False
+        for reasons in self.reasons:
+            reasons.clear()
         if theta is not None:
             self._previous[:] = theta
         self.events.clear()
@@ -89,6 +98,7 @@ class SafetyLayer:
     def trip(self, arm: int, reason: str, tick: int, joints=()) -> None:
         """Put ``arm`` into its safe state (once per fault; repeated trips are not re-recorded)."""
         self.counts[reason] = self.counts.get(reason, 0) + 1
+        self.reasons[arm].add(reason)
         if not self.safe[arm]:
             self.safe[arm] = True
             self.any_safe = True
@@ -96,11 +106,15 @@ class SafetyLayer:
 
     def rearm(self, arm: int | None = None) -> None:
         """Leave the safe state (all arms when ``arm`` is None)."""
-        if arm is None:
-            self.safe[:] = False
-        else:
-            self.safe[arm] = False
+        for a in range(self.safe.size) if arm is None else (arm,):
+            self.safe[a] = False
+            self.reasons[a].clear()
         self.any_safe = bool(self.safe.any())
+
+    def only_link_trips(self, arm: int) -> bool:
+        """True when every reason ``arm`` is in its safe state for is a link trip (an
+        unattended re-arm may clear it)."""
+        return bool(self.safe[arm]) and self.reasons[arm] <= LINK_TRIPS
 
     def emergency_stop(self, tick: int) -> None:
         for arm in range(self.safe.size):

@@ -12,6 +12,7 @@ from bilateral.link import (
     FOLLOWER,
     LEADER,
     SCALE,
+    STALE,
     CanLink,
     Faults,
     FaultyLink,
@@ -88,7 +89,7 @@ def test_fuzzed_frames_are_rejected_and_counted(fd):
         stats = link.stats[FOLLOWER]
         assert sum(stats.rejected.values()) >= n_random // (1 if fd else 8)
         assert stats.rejected.get("bad crc", 0) >= 1
-        assert stats.rejected.get("stale or repeated seq", 0) >= 1
+        assert stats.rejected.get(STALE, 0) >= 1
         assert stats.rejected.get("wrong direction", 0) >= 1
         assert stats.received == 1
         np.testing.assert_array_equal(first.values, FrameCodec.quantise(good).astype(float) * SCALE)
