@@ -20,6 +20,7 @@ from bilateral.operator import JointImpedanceOperator
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.storage import (
+    fsync_dir,
     list_episodes,
     next_index,
     write_episode,
@@ -165,9 +166,15 @@ def summarise(directory: Path) -> dict:
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
+    """Write, fsync, rename over ``path``, fsync the directory: after a crash ``path`` holds
+    the old or the new content, never a torn one."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    with tmp.open("w") as f:
+        f.write(json.dumps(data, indent=1) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, path)
+    fsync_dir(path.parent)
 
 
 def collect(

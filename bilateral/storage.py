@@ -20,10 +20,15 @@ Attributes of the root: ``schema_version``, ``complete`` (True only once everyth
 ``success_placed``, ``duration_s``, ``controller_params`` (TOML text), ``package_version``,
 ``mujoco_version``, ``created_utc``, ``safety`` (JSON: counts and events), ``link`` (JSON).
 
-Crash safety: an episode is written to ``.<name>.partial`` in the same directory, flushed and
-fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and the
-partial name removed; the directory is fsynced. A SIGKILL at any moment leaves either a complete
-``episode_*.h5`` or only a ``.partial`` file, which readers never list.
+Crash safety: an episode is written to ``.<name>.<pid>.partial`` in the same directory, flushed
+and fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and
+the partial name removed; the directory is fsynced. A SIGKILL at any moment leaves either a
+complete ``episode_*.h5`` or only a ``.partial`` file, which readers never list and the next
+writer removes (when the process that wrote it is gone).
+
+Integrity: every dataset carries HDF5's Fletcher-32 checksum, so a corrupted data chunk is an
+error on reading (:class:`EpisodeError` naming the file and the dataset), not silently wrong
+numbers. Every failure while reading an episode is an :class:`EpisodeError`.
 """
 
 from __future__ import annotations
@@ -93,6 +98,7 @@ def write_episode(directory: str | Path, episode: Episode) -> Path:
         index = next_index(directory)
         final = directory / f"episode_{index:05d}.h5"
         partial = directory / f".{final.name}.{os.getpid()}.partial"
+        remove_stale_partials(directory)
         _write_h5(partial, episode)
         try:
             os.link(partial, final)  # atomic, and fails if another writer took the name
@@ -100,8 +106,34 @@ def write_episode(directory: str | Path, episode: Episode) -> Path:
             partial.unlink()
             continue
         partial.unlink()
-        _fsync_dir(directory)
+        fsync_dir(directory)
         return final
+
+
+_PARTIAL_RE = re.compile(r"^\.episode_\d{5}\.h5\.(\d+)\.partial$")
+
+
+def remove_stale_partials(directory: str | Path) -> list[Path]:
+    """Remove the ``.partial`` files of writers that are no longer running (killed inside the
+    write window); returns them. A live writer's partial file is left alone."""
+    removed = []
+    for path in Path(directory).iterdir():
+        m = _PARTIAL_RE.match(path.name)
+        if m is None or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
+            continue
+        path.unlink(missing_ok=True)
+        removed.append(path)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def next_index(directory: Path) -> int:
@@ -109,7 +141,7 @@ def next_index(directory: Path) -> int:
     return max(used, default=-1) + 1
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
     fd = os.open(directory, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -122,22 +154,27 @@ def _write_h5(path: Path, ep: Episode) -> None:
         f.attrs["schema_version"] = SCHEMA_VERSION
         f.attrs["complete"] = False
         joints = f.create_group("joints")
-        joints.create_dataset("time", data=ep.time).attrs["units"] = "s"
+        ck = {"fletcher32": True}  # a checksum per chunk: corruption is detected on reading
+        joints.create_dataset("time", data=ep.time, **ck).attrs["units"] = "s"
         joints.attrs["rate_hz"] = JOINT_RATE_HZ
         for a, arm in enumerate(ARMS):
             group = joints.create_group(arm)
             for name in SIGNALS:
-                ds = group.create_dataset(name, data=getattr(ep, name)[:, a, :])
+                ds = group.create_dataset(name, data=getattr(ep, name)[:, a, :], **ck)
                 ds.attrs["units"] = UNITS[name]
-        joints.create_dataset("operator_torque", data=ep.operator_torque).attrs["units"] = "Nm"
-        f.create_dataset("object/pose", data=ep.object_pose).attrs["units"] = "m, quaternion wxyz"
+        joints.create_dataset("operator_torque", data=ep.operator_torque, **ck).attrs["units"] = (
+            "Nm"
+        )
+        f.create_dataset("object/pose", data=ep.object_pose, **ck).attrs["units"] = (
+            "m, quaternion wxyz"
+        )
         images = f.create_group("images")
         images.attrs["rate_hz"] = IMAGE_RATE_HZ
         images.create_dataset(
-            "follower_camera", data=ep.images, chunks=(1, IMAGE_SIZE, IMAGE_SIZE, 3)
+            "follower_camera", data=ep.images, chunks=(1, IMAGE_SIZE, IMAGE_SIZE, 3), **ck
         )
-        images.create_dataset("time", data=ep.image_time).attrs["units"] = "s"
-        images.create_dataset("tick", data=ep.image_tick)
+        images.create_dataset("time", data=ep.image_time, **ck).attrs["units"] = "s"
+        images.create_dataset("tick", data=ep.image_tick, **ck)
         for key, value in ep.attrs.items():
             f.attrs[key] = _json(value) if isinstance(value, (dict, list)) else value
         f.attrs["joint_rate_hz"] = JOINT_RATE_HZ
@@ -181,9 +218,13 @@ def list_episodes(directory: str | Path) -> list[Path]:
 def _dataset(
     f: h5py.File, path: Path, name: str, shape_tail: tuple, dtype_kind: str, n: int | None
 ) -> np.ndarray:
-    if name not in f:
+    try:
+        present = name in f
+        obj = f[name] if present else None
+    except Exception as exc:  # a corrupted object header or link
+        raise EpisodeError(path, name, f"unreadable ({type(exc).__name__}: {exc})") from None
+    if obj is None:
         raise EpisodeError(path, name, "missing dataset")
-    obj = f[name]
     if not isinstance(obj, h5py.Dataset):
         raise EpisodeError(path, name, "expected a dataset, found a group")
     if obj.dtype.kind != dtype_kind:
@@ -193,7 +234,7 @@ def _dataset(
         raise EpisodeError(path, name, f"expected shape {expected}, got {obj.shape}")
     try:
         data = obj[()]
-    except OSError as exc:
+    except Exception as exc:  # h5py: OSError for a bad checksum, others for bad headers
         raise EpisodeError(path, name, f"unreadable data ({exc})") from None
     if dtype_kind == "f" and not np.all(np.isfinite(data)):
         bad = np.argwhere(~np.isfinite(data))[0]
@@ -202,8 +243,17 @@ def _dataset(
 
 
 def read_episode(path: str | Path, images: bool = True) -> Episode:
-    """Load and validate one episode; raise :class:`EpisodeError` naming the file and field."""
-    path = Path(path)
+    """Load and validate one episode; raise :class:`EpisodeError` naming the file and field
+    (every failure while reading, whatever h5py raises)."""
+    try:
+        return _read_episode(Path(path), images)
+    except EpisodeError:
+        raise
+    except Exception as exc:
+        raise EpisodeError(path, None, f"unreadable ({type(exc).__name__}: {exc})") from None
+
+
+def _read_episode(path: Path, images: bool) -> Episode:
     if not path.is_file():
         raise EpisodeError(path, None, "no such file")
     try:

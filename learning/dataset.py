@@ -13,11 +13,16 @@ For every demonstration:
 5. sequences are padded by repeating their last value to L = round(mean + 2 std) of the training
    sequences' lengths; longer sequences are cut, and the number cut is reported.
 
+An episode that cannot be read (corrupt, unfinished, off-schema) is skipped with a warning that
+names it and why (``TrainingSet.skipped``); ``strict=True`` (``bilateral-train --strict``) makes
+it an error instead.
+
 Feature order of the 24 joint features: [theta_0..theta_7, omega_0..omega_7, tau_0..tau_7].
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +38,10 @@ FEATURE_NAMES = tuple(f"{kind}_{j}" for kind in ("theta", "omega", "tau") for j 
 
 class DatasetError(ValueError):
     """The dataset directory is missing, empty, or inconsistent."""
+
+
+class SkippedEpisodeWarning(UserWarning):
+    """An unreadable episode was left out of the training set."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,8 @@ class TrainingSet:
     seq_len: int = 0
     n_cut: int = 0
     config: BuilderConfig = BuilderConfig()
+    #: (file, reason) of every episode left out because it could not be read.
+    skipped: list[tuple[str, str]] = field(default_factory=list)
 
     def subset(self, split: str) -> np.ndarray:
         return np.flatnonzero(self.split == split)
@@ -101,14 +112,32 @@ def padded_length(lengths: np.ndarray) -> int:
 
 
 def build_training_set(
-    source: str | Path | list, config: BuilderConfig = BuilderConfig(), seq_len: int | None = None
+    source: str | Path | list,
+    config: BuilderConfig = BuilderConfig(),
+    seq_len: int | None = None,
+    strict: bool = False,
 ) -> TrainingSet:
     """Build from a dataset directory (its ``episodes/``), an episode directory, or a list of
-    episode files. ``seq_len`` overrides the padding length (e.g. a checkpoint's)."""
-    files = _resolve(source)
+    episode files. ``seq_len`` overrides the padding length (e.g. a checkpoint's). Unreadable
+    episodes are skipped with a :class:`SkippedEpisodeWarning` (``strict``: the
+    :class:`EpisodeError` is raised)."""
+    files, skipped = [], []
+    episodes = []
+    for path in _resolve(source):
+        try:
+            episodes.append(read_episode(path))
+            files.append(path)
+        except EpisodeError as exc:
+            if strict:
+                raise
+            skipped.append((str(path), str(exc)))
+            warnings.warn(f"skipped {exc}", SkippedEpisodeWarning, stacklevel=2)
+    if not files:
+        raise DatasetError(
+            f"{source}: no readable episodes; skipped: " + "; ".join(r for _, r in skipped)
+        )
     per_seq, frames, frame_base = [], [], 0
-    for e, path in enumerate(files):
-        ep = read_episode(path)
+    for e, ep in enumerate(episodes):
         frames.append(ep.images)
         for x, y, idx, o in episode_sequences(ep, config, frame_base):
             per_seq.append((x, y, idx, o, e, ep.attrs["split"]))
@@ -144,6 +173,7 @@ def build_training_set(
         seq_len,
         int(np.sum(lengths > seq_len)),
         config,
+        skipped,
     )
 
 
@@ -168,6 +198,7 @@ __all__ = [
     "BuilderConfig",
     "DatasetError",
     "EpisodeError",
+    "SkippedEpisodeWarning",
     "TrainingSet",
     "build_training_set",
     "padded_length",

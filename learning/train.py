@@ -448,6 +448,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
     parser.add_argument("--device", help="torch device (default: cuda when present, else cpu)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="an unreadable episode is an error (default: it is skipped with a warning)",
+    )
     args = parser.parse_args(argv)
 
     def fail(message: str) -> int:
@@ -484,10 +489,18 @@ def main(argv: list[str] | None = None) -> int:
         )
     device = pick_device(args.device)
     dist = setup_distributed(device)
+    import warnings
+
     try:
-        data = build_training_set(args.data)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # listed below, once
+            data = build_training_set(args.data, strict=args.strict)
     except (DatasetError, EpisodeError) as exc:
         return fail(str(exc))
+    if data.skipped and dist.main:
+        print(f"warning: {len(data.skipped)} episode(s) skipped (--strict to stop instead):")
+        for _, reason in data.skipped:
+            print(f"  {reason}")
     if data.n_cut and dist.main:
         print(
             f"{data.n_cut} of {len(data.lengths)} sequences were longer than the padded "

@@ -13,6 +13,7 @@ from learning.dataset import (
     BuilderConfig,
     DatasetError,
     EpisodeError,
+    SkippedEpisodeWarning,
     build_training_set,
     padded_length,
 )
@@ -157,10 +158,32 @@ def test_bad_files_are_clear_errors_for_the_builder(small_dataset, tmp_path, kin
     good = list_episodes(small_dataset / "episodes")[0]
     bad, field = _corrupt(kind, good, tmp_path)
     with pytest.raises(EpisodeError) as info:
-        build_training_set(tmp_path)
+        build_training_set(tmp_path, strict=True)
     assert str(bad) in str(info.value)
     if field:
         assert field in str(info.value)
+    with pytest.warns(SkippedEpisodeWarning), pytest.raises(DatasetError) as info:
+        build_training_set(tmp_path)  # skipped, and then nothing is left
+    assert "no readable episodes" in str(info.value) and str(bad) in str(info.value)
+
+
+def test_the_builder_skips_and_lists_a_bad_episode(small_dataset, tmp_path):
+    source = list_episodes(small_dataset / "episodes")
+    bad, field = _corrupt("nan", source[0], tmp_path)
+    for k, path in enumerate(source[1:], start=1):
+        (tmp_path / "episodes" / f"episode_{k:05d}.h5").write_bytes(path.read_bytes())
+    with pytest.warns(SkippedEpisodeWarning, match=field):
+        ts = build_training_set(tmp_path)
+    assert [f for f, _ in ts.skipped] == [str(bad)] and field in ts.skipped[0][1]
+    assert len(ts.files) == 2 and str(bad) not in ts.files
+    assert ts.inputs.shape[0] == 20  # the two good episodes x 10 phase offsets
+    result = subprocess.run(
+        [sys.executable, "-m", "learning.train", "--data", str(tmp_path), "--preset", "smoke",
+         "--out", str(tmp_path / "run"), "--epochs", "1", "--no-progress", "--strict"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 2 and str(bad) in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "run" / "last.pt").exists()
 
 
 @pytest.mark.parametrize("kind", KINDS)
