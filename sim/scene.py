@@ -8,15 +8,23 @@ the robot ("the centre of the workspace"). The leader stands 1 m behind the foll
 nothing, and its geoms are in visual group 3 so the policy camera never sees it.
 
 One control tick is one 2 ms physics step (500 Hz). Joint angles are read like the real encoders:
-quantised to 2 pi / 4096 rad. True velocities are exposed for tests only; controllers estimate
-their own.
+quantised to 2 pi / 4096 rad. True angles and velocities are not for controllers (they estimate
+their own): tests read them, and so does the simulated operator, standing for a person who sees
+and feels the leader directly.
+
+By default the plant is the controller's model: MuJoCo and Pinocchio are built from the same
+numbers (robot_model.spec) and the torque acts in the step it is computed. :class:`PlantMismatch`
+makes them differ: seeded per-link mass and inertia errors, scaled joint friction, a delay of
+whole ticks between the torque reference and the motor, and torque noise, for testing how the
+observers and the bilateral law hold up (README: plant mismatch).
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -57,6 +65,41 @@ def grid_to_xy(position: float) -> tuple[float, float]:
 
 
 @dataclass
+class PlantMismatch:
+    """How the simulated arms differ from the controller's nominal model (both arms alike).
+
+    ``mass_spread``: each link's mass and inertia scaled by a seeded factor drawn uniformly in
+    [1 - spread, 1 + spread]; ``friction_scale``: the joints' Coulomb friction and viscous
+    damping times this; ``actuation_delay_ticks``: the torque reference reaches the motors this
+    many 2 ms ticks later; ``torque_noise_nm``: Gaussian noise (std, Nm) on every motor torque.
+    """
+
+    mass_spread: float = 0.0
+    friction_scale: float = 1.0
+    actuation_delay_ticks: int = 0
+    torque_noise_nm: float = 0.0
+    seed: int = 0
+
+    def validate(self) -> None:
+        if not 0.0 <= self.mass_spread < 1.0:
+            raise ValueError(f"mass_spread must be in [0, 1), got {self.mass_spread}")
+        if self.friction_scale < 0 or self.torque_noise_nm < 0:
+            raise ValueError("friction_scale and torque_noise_nm must be >= 0")
+        if self.actuation_delay_ticks < 0:
+            raise ValueError("actuation_delay_ticks must be >= 0")
+
+    @property
+    def exact(self) -> bool:
+        return self == PlantMismatch(seed=self.seed)
+
+
+#: The stated mismatch of the robustness tests and the README figures.
+STATED_MISMATCH = PlantMismatch(
+    mass_spread=0.2, friction_scale=1.5, actuation_delay_ticks=1, torque_noise_nm=0.01, seed=1
+)
+
+
+@dataclass
 class SceneConfig:
     """Scene geometry and physical constants (SI units)."""
 
@@ -70,6 +113,8 @@ class SceneConfig:
     camera_pos: tuple[float, float, float] = (0.72, -0.36, 0.5)
     camera_target: tuple[float, float, float] = (0.24, 0.0, 0.0)
     camera_fovy: float = 42.0  # deg, about the RealSense D435i colour camera
+    #: The plant against the controller's model (default: exactly the model).
+    mismatch: PlantMismatch = field(default_factory=PlantMismatch)
 
 
 def _look_at(pos, target) -> str:
@@ -234,6 +279,7 @@ class Scene:
             if self.model.geom_contype[i] == 2
             and self.model.body(self.model.geom_bodyid[i]).name.startswith("follower_")
         }
+        self._apply_mismatch(self.config.mismatch)
         self._half = np.array(self.config.object_half_size)
         self._corners = (
             np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
@@ -242,6 +288,32 @@ class Scene:
         self.object_position: float = GRID_CENTER
         self.object_offset = np.zeros(2)
         self.reset()
+
+    def _apply_mismatch(self, m: PlantMismatch) -> None:
+        m.validate()
+        self._delay: deque | None = None
+        self._noise_rng = np.random.default_rng(m.seed + 1) if m.torque_noise_nm else None
+        if m.exact:
+            return
+        rng = np.random.default_rng(m.seed)
+        model = self.model
+        for prefix in ("leader_", "follower_"):
+            bodies = [
+                b
+                for b in range(model.nbody)
+                if model.body(b).name.startswith(prefix) and model.body_mass[b] > 0
+            ]
+            scale = rng.uniform(1.0 - m.mass_spread, 1.0 + m.mass_spread, len(bodies))
+            model.body_mass[bodies] *= scale
+            model.body_inertia[bodies] *= scale[:, None]
+        arm_dofs = np.concatenate([self._dof_idx.ravel(), [a.mimic_dof for a in self.arms]])
+        model.dof_frictionloss[arm_dofs] *= m.friction_scale
+        model.dof_damping[arm_dofs] *= m.friction_scale
+        if m.actuation_delay_ticks:
+            self._delay = deque(
+                [np.zeros((2, spec.N_JOINTS)) for _ in range(m.actuation_delay_ticks)],
+                maxlen=m.actuation_delay_ticks,
+            )
 
     # ----------------------------------------------------------------------------------- set-up
     def reset(
@@ -259,6 +331,9 @@ class Scene:
             rng = np.random.default_rng(perturbation_seed)
             offset = rng.uniform(-1.0, 1.0, size=2) * self.config.perturbation_mm * 1e-3
         mujoco.mj_resetData(self.model, self.data)
+        if self._delay is not None:
+            for queued in self._delay:
+                queued[:] = 0.0  # no torque of the last episode is still on its way
         for arm, q in zip(self.arms, (q_leader, q_follower), strict=True):
             angles = spec.HOME_POSE if q is None else np.asarray(q, float)
             self.data.qpos[arm.qpos] = angles
@@ -283,7 +358,17 @@ class Scene:
         ``operator_torque`` (8,): the operator's hand on the leader, as joint torque [Nm].
         ``follower_external`` (8,): a known external joint torque on the follower (tests) [Nm].
         """
-        self._ctrl[:] = torque
+        if self._delay is not None:  # the motors get the reference of delay ticks ago
+            oldest = self._delay[0]
+            self._ctrl[:] = oldest
+            oldest[:] = torque
+            self._delay.rotate(-1)
+        else:
+            self._ctrl[:] = torque
+        if self._noise_rng is not None:
+            self._ctrl += self._noise_rng.normal(
+                0.0, self.config.mismatch.torque_noise_nm, (2, spec.N_JOINTS)
+            )
         applied = self.data.qfrc_applied
         if operator_torque is not None:
             applied[self._dof_idx[0]] = operator_torque
