@@ -232,3 +232,23 @@ def test_velocity_abort_limits_come_from_the_servos_rated_speed():
     assert np.allclose(limit[joints], spec.VELOCITY_LIMIT)
     assert limit[spec.LOCKED_JOINT] <= spec.VELOCITY_LIMIT
     assert limit[spec.GRIPPER] <= 10.0
+
+
+def test_soak_tool_reports_the_run(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "soak.json"
+    tool = Path(__file__).resolve().parents[1] / "tools" / "soak.py"
+    args = [sys.executable, str(tool), "--minutes", "0.01", "--no-progress", "--json", str(out)]
+    result = subprocess.run(args, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(out.read_text())
+    assert report["episodes"] == 1 and report["nan_values"] == 0
+    assert report["success_rate"] == 1.0 and report["max_torque_over_clip"] <= 1.0
+    assert report["link_trip_events"][LINK_TIMEOUT] == 2  # the outage, on both sides
+    assert report["frames_rejected"][STALE] > 0  # the jitter reordered frames
+    again = subprocess.run(args, capture_output=True, text=True)
+    assert again.returncode == 2 and "exists" in again.stderr  # never overwritten

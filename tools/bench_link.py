@@ -10,6 +10,10 @@
   |theta_l - theta_f| < 0.2 rad), lifted, RMS tracking error and RMS force-sum error. The
   largest stable delay is reported beside the delay margin that tools/analyze_bilateral.py
   predicts for the same gains (the smallest over the joints).
+- the jitter sweep (``--jitter``): a one-way delay of 6 ms with uniform jitter 0 .. 10 ms, the
+  same pick and free motion; per jitter: stable, lifted, RMS errors, and how many frames the
+  receivers rejected as stale or reordered (ordering is enforced: no older frame is applied)
+  and the largest age of an applied command.
 """
 
 from __future__ import annotations
@@ -115,6 +119,38 @@ def sweep(max_delay_ms: float, step_ms: float) -> list[dict]:
     return rows
 
 
+def jitter_sweep(delay_ms: float = 6.0, jitters=(0.0, 2.0, 4.0, 6.0, 8.0, 10.0)) -> list[dict]:
+    from bilateral.link import FOLLOWER, LEADER, STALE
+
+    rows = []
+    recorder = EpisodeRecorder(20 * 500)
+    for jitter in jitters:
+        faults = Faults(delay_ms=delay_ms, jitter_ms=jitter, seed=1)
+        session = BilateralSession(link=FaultyLink(LocalLink(), faults))
+        m = run_demonstration(session, None, recorder, 2.0, seed=9).metrics
+        pick_stable = (not session.controller.safety.events) and m["rms_position_error_rad"] < 0.05
+        stats = session.link.stats
+        sent = sum(stats[s].sent for s in (LEADER, FOLLOWER))
+        stale = sum(stats[s].rejected.get(STALE, 0) for s in (LEADER, FOLLOWER))
+        age = max(session.link_report()["applied_command_age_ticks"].values())
+        free = free_motion(FaultyLink(LocalLink(), faults))
+        rows.append(
+            {
+                "delay_ms": delay_ms,
+                "jitter_ms": jitter,
+                "stable": bool(pick_stable and free["stable"]),
+                "pick_lifted": m["success_lifted"],
+                "pick_rms_tracking_rad": m["rms_position_error_rad"],
+                "pick_rms_force_sum_Nm": m["rms_force_sum_Nm"],
+                "free_rms_tracking_rad": free["rms_tracking_rad"],
+                "stale_rejected_fraction": stale / max(1, sent),
+                "max_command_age_ms": 2.0 * age,
+                "safety_events": len(session.controller.safety.events),
+            }
+        )
+    return rows
+
+
 def predicted_margin_ms() -> float:
     from bilateral.analysis import smallest_delay_margin_s
     from controllers.params import ControllerParams
@@ -127,7 +163,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, required=True, help="output JSON file")
     parser.add_argument("--max-delay-ms", type=float, default=50.0)
     parser.add_argument("--step-ms", type=float, default=5.0)
+    parser.add_argument(
+        "--jitter", action="store_true", help="only the jitter sweep (6 ms delay, 0-10 ms jitter)"
+    )
     args = parser.parse_args(argv)
+    if args.jitter:
+        rows = jitter_sweep()
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"jitter_sweep": rows}, indent=1) + "\n")
+        print("jitter [ms] | stable | lifted | pick RMS [rad] | force RMS [Nm] | stale | age [ms]")
+        for r in rows:
+            print(
+                f"{r['jitter_ms']:g} | {r['stable']} | {r['pick_lifted']} | "
+                f"{r['pick_rms_tracking_rad']:.4f} | {r['pick_rms_force_sum_Nm']:.3f} | "
+                f"{100 * r['stale_rejected_fraction']:.1f} % | {r['max_command_age_ms']:.0f}"
+            )
+        return 0
     result = tick_cost()
     rows = sweep(args.max_delay_ms, args.step_ms)
     stable = [r["round_trip_ms"] for r in rows if r["stable"]]
