@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         help="also write videos/episode_NNNNN.mp4 (side view + camera)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from bilateral.link import add_link_arguments, link_from_args
+    from bilateral.link_cli import add_link_arguments, link_from_args
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)

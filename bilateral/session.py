@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bilateral.link import FLAG_SAFE, FOLLOWER, LEADER, Link, NonFiniteMessage
+from bilateral.codec import FLAG_SAFE, NonFiniteMessage
+from bilateral.link import FOLLOWER, LEADER, Link
 from controllers.hybrid import FourChannelBilateral
 from controllers.params import ControllerParams
 from controllers.safety import LINK_TIMEOUT, NONFINITE_COMMAND, STALE_COMMAND

@@ -1,1 +1,2 @@
-"""The paper's imitation-learning plug-in: encoders, each-layer-input LSTM, training, evaluation."""
+"""The paper's imitation-learning plug-in: encoders, each-layer-input LSTM, training, the policy
+runner, autonomous mode (``bilateral-run``), evaluation, attribution and the demo pipeline."""

@@ -1,6 +1,6 @@
 """Evaluation (``bilateral-eval``): success over object positions x trials, in parallel.
 
-Each rollout is :func:`bilateral.autonomous.run_policy` with its own seed, so trials differ by
+Each rollout is :func:`learning.autonomous.run_policy` with its own seed, so trials differ by
 the object's placement (a few mm) and the follower's initial pose (+-0.01 rad); success is the
 paper's criterion, the object lifted off the table (Task design). Several ``--policy`` give
 several rows of one table laid out like the paper's Table I. Every rollout's policy inputs are
@@ -42,7 +42,7 @@ def model_label(state: dict, path: Path) -> dict:
 def _rollout(job: tuple) -> dict:
     import torch
 
-    from bilateral.autonomous import run_policy
+    from learning.autonomous import run_policy
     from learning.checkpoint import policy_from_checkpoint
 
     torch.set_num_threads(1)

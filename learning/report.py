@@ -36,10 +36,10 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     """Run every stage into ``out`` and write ``out/report.md``; returns the report path."""
     import torch
 
-    from bilateral.autonomous import run_policy
     from bilateral.collect import collect
     from bilateral.video import EpisodeVideo
     from learning.attribution import attribution_matrix, plot_matrix
+    from learning.autonomous import run_policy
     from learning.checkpoint import policy_from_checkpoint
     from learning.config import preset
     from learning.dataset import build_training_set

@@ -282,7 +282,7 @@ def test_ddp_two_processes_equal_one_with_double_batch(small_dataset, data):
 
 
 def test_autonomous_run_with_injected_nan_never_reaches_the_motors(smoke_run):
-    from bilateral.autonomous import run_policy
+    from learning.autonomous import run_policy
 
     policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
     state = dict(state, seq_len=60)  # 1.2 s is enough to exercise the loop
@@ -305,7 +305,7 @@ def test_autonomous_run_with_injected_nan_never_reaches_the_motors(smoke_run):
 def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
     best = smoke_run[0] / "best.pt"
     run = _cli(
-        "bilateral.autonomous",
+        "learning.autonomous",
         "--policy",
         str(best),
         "--position",
@@ -316,7 +316,7 @@ def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "run.json").read_text())
     assert report["policy_steps"] > 300 and report["command"] == "held"
-    bad = _cli("bilateral.autonomous", "--policy", str(tmp_path / "none.pt"), "--position", "1")
+    bad = _cli("learning.autonomous", "--policy", str(tmp_path / "none.pt"), "--position", "1")
     assert bad.returncode == 2 and "no such checkpoint" in bad.stderr
     out = tmp_path / "eval"
     other = tmp_path / "other.pt"  # a second row of the table
@@ -362,8 +362,9 @@ def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
 
 
 def test_autonomous_command_over_a_link_with_an_outage(smoke_run):
-    from bilateral.autonomous import run_policy
-    from bilateral.link import Faults, FaultyLink, LocalLink
+    from bilateral.faults import Faults, FaultyLink
+    from bilateral.link import LocalLink
+    from learning.autonomous import run_policy
 
     policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
     link = FaultyLink(LocalLink(), Faults(outages=((0.4, 0.2),)))
@@ -507,8 +508,8 @@ def test_autonomous_policy_sees_the_builders_low_pass_filter(smoke_run, data):
     low-pass filter, with the checkpoint's settings, as the training-set builder applied: a
     fresh filter over the unfiltered 500 Hz features, sampled every 10th tick, gives exactly
     what the policy was fed; and it is not the unfiltered signal."""
-    from bilateral.autonomous import run_policy
     from controllers.filters import SignalLowPass
+    from learning.autonomous import run_policy
 
     policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
     state = dict(state, seq_len=50)

@@ -7,21 +7,11 @@ import uuid
 import numpy as np
 import pytest
 
+from bilateral.codec import SCALE, FrameCodec, LinkStats, bus_load
 from bilateral.collect import run_demonstration
-from bilateral.link import (
-    FOLLOWER,
-    LEADER,
-    SCALE,
-    STALE,
-    CanLink,
-    Faults,
-    FaultyLink,
-    FrameCodec,
-    LinkStats,
-    LocalLink,
-    bus_load,
-    make_link,
-)
+from bilateral.faults import Faults, FaultyLink
+from bilateral.link import FOLLOWER, LEADER, STALE, CanLink, LocalLink
+from bilateral.link_cli import make_link
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import LINK_TIMEOUT, BilateralSession, Watchdog
 from sim import GRID_POSITIONS
@@ -72,7 +62,7 @@ def test_fuzzed_frames_are_rejected_and_counted(fd):
             n_random += 1
         assert link.receive(FOLLOWER, 1) is None
         # A frame with a flipped bit after the check was computed.
-        from bilateral.link import Message
+        from bilateral.codec import Message
 
         frames = codec.encode(Message(LEADER, 99, 5, _values(rng)))
         for arbitration_id, data in frames:

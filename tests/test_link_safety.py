@@ -7,20 +7,9 @@ import uuid
 import numpy as np
 import pytest
 
-from bilateral.link import (
-    FLAG_SAFE,
-    FOLLOWER,
-    LEADER,
-    POLICY,
-    SCALE,
-    STALE,
-    CanLink,
-    Faults,
-    FaultyLink,
-    FrameCodec,
-    LocalLink,
-    NonFiniteMessage,
-)
+from bilateral.codec import FLAG_SAFE, SCALE, FrameCodec, NonFiniteMessage
+from bilateral.faults import Faults, FaultyLink
+from bilateral.link import FOLLOWER, LEADER, POLICY, STALE, CanLink, LocalLink
 from bilateral.operator import JointImpedanceOperator
 from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, BilateralSession, Watchdog
 from bilateral.task import START_POSE
@@ -185,7 +174,7 @@ def test_no_frame_of_one_episode_reaches_the_next_session_episode():
 
 def test_non_finite_values_are_refused_not_quantised():
     codec = FrameCodec(True)
-    from bilateral.link import Message
+    from bilateral.codec import Message
 
     bad = np.zeros(24)
     bad[3] = np.nan
@@ -209,7 +198,7 @@ def test_safe_flag_crosses_can_fd():
 def test_classic_reassembly_never_mixes_two_senders():
     link = CanLink("virtual", f"t-{uuid.uuid4().hex[:8]}", fd=False)
     codec = FrameCodec(False)
-    from bilateral.link import Message
+    from bilateral.codec import Message
 
     a, b = np.full(24, 0.5), np.full(24, -0.25)
     leader = codec.encode(Message(LEADER, 1, 0, a))

@@ -31,7 +31,9 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bilateral.collect import CONTROLLED, run_demonstration  # noqa: E402
-from bilateral.link import Faults, FaultyLink, LocalLink, make_link  # noqa: E402
+from bilateral.faults import Faults, FaultyLink
+from bilateral.link import LocalLink
+from bilateral.link_cli import make_link
 from bilateral.operator import JointImpedanceOperator  # noqa: E402
 from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402

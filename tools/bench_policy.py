@@ -134,7 +134,7 @@ def bench_train(policy: Policy, batch: int = 16, steps: int = 475) -> dict:
 
 
 def bench_autonomous(policy: Policy, steps: int = 475) -> dict:
-    from bilateral.autonomous import run_policy
+    from learning.autonomous import run_policy
 
     state = {"seq_len": steps, "builder": {}}
     policy.fuse()

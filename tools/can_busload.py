@@ -1,4 +1,4 @@
-"""Bus load of the leader-follower CAN layout (bilateral/link.py) at a given rate.
+"""Bus load of the leader-follower CAN layout (bilateral/codec.py) at a given rate.
 
     python tools/can_busload.py [--fd | --classic] [--rate 500] [--bitrate 1000000]
                                 [--data-bitrate 5000000]
@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from bilateral.link import bus_load
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+from bilateral.codec import bus_load  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,7 +21,7 @@ run learning/models.py "        return y * self.out_std + self.out_mean
     # ---" "        return y
 
     # ---" "denormalised"
-run bilateral/autonomous.py "filtered = lowpass.step(feat) if k else _prime(lowpass, feat)" "filtered = feat" "low_pass"
+run learning/runner.py "self.features = self._lowpass.step(raw)" "self.features = raw" "low_pass"
 run learning/train.py "            x = x + noise
 " "            x = x + noise * self.policy.in_std
 " "noise_scale"

@@ -44,7 +44,9 @@ def rss_mb() -> float:
 
 def soak(minutes: float, faults_kw: dict, seed: int = 0, progress: bool = True) -> dict:
     from bilateral.collect import run_demonstration
-    from bilateral.link import FOLLOWER, LEADER, Faults, make_link
+    from bilateral.faults import Faults
+    from bilateral.link import FOLLOWER, LEADER
+    from bilateral.link_cli import make_link
     from bilateral.recorder import EpisodeRecorder
     from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, BilateralSession, Watchdog
     from sim import GRID_POSITIONS
@@ -147,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         "outages": (tuple(args.outage),),
     }
     try:
-        from bilateral.link import Faults
+        from bilateral.faults import Faults
 
         Faults(**faults).validate()
     except ValueError as exc:

@@ -25,11 +25,11 @@ from bilateral.link import FOLLOWER, POLICY
 from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
 from bilateral.task import START_POSE
-from controllers.filters import SignalLowPass
 from controllers.hybrid import HybridController
 from controllers.params import ControllerParams
 from controllers.safety import CommandGuard
 from learning.dataset import joint_features
+from learning.runner import PolicyRunner
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 
@@ -85,15 +85,14 @@ def run_policy(
     guard = CommandGuard(
         spec.LOWER_LIMIT, spec.UPPER_LIMIT, params.velocity_limit, params.torque_clip
     )
-    builder = state.get("builder", {})
-    lowpass = SignalLowPass(24, builder.get("lowpass_hz", 10.0), builder.get("lowpass_order", 2))
-    steps = int(state["seq_len"])
+    runner = PolicyRunner(policy, state)
+    runner.reset()
+    steps = runner.steps
     n_ticks = steps * TICKS_PER_FRAME
     features = np.zeros((steps, 24), np.float32)
     raw_features = np.zeros((n_ticks, 24), np.float32)
     frames = np.zeros((steps, 64, 64, 3), np.uint8)
     predictions = np.zeros((steps, 24), np.float32)
-    lstm_state = policy.initial_state(1)
     torque = np.zeros((2, 8))
     cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
     guard.reset(cmd[0])
@@ -110,19 +109,12 @@ def run_policy(
             break
         measured = scene.measured_angles()
         r = follower.observe(measured[1:])
-        feat = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
-        raw_features[k] = feat
-        filtered = lowpass.step(feat) if k else _prime(lowpass, feat)
+        raw_features[k] = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
+        filtered = runner.observe(r.theta[0], r.omega[0], r.tau_res[0])
         if k % TICKS_PER_FRAME == 0:
             camera.render(scene.data, out=frames[step])
             features[step] = filtered
-            with torch.no_grad():
-                pred, lstm_state = policy.step(
-                    torch.as_tensor(filtered, dtype=torch.float32)[None],
-                    torch.as_tensor(frames[step])[None],
-                    lstm_state,
-                )
-            pred = pred[0].numpy().astype(float)
+            pred = runner.act(frames[step])
             if prediction_hook is not None:
                 pred = prediction_hook(step, pred)
             predictions[step] = pred
@@ -188,11 +180,6 @@ def run_policy(
     )
 
 
-def _prime(lowpass: SignalLowPass, feat: np.ndarray) -> np.ndarray:
-    lowpass.reset(feat)  # steady state at the first sample, as the builder does
-    return lowpass.step(feat)
-
-
 def main(argv: list[str] | None = None) -> int:
     from learning.checkpoint import CheckpointError, policy_from_checkpoint
     from sim.scene import PositionError, grid_to_xy
@@ -214,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, help="MP4 of the run")
     parser.add_argument("--json", type=Path, help="JSON report (outcome, guard events)")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    from bilateral.link import add_link_arguments, link_from_args
+    from bilateral.link_cli import add_link_arguments, link_from_args
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)

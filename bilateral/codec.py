@@ -1,0 +1,211 @@
+"""The link's frame layout and codec: how one side's response (theta, omega, tau^res) becomes
+CAN frames and back. Transports are in :mod:`bilateral.link`.
+
+Frame layout (documented for other tools, see :class:`FrameCodec`)
+-------------------------------------------------------------------
+Arbitration IDs (11 bit): ``0x100 | sender << 4 | part`` with sender 0 = leader, 1 = follower,
+2 = policy (autonomous command); part 0 for CAN-FD, 0..7 for classic CAN.
+Values: theta int16 at 1e-4 rad (+-3.2767 rad), omega int16 at 1e-3 rad/s (+-32.767 rad/s),
+tau^res int16 at 1e-3 Nm (+-32.767 Nm), little endian, joints 0-7.
+
+- CAN-FD (64 bytes): seq u16 | tick u32 | theta[8] | omega[8] | tau[8] (i16) | flags u8
+  (bit 0: the sender is in its safe state) | reserved 5 | CRC-32 u32 over bytes 0..59.
+- Classic CAN (8 frames of 8 bytes): seq (5 bits) << 3 | part (3 bits) | three i16 values
+  (values 3 part .. 3 part + 2 of the 24 in the order theta, omega, tau) | CRC-8 over bytes
+  0..6. A message is accepted only when all 8 parts with the same seq arrived intact. Classic
+  CAN cannot carry this at 500 Hz in both directions (tools/can_busload.py): run it at 250 Hz
+  (``link_period=2``), the receiver holding the last command in between.
+
+Non-finite values are refused (:class:`NonFiniteMessage`) instead of being quantised.
+:func:`bus_load` gives the bus load of this layout.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LEADER, FOLLOWER, POLICY = 0, 1, 2
+BASE_ID = 0x100
+SCALE = np.repeat([1e-4, 1e-3, 1e-3], 8)  # theta, omega, tau per LSB
+_FD_HEAD = struct.Struct("<HI")
+_FD_SIZE = 64
+CLASSIC_PARTS = 8
+#: Message flag bits.
+FLAG_SAFE = 1  # the sender is in its safe state: its force is not a command for the peer
+STALE = "stale or reordered"
+
+
+class NonFiniteMessage(ValueError):
+    """A message with NaN/Inf values was handed to a link (refused, not sent)."""
+
+
+@dataclass
+class Message:
+    """One side's response at a tick (or a policy command)."""
+
+    sender: int
+    seq: int
+    tick: int
+    values: np.ndarray  # (24,) theta[8], omega[8], tau[8] in SI units
+    flags: int = 0  # FLAG_SAFE
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.values[:8]
+
+    @property
+    def omega(self) -> np.ndarray:
+        return self.values[8:16]
+
+    @property
+    def tau(self) -> np.ndarray:
+        return self.values[16:]
+
+
+@dataclass
+class LinkStats:
+    sent: int = 0
+    received: int = 0
+    rejected: dict = field(default_factory=dict)
+    dropped: int = 0  # by fault injection
+    outage_dropped: int = 0
+    max_age_ticks: int = 0  # oldest accepted message (receive tick - send tick)
+    _age_sum: int = 0
+    _aged: int = 0
+
+    def reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def age(self, ticks: int) -> None:
+        self.max_age_ticks = max(self.max_age_ticks, ticks)
+        self._age_sum += ticks
+        self._aged += 1
+
+    def as_dict(self) -> dict:
+        return {
+            "sent": self.sent,
+            "received": self.received,
+            "rejected": dict(self.rejected),
+            "dropped": self.dropped,
+            "outage_dropped": self.outage_dropped,
+            "age_ticks": {
+                "max": self.max_age_ticks,
+                "mean": self._age_sum / self._aged if self._aged else None,
+            },
+        }
+
+
+def _crc8(data: bytes) -> int:
+    crc = 0
+    for byte in data:  # CRC-8/SMBUS, polynomial 0x07
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x07) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc
+
+
+class FrameCodec:
+    """Encode and decode :class:`Message` as CAN frames (see the module docstring)."""
+
+    def __init__(self, fd: bool = True) -> None:
+        self.fd = fd
+
+    @staticmethod
+    def quantise(values: np.ndarray) -> np.ndarray:
+        q = np.round(np.asarray(values, float) / SCALE)
+        return np.clip(q, -32768, 32767).astype("<i2")
+
+    def encode(self, msg: Message) -> list[tuple[int, bytes]]:
+        if not np.isfinite(msg.values).all():
+            raise NonFiniteMessage(
+                f"message of sender {msg.sender} at tick {msg.tick} has non-finite values "
+                f"at {np.flatnonzero(~np.isfinite(msg.values)).tolist()}; not encoded"
+            )
+        q = self.quantise(msg.values)
+        if self.fd:
+            body = _FD_HEAD.pack(msg.seq & 0xFFFF, msg.tick & 0xFFFFFFFF) + q.tobytes()
+            body += bytes([msg.flags & 0xFF])
+            body += bytes(_FD_SIZE - 4 - len(body))
+            return [(BASE_ID | msg.sender << 4, body + struct.pack("<I", zlib.crc32(body)))]
+        frames = []
+        for part in range(CLASSIC_PARTS):
+            head = (msg.seq & 0x1F) << 3 | part  # 5-bit sequence number, 3-bit part index
+            body = bytes([head]) + q[3 * part : 3 * part + 3].tobytes()
+            frames.append((BASE_ID | msg.sender << 4 | part, body + bytes([_crc8(body)])))
+        return frames
+
+    def decode_fd(self, arbitration_id: int, data: bytes, stats: LinkStats):
+        """(sender, seq, tick, values, flags) or None (counted in ``stats``)."""
+        if arbitration_id & ~0x3F != BASE_ID or arbitration_id & 0xF:
+            stats.reject("unknown id")
+            return None
+        if len(data) != _FD_SIZE:
+            stats.reject("bad length")
+            return None
+        if struct.unpack("<I", data[-4:])[0] != zlib.crc32(data[:-4]):
+            stats.reject("bad crc")
+            return None
+        seq, tick = _FD_HEAD.unpack_from(data)
+        q = np.frombuffer(data, "<i2", 24, _FD_HEAD.size)
+        flags = data[_FD_HEAD.size + 48]
+        return (arbitration_id >> 4) & 0x3, seq, tick, q * SCALE, flags
+
+    def decode_classic(self, arbitration_id: int, data: bytes, stats: LinkStats):
+        """(sender, seq, part, q3) or None."""
+        part = arbitration_id & 0xF
+        if arbitration_id & ~0x3F != BASE_ID or part >= CLASSIC_PARTS:
+            stats.reject("unknown id")
+            return None
+        if len(data) != 8:
+            stats.reject("bad length")
+            return None
+        if _crc8(data[:7]) != data[7] or data[0] & 0x7 != part:
+            stats.reject("bad crc")
+            return None
+        return (arbitration_id >> 4) & 0x3, data[0] >> 3, part, np.frombuffer(data, "<i2", 3, 1)
+
+
+def frame_time_us(payload_bytes: int, fd: bool, nominal_bps: float, data_bps: float) -> float:
+    """Worst-case on-wire time of one 11-bit-ID frame [us], bit stuffing included.
+
+    Classic CAN: 47 overhead bits + 8 n data bits, worst-case stuffing of the 34 + 8 n stuffed
+    bits (one stuff bit per 4). CAN-FD with bit-rate switch: arbitration, control head and
+    trailer (ACK, EOF, IFS) at the nominal rate; the data field, stuff count and CRC (17 bits up
+    to 16 bytes, 21 above) with their fixed stuff bits at the data rate.
+    """
+    if not fd:
+        bits = 47 + 8 * payload_bytes + (34 + 8 * payload_bytes - 1) // 4
+        return bits / nominal_bps * 1e6
+    crc = 17 if payload_bytes <= 16 else 21
+    nominal_bits = 1 + 11 + 1 + 1 + 1 + 1 + 1  # SOF, ID, RRS, IDE, FDF, res, BRS
+    nominal_bits += (nominal_bits - 1) // 4 + 1 + 2 + 7 + 3  # stuffing, CRC delim, ACK, EOF, IFS
+    data_bits = 1 + 4 + 8 * payload_bytes  # ESI, DLC, data
+    data_bits += data_bits // 4  # dynamic stuffing (worst case)
+    data_bits += 4 + crc + (4 + crc) // 4 + 1  # stuff count, CRC, fixed stuff bits
+    return nominal_bits / nominal_bps * 1e6 + data_bits / data_bps * 1e6
+
+
+def bus_load(
+    fd: bool = True,
+    rate_hz: float = 500.0,
+    nominal_bps: float = 1e6,
+    data_bps: float = 5e6,
+    directions: int = 2,
+) -> dict:
+    """Bus load of this module's frame layout: both arms' messages at ``rate_hz``."""
+    frames, payload = (1, _FD_SIZE) if fd else (CLASSIC_PARTS, 8)
+    per_message = frames * frame_time_us(payload, fd, nominal_bps, data_bps)
+    load = per_message * directions * rate_hz * 1e-6
+    return {
+        "layout": "CAN-FD 64 B" if fd else f"classic CAN {frames} x 8 B",
+        "rate_hz": rate_hz,
+        "frames_per_message": frames,
+        "frame_time_us": per_message / frames,
+        "message_time_us": per_message,
+        "bus_load": load,
+        "fits": load <= 0.7,
+    }

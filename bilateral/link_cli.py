@@ -1,0 +1,118 @@
+"""The link and fault-injection options shared by the commands, and the link they build."""
+
+from __future__ import annotations
+
+from bilateral.faults import Faults, FaultyLink
+from bilateral.link import CanLink, Link, LocalLink
+from bilateral.session import Watchdog
+
+
+def make_link(
+    kind: str = "local",
+    interface: str = "virtual",
+    channel: str | None = None,
+    fd: bool = True,
+    faults: Faults | None = None,
+) -> Link:
+    """``local`` or ``can``, optionally wrapped with fault injection."""
+    if kind == "local":
+        link: Link = LocalLink()
+    elif kind == "can":
+        import uuid
+
+        link = CanLink(interface, channel or f"bilateral-{uuid.uuid4().hex[:8]}", fd)
+    else:
+        raise ValueError(f"unknown link {kind!r}; expected 'local' or 'can'")
+    if faults is not None and (
+        faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages
+    ):
+        link = FaultyLink(link, faults)
+    return link
+
+
+def add_link_arguments(parser) -> None:
+    """The link and fault-injection options shared by bilateral-collect and bilateral-run."""
+    group = parser.add_argument_group("link (leader-follower or policy-follower exchange)")
+    group.add_argument(
+        "--link",
+        choices=["local", "can"],
+        default="local",
+        help="in-process (default) or CAN through python-can",
+    )
+    group.add_argument(
+        "--can-interface",
+        default="virtual",
+        help="python-can interface: virtual (default), socketcan, ...",
+    )
+    group.add_argument(
+        "--can-channel", default=None, help="python-can channel (default: a fresh virtual channel)"
+    )
+    group.add_argument(
+        "--classic",
+        action="store_true",
+        help="classic CAN frames (8 per message, sent at 250 Hz) instead of CAN-FD",
+    )
+    group.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay [ms]")
+    group.add_argument("--jitter-ms", type=float, default=0.0, help="+- uniform jitter [ms]")
+    group.add_argument("--loss", type=float, default=0.0, help="frame loss [%%]")
+    group.add_argument(
+        "--outage",
+        type=float,
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("START_S", "DURATION_S"),
+        help="link outage (repeatable)",
+    )
+    group.add_argument("--fault-seed", type=int, default=0, help="seed of the fault injection")
+    group.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=20.0,
+        help="safe state after this long without a fresh frame (default 20)",
+    )
+    group.add_argument(
+        "--max-age-ms",
+        type=float,
+        default=50.0,
+        help="safe state when the applied command was sent longer ago than this (default 50)",
+    )
+    group.add_argument(
+        "--rearm-after",
+        type=int,
+        default=None,
+        help="unattended runs: leave a safe state caused by the link only (timeout, stale "
+        "command) after N good frames; other trips always need an explicit re-arm",
+    )
+
+
+def link_from_args(args, parser) -> tuple[Link | None, int, object]:
+    """(link or None for the zero-cost in-process path, link period in ticks, watchdog)."""
+    faults = Faults(
+        args.delay_ms,
+        args.jitter_ms,
+        args.loss / 100.0,
+        tuple((float(a), float(b)) for a, b in args.outage),
+        args.fault_seed,
+    )
+    try:
+        faults.validate()
+        watchdog = Watchdog(
+            max(1, int(round(args.watchdog_ms / 2.0))),
+            args.rearm_after,
+            max(1, int(round(args.max_age_ms / 2.0))),
+        )
+    except ValueError as exc:
+        parser.error(str(exc))
+    injected = bool(faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages)
+    if args.link == "local" and not injected:
+        return None, 1, watchdog
+    try:
+        link = make_link(args.link, args.can_interface, args.can_channel, not args.classic, faults)
+    except Exception as exc:  # python-can raises interface-specific errors
+        parser.exit(
+            2,
+            f"{parser.prog}: error: cannot open the CAN bus "
+            f"({args.can_interface}, {args.can_channel}): {exc}\n",
+        )
+    return link, 2 if args.classic else 1, watchdog

@@ -1,0 +1,74 @@
+"""The policy's run-time contract, in one place: what a trained checkpoint needs to act.
+
+:class:`PolicyRunner` owns the live low-pass filter with the checkpoint's builder settings (the
+filter the training-set builder applied, primed at the first sample as the builder does), the
+24-value feature layout (theta, omega, tau^res of the follower), the LSTM state and the episode
+length the policy was trained for; normalisation and denormalisation live in the policy's
+buffers. Autonomous mode, evaluation and the demo go through it::
+
+    runner = PolicyRunner.load("runs/x/best.pt")
+    runner.reset()
+    every 2 ms:   features = runner.observe(theta, omega, tau_res)    # (24,) filtered
+    every 20 ms:  command = runner.act(frame)                         # (24,) leader's next
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from controllers.filters import SignalLowPass
+from learning.dataset import N_FEATURES, joint_features
+
+
+class PolicyRunner:
+    """A trained policy stepping at 50 Hz on features observed at 500 Hz."""
+
+    def __init__(self, policy, state: dict) -> None:
+        builder = state.get("builder", {})
+        self.policy, self.state = policy, state
+        #: Filter settings the training data was built with (defaults: the builder's).
+        self.lowpass_hz = float(builder.get("lowpass_hz", 10.0))
+        self.lowpass_order = int(builder.get("lowpass_order", 2))
+        #: 50 Hz steps of an episode: the padded length of the training sequences.
+        self.steps = int(state["seq_len"])
+        self._lowpass = SignalLowPass(N_FEATURES, self.lowpass_hz, self.lowpass_order)
+        self.features = np.zeros(N_FEATURES)
+        self._primed = False
+        self._lstm = None
+
+    @classmethod
+    def load(cls, path: str | Path) -> PolicyRunner:
+        """From a checkpoint file (:class:`learning.checkpoint.CheckpointError` if unusable)."""
+        from learning.checkpoint import policy_from_checkpoint
+
+        return cls(*policy_from_checkpoint(path))
+
+    def reset(self) -> None:
+        """A new episode: the filter is primed by the next observation, the LSTM starts at 0."""
+        self._primed = False
+        self._lstm = self.policy.initial_state(1)
+
+    def observe(self, theta: np.ndarray, omega: np.ndarray, tau_res: np.ndarray) -> np.ndarray:
+        """One 500 Hz sample of the follower's response -> the filtered features (24,)."""
+        raw = joint_features(theta, omega, tau_res)
+        if not self._primed:
+            self._lowpass.reset(raw)  # steady state at the first sample, as the builder does
+            self._primed = True
+        self.features = self._lowpass.step(raw)
+        return self.features
+
+    def act(self, frame: np.ndarray) -> np.ndarray:
+        """One 50 Hz policy step on the latest filtered features and the 64x64x3 uint8 frame
+        -> the predicted leader (theta, omega, tau^res) (24,), denormalised [rad, rad/s, Nm]."""
+        if self._lstm is None:
+            self.reset()
+        with torch.no_grad():
+            pred, self._lstm = self.policy.step(
+                torch.as_tensor(self.features, dtype=torch.float32)[None],
+                torch.as_tensor(frame)[None],
+                self._lstm,
+            )
+        return pred[0].numpy().astype(float)

@@ -1,0 +1,92 @@
+"""The package layout: imports go one way, no two modules import each other, and a fixed
+checkpoint on fixed seeds behaves as when its results were committed."""
+
+import ast
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Lower layers never import higher ones; packages on one layer do not import each other.
+LAYERS = {"robot_model": 0, "sim": 1, "controllers": 1, "bilateral": 2, "learning": 3, "tools": 4}
+
+
+def _module(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Every project module -> the project modules it imports, at any depth of the file
+    (function-level imports included)."""
+    modules = {_module(p): p for package in LAYERS for p in (ROOT / package).rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                continue
+            deps |= {t for t in targets if t in modules and t != name}
+        graph[name] = deps
+    return graph
+
+
+def test_no_upward_or_sideways_import():
+    bad = []
+    for module, deps in import_graph().items():
+        package = module.split(".")[0]
+        for dep in deps:
+            other = dep.split(".")[0]
+            if other != package and LAYERS[other] >= LAYERS[package]:
+                bad.append(f"{module} -> {dep}")
+    assert bad == [], bad
+
+
+def test_no_import_cycle():
+    graph = import_graph()
+    # Package __init__ modules re-export their children; an edge child -> parent package is
+    # the child importing a sibling through it, which is not a cycle in the code.
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(node, stack):
+        state[node] = 1
+        for dep in sorted(graph[node]):
+            if state.get(dep) == 1:
+                cycles.append(stack[stack.index(dep) :] + [dep])
+            elif dep not in state:
+                visit(dep, stack + [dep])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert cycles == [], cycles
+
+
+def test_the_graph_sees_function_level_imports():
+    graph = import_graph()
+    assert "learning.checkpoint" in graph["learning.runner"]  # imported inside a method
+    assert "bilateral.session" in graph["bilateral.link_cli"]
+
+
+@pytest.mark.parametrize("rollout", ["p+1.0_t1", "p+0.0_t0", "p+3.5_t1"])
+def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
+    from learning.autonomous import run_policy
+    from learning.checkpoint import policy_from_checkpoint
+
+    committed = json.loads(
+        (ROOT / "results" / "table1" / "rollouts" / "mlp-w-s0" / f"{rollout}.json").read_text()
+    )
+    policy, state = policy_from_checkpoint(ROOT / "results" / "table1" / "models" / "mlp-w-s0.pt")
+    result = run_policy(policy, state, committed["position"], committed["seed"])
+    assert result.lifted == committed["lifted"]
+    assert result.report["guard_events"] == committed["guard_events"]
+    assert result.report["max_torque_over_clip"] == pytest.approx(
+        committed["max_torque_over_clip"], rel=1e-9
+    )
