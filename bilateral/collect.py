@@ -27,6 +27,7 @@ from bilateral.storage import (
 )
 from bilateral.task import DEMO_VARIATION, START_POSE, Variation, plan_demonstration
 from robot_model import spec
+from robot_model.timing import CONTROL_RATE_HZ, ticks
 
 CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
 TAIL_S = 0.4  # recorded after the plan ends, arms at rest
@@ -57,7 +58,7 @@ def episode_metrics(rec: EpisodeRecorder, lifted: bool, placed: bool) -> dict:
     return {
         "success_lifted": bool(lifted),
         "success_placed": bool(placed),
-        "duration_s": round(n / 500.0, 3),
+        "duration_s": round(n / CONTROL_RATE_HZ, 3),
         "rms_position_error_rad": float(np.sqrt(np.mean(err**2))),
         "rms_force_sum_Nm": float(np.sqrt(np.mean(force**2))),
     }
@@ -87,7 +88,7 @@ def run_demonstration(
         variation,
     )
     operator = JointImpedanceOperator(plan)
-    n = int(round((plan.duration + TAIL_S) * 500))
+    n = ticks(plan.duration + TAIL_S)
     recorder.reset()
     lifted = False
     for k in range(n):
@@ -98,7 +99,7 @@ def run_demonstration(
                 camera.request(scene.data, recorder.frame_slot())
             recorder.frame_taken(scene.time)
             lifted = lifted or scene.lifted()
-        if video is not None and k % (500 // 25) == 0:
+        if video is not None and k % (CONTROL_RATE_HZ // 25) == 0:
             video.add(scene.data)
         session.tick(operator, recorder=recorder)
     lifted = lifted or scene.lifted()
@@ -198,7 +199,7 @@ def collect(
     camera = AsyncCamera(session.scene.model, "policy", 64)
     jobs = plan_collection(positions, per_position, val_per_position)
     first = next_index(episode_dir)
-    max_ticks = int(20.0 * 500)
+    max_ticks = ticks(20.0)
     recorder = EpisodeRecorder(max_ticks)
     bar = tqdm(jobs, desc="collect", unit="demo", disable=not progress, dynamic_ncols=True)
     lifted = 0

@@ -9,6 +9,7 @@ import numpy as np
 
 from bilateral.codec import Message
 from bilateral.link import PEER, Link
+from robot_model.timing import CONTROL_PERIOD_S
 
 
 @dataclass
@@ -39,7 +40,7 @@ class FaultyLink(Link):
     the episode (the session's tick restarts at every reset), so an outage recurs in every
     episode of a run; :meth:`reset` drops the messages still delayed."""
 
-    def __init__(self, inner: Link, faults: Faults, tick_s: float = 0.002) -> None:
+    def __init__(self, inner: Link, faults: Faults, tick_s: float = CONTROL_PERIOD_S) -> None:
         faults.validate()
         self.inner, self.faults, self.tick_s = inner, faults, tick_s
         self._rng = np.random.default_rng(faults.seed)

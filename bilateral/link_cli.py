@@ -5,6 +5,7 @@ from __future__ import annotations
 from bilateral.faults import Faults, FaultyLink
 from bilateral.link import CanLink, Link, LocalLink
 from bilateral.session import Watchdog
+from robot_model.timing import ticks
 
 
 def make_link(
@@ -98,9 +99,9 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
     try:
         faults.validate()
         watchdog = Watchdog(
-            max(1, int(round(args.watchdog_ms / 2.0))),
+            max(1, ticks(args.watchdog_ms * 1e-3)),
             args.rearm_after,
-            max(1, int(round(args.max_age_ms / 2.0))),
+            max(1, ticks(args.max_age_ms * 1e-3)),
         )
     except ValueError as exc:
         parser.error(str(exc))

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from bilateral.storage import IMAGE_RATE_HZ, IMAGE_SIZE, JOINT_RATE_HZ, Episode
+from bilateral.storage import IMAGE_SIZE, Episode
+from robot_model.timing import TICKS_PER_FRAME as _TICKS_PER_FRAME
 
-TICKS_PER_FRAME = JOINT_RATE_HZ // IMAGE_RATE_HZ  # 10
+TICKS_PER_FRAME = _TICKS_PER_FRAME  # 10 (robot_model.timing)
 
 
 class EpisodeRecorder:

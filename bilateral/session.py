@@ -20,9 +20,10 @@ import numpy as np
 
 from bilateral.codec import FLAG_SAFE, NonFiniteMessage
 from bilateral.link import FOLLOWER, LEADER, Link
-from controllers.hybrid import FourChannelBilateral
+from controllers.hybrid import RESPONSE_SIZE, FourChannelBilateral, unpack_response
 from controllers.params import ControllerParams
 from controllers.safety import LINK_TIMEOUT, NONFINITE_COMMAND, STALE_COMMAND
+from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 from sim.scene import CONTROL_PERIOD, Scene
 
@@ -116,8 +117,8 @@ class BilateralSession:
         self.link_period = int(link_period)
         self.link_events: list[dict] = []
         self._receivers: list[WatchedReceiver] = []
-        self._cmd = np.zeros((2, 24))  # the command each side applies this tick
-        self._out = np.zeros(24)
+        self._cmd = np.zeros((2, RESPONSE_SIZE))  # the command each side applies this tick
+        self._out = np.zeros(RESPONSE_SIZE)
         self.tick_index = 0
 
     def reset(
@@ -138,9 +139,7 @@ class BilateralSession:
                     self.link,
                     side,
                     self.watchdog,
-                    np.concatenate(
-                        [ctl.theta[1 - side], ctl.omega[1 - side], ctl.tau_res[1 - side]]
-                    ),
+                    ctl.response.vector(1 - side),
                 )
                 for side in (LEADER, FOLLOWER)
             ]
@@ -186,13 +185,10 @@ class BilateralSession:
         r = ctl.observe(theta)
         if k % self.link_period == 0:
             for side in (LEADER, FOLLOWER):
-                out = self._out
-                out[:8] = r.theta[side]
+                out = r.vector(side, self._out)
                 safe = bool(ctl.safety.safe[side])
                 if safe:  # a side in its safe state commands no velocity or force (hybrid)
-                    out[8:] = 0.0
-                else:
-                    out[8:16], out[16:] = r.omega[side], r.tau_res[side]
+                    out[spec.N_JOINTS :] = 0.0
                 try:
                     link.send(side, k, out, FLAG_SAFE if safe else 0)
                 except NonFiniteMessage:
@@ -214,9 +210,8 @@ class BilateralSession:
                 self._unattended_rearm(side)
             self._cmd[side] = receiver.values
             if receiver.flags & FLAG_SAFE:  # the peer is in its safe state (also sent as 0)
-                self._cmd[side, 8:] = 0.0
-        cmd = self._cmd
-        return ctl.control(cmd[:, :8], cmd[:, 8:16], cmd[:, 16:])
+                self._cmd[side, spec.N_JOINTS :] = 0.0
+        return ctl.control(*unpack_response(self._cmd))
 
     def tick(
         self, operator=None, follower_external: np.ndarray | None = None, recorder=None

@@ -44,9 +44,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from robot_model.timing import CAMERA_RATE_HZ, CONTROL_RATE_HZ
+
 SCHEMA_VERSION = 1
-JOINT_RATE_HZ = 500
-IMAGE_RATE_HZ = 50
+JOINT_RATE_HZ = CONTROL_RATE_HZ  # robot_model.timing
+IMAGE_RATE_HZ = CAMERA_RATE_HZ
 IMAGE_SIZE = 64
 EPISODE_GLOB = "episode_*.h5"
 _EPISODE_RE = re.compile(r"^episode_(\d{5})\.h5$")

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from robot_model.timing import CONTROL_RATE_HZ
+
 
 def lowpass_gain(g: np.ndarray, ts: float, method: str) -> np.ndarray:
     """b of x[k+1] = x[k] + b (u[k] - x[k]) for Q(s) = g / (s + g)."""
@@ -60,7 +62,11 @@ class SignalLowPass:
     """
 
     def __init__(
-        self, channels: int, cutoff_hz: float = 10.0, order: int = 2, rate_hz: float = 500.0
+        self,
+        channels: int,
+        cutoff_hz: float = 10.0,
+        order: int = 2,
+        rate_hz: float = CONTROL_RATE_HZ,
     ) -> None:
         from scipy import signal
 

@@ -46,6 +46,25 @@ from controllers.safety import NONFINITE_COMMAND, NONFINITE_MEASUREMENT, SafetyL
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 
+#: The 24-value response layout, defined once: [theta_0..7, omega_0..7, tau^res_0..7] (rad,
+#: rad/s, Nm). Links carry it, the logger stores it, the policy reads and predicts it.
+RESPONSE_SIZE = 3 * spec.N_JOINTS
+
+
+def pack_response(theta, omega, tau_res, out: np.ndarray | None = None) -> np.ndarray:
+    """(..., 8) x 3 -> (..., 24) in the response layout (into ``out`` when given)."""
+    if out is None:
+        return np.concatenate([theta, omega, tau_res], axis=-1)
+    n = spec.N_JOINTS
+    out[..., :n], out[..., n : 2 * n], out[..., 2 * n :] = theta, omega, tau_res
+    return out
+
+
+def unpack_response(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(..., 24) -> views (theta, omega, tau^res), each (..., 8)."""
+    n = spec.N_JOINTS
+    return values[..., :n], values[..., n : 2 * n], values[..., 2 * n :]
+
 
 @dataclass
 class Response:
@@ -54,6 +73,10 @@ class Response:
     theta: np.ndarray
     omega: np.ndarray
     tau_res: np.ndarray
+
+    def vector(self, arm: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Arm ``arm``'s response as the 24-value layout."""
+        return pack_response(self.theta[arm], self.omega[arm], self.tau_res[arm], out)
 
 
 class HybridController:

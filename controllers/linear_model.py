@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from robot_model.timing import CONTROL_PERIOD_S
+
 #: Pade order of each delay block.
 PADE_ORDER = 4
 
@@ -39,7 +41,7 @@ class JointModel:
     J_actual: float  # kg m^2
     Kh: float  # operator stiffness [Nm/rad]
     Bh: float  # operator damping [Nm s/rad]
-    Ts: float = 0.002  # s
+    Ts: float = CONTROL_PERIOD_S  # s
 
 
 def _delay(t: float, name: str, inp: str, out: str) -> ct.StateSpace:

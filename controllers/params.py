@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_model import spec
+from robot_model.timing import CONTROL_PERIOD_S
 
 
 class ParameterError(ValueError):
@@ -85,7 +86,7 @@ class ControllerParams:
     torque_clip: np.ndarray = field(default_factory=lambda: spec.TORQUE_CLIP.copy())
     coulomb: np.ndarray = field(default_factory=lambda: spec.COULOMB_FRICTION.copy())
     #: Control period [s] (500 Hz).
-    Ts: float = 0.002
+    Ts: float = CONTROL_PERIOD_S
     #: Discretisation of the first-order filters: "euler" (forward Euler, the lab code's
     #: recursion; exact slope on sampled ramps) or "zoh" (exact for inputs held over Ts, but it
     #: overestimates a sampled ramp's slope by ~g Ts / 2). Both are checked against scipy.

@@ -25,7 +25,7 @@ from bilateral.link import FOLLOWER, POLICY
 from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
 from bilateral.task import START_POSE
-from controllers.hybrid import HybridController
+from controllers.hybrid import HybridController, pack_response, unpack_response
 from controllers.params import ControllerParams
 from controllers.safety import CommandGuard
 from learning.dataset import joint_features
@@ -102,7 +102,7 @@ def run_policy(
     receiver = None
     if link is not None:
         receiver = WatchedReceiver(
-            link, FOLLOWER, Watchdog(*(watchdog or (10, None, 25))), np.concatenate(cmd)
+            link, FOLLOWER, Watchdog(*(watchdog or (10, None, 25))), pack_response(*cmd)
         )
     for k in range(n_ticks):
         if stop is not None and stop():
@@ -119,11 +119,11 @@ def run_policy(
                 pred = prediction_hook(step, pred)
             predictions[step] = pred
             start_theta = cmd[0]
-            cmd = guard(pred[:8], pred[8:16], pred[16:])
+            cmd = guard(*unpack_response(pred))
             step += 1
             lifted = lifted or scene.lifted()
         if receiver is not None:  # the policy streams its current command every tick
-            link.send(POLICY, k, np.concatenate(cmd))  # finite: the guard holds NaN commands
+            link.send(POLICY, k, pack_response(*cmd))  # finite: the guard holds NaN commands
             event = receiver.poll(k)
             if event in (LINK_TIMEOUT, STALE_COMMAND):
                 follower.safety.trip(0, event, k)
@@ -131,8 +131,7 @@ def run_policy(
             elif event == "rearm" and follower.safety.only_link_trips(0):
                 follower.rearm()
                 link_events.append({"tick": k, "event": "rearmed"})
-            v = receiver.values
-            applied = (v[:8], v[8:16], v[16:])
+            applied = unpack_response(receiver.values)
         else:
             applied = cmd
         theta_cmd = applied[0]

@@ -15,11 +15,13 @@ import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
+from controllers.hybrid import RESPONSE_SIZE
+
 ENCODERS = ("mlp", "spatial-softmax")
 PRESETS = ("paper", "table1", "cpu", "smoke")
 NOISE_SPACES = ("raw", "normalised")
 IMAGE_FEATURES = 32  # paper: 32 image features for both encoders
-JOINT_FEATURES = 24  # (theta, omega, tau^res) x 8
+JOINT_FEATURES = RESPONSE_SIZE  # (theta, omega, tau^res) x 8: controllers.hybrid's layout
 
 
 class ConfigError(ValueError):

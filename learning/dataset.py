@@ -31,9 +31,9 @@ import numpy as np
 from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.storage import EpisodeError, list_episodes, read_episode
 from controllers.filters import SignalLowPass
+from controllers.hybrid import RESPONSE_SIZE, pack_response
 
-N_FEATURES = 24
-FEATURE_NAMES = tuple(f"{kind}_{j}" for kind in ("theta", "omega", "tau") for j in range(8))
+N_FEATURES = RESPONSE_SIZE  # the follower's response: controllers.hybrid's layout
 
 
 class DatasetError(ValueError):
@@ -76,8 +76,8 @@ class TrainingSet:
 
 
 def joint_features(theta: np.ndarray, omega: np.ndarray, tau_res: np.ndarray) -> np.ndarray:
-    """(..., 8) x 3 -> (..., 24) in the documented feature order."""
-    return np.concatenate([theta, omega, tau_res], axis=-1)
+    """(..., 8) x 3 -> (..., 24) in the response layout (controllers.hybrid.pack_response)."""
+    return pack_response(theta, omega, tau_res)
 
 
 def filter_episode(ep, config: BuilderConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -13,9 +13,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from robot_model import geometry, spec
+from robot_model.timing import CONTROL_PERIOD_S
 
 #: MuJoCo option block used by the standalone model and the scene (2 ms = one control tick).
-TIMESTEP = 0.002
+TIMESTEP = CONTROL_PERIOD_S
 PAD_FRICTION = "1.5 0.02 0.001"
 
 

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from robot_model import mjcf, spec
+from robot_model.timing import CONTROL_PERIOD_S
 
 #: The paper's 11 object positions (Task design): trained at 0..4, evaluated at all.
 GRID_POSITIONS: tuple[float, ...] = tuple(np.arange(-0.5, 4.51, 0.5).round(1).tolist())
@@ -38,7 +39,7 @@ GRID_CENTER = 2.0  # grid position at y = 0
 GRID_X = 0.30  # m, object row distance from the follower base
 TARGET_XY = (0.20, 0.0)  # m, the place target ("centre of the workspace")
 LEADER_BASE = (-1.0, 0.0, 0.0)
-CONTROL_PERIOD = 0.002  # s, 500 Hz
+CONTROL_PERIOD = CONTROL_PERIOD_S  # s, 500 Hz (robot_model.timing)
 LIFT_HEIGHT = 0.02  # m, the paper's success criterion: the object rises off the table
 
 
