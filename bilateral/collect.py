@@ -266,8 +266,8 @@ def main(argv: list[str] | None = None) -> int:
         "--out",
         type=Path,
         required=True,
-        help="dataset directory (episodes/ and summary.json); existing episodes "
-        "are kept and new ones added",
+        help="dataset directory (episodes/ and summary.json); collect appends by design: "
+        "existing episodes are kept and new ones added (no --force needed or offered)",
     )
     parser.add_argument(
         "--positions",
@@ -288,9 +288,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=0, help="base seed of the variation")
     parser.add_argument(
-        "--video",
+        "--videos",
         action="store_true",
-        help="also write videos/episode_NNNNN.mp4 (side view + camera)",
+        help="also write OUT/videos/episode_NNNNN.mp4 of each demonstration (side view + "
+        "camera); --video PATH elsewhere names one file",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_from_args
@@ -321,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.per_position,
                 args.val_per_position,
                 args.seed,
-                args.video,
+                args.videos,
                 progress=not args.no_progress,
                 stop=stop,
                 session=session,

@@ -117,3 +117,33 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
             f"({args.can_interface}, {args.can_channel}): {exc}\n",
         )
     return link, 2 if args.classic else 1, watchdog
+
+
+def link_spec(args, parser) -> dict | None:
+    """The link options as plain data (picklable: evaluation workers build their own link from
+    it with :func:`link_from_spec`); None for the zero-cost in-process path."""
+    link, _, watchdog = link_from_args(args, parser)
+    if link is None:
+        return None
+    link.close()
+    return {
+        "kind": args.link,
+        "interface": args.can_interface,
+        "fd": not args.classic,
+        "faults": {
+            "delay_ms": args.delay_ms,
+            "jitter_ms": args.jitter_ms,
+            "loss": args.loss / 100.0,
+            "outages": [list(map(float, o)) for o in args.outage],
+            "seed": args.fault_seed,
+        },
+        "watchdog": [watchdog.timeout_ticks, watchdog.rearm_after, watchdog.max_age_ticks],
+    }
+
+
+def link_from_spec(spec: dict) -> tuple[Link, tuple]:
+    """A fresh link (its own virtual channel) and the watchdog tuple from :func:`link_spec`."""
+    f = dict(spec["faults"])
+    f["outages"] = tuple(tuple(o) for o in f["outages"])
+    link = make_link(spec["kind"], spec["interface"], None, spec["fd"], Faults(**f))
+    return link, tuple(spec["watchdog"])

@@ -45,8 +45,8 @@ def _params(ep: Episode, path) -> ControllerParams:
         raise EpisodeError(path, "controller_params", str(exc)) from None
 
 
-def replay(ep: Episode, path="episode", video=None) -> ReplayResult:
-    """Replay ``ep`` in a fresh scene (see module docstring)."""
+def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult | None:
+    """Replay ``ep`` in a fresh scene (see module docstring); None if ``stop()`` became true."""
     from sim.scene import PositionError, Scene
 
     params = _params(ep, path)
@@ -71,6 +71,8 @@ def replay(ep: Episode, path="episode", video=None) -> ReplayResult:
     leader_mimic = scene.arms[0].mimic_qpos
     lifted = False
     for k in range(n):
+        if stop is not None and stop():
+            return None
         if video is not None and k % 20 == 0:
             video.add(scene.data)
         follower.observe(scene.measured_angles()[1:])
@@ -171,10 +173,18 @@ def main(argv: list[str] | None = None) -> int:
             from bilateral.video import EpisodeVideo
 
             video = EpisodeVideo(args.video, overwrite=args.force)
-        result = replay(ep, args.episode, video)
+        from bilateral.signals import graceful_stop
+
+        with graceful_stop() as stop:
+            result = replay(ep, args.episode, video, stop)
     except EpisodeError as exc:
         print(f"bilateral-replay: error: {exc}", file=sys.stderr)
         return 2
+    if result is None:
+        if video is not None:
+            video.abort()
+        print(f"bilateral-replay: stopped by {stop.signal_name}; nothing written", file=sys.stderr)
+        return 130
     if video is not None:
         video.finish()
     rep = result.report

@@ -50,7 +50,6 @@ SCHEMA_VERSION = 1
 JOINT_RATE_HZ = CONTROL_RATE_HZ  # robot_model.timing
 IMAGE_RATE_HZ = CAMERA_RATE_HZ
 IMAGE_SIZE = 64
-EPISODE_GLOB = "episode_*.h5"
 _EPISODE_RE = re.compile(r"^episode_(\d{5})\.h5$")
 ARMS = ("leader", "follower")
 SIGNALS = ("theta", "omega", "tau_res", "tau_ref")

@@ -113,11 +113,15 @@ def _collapse(blocks: list[np.ndarray], layers: int) -> np.ndarray:
     return np.concatenate([joints, image, np.stack(h, axis=1), np.stack(c, axis=1)], axis=1)
 
 
-def attribution_matrix(policy: Policy, rollouts: list[Path], progress: bool = True) -> np.ndarray:
+def attribution_matrix(
+    policy: Policy, rollouts: list[Path], progress: bool = True, stop=None
+) -> np.ndarray | None:
     from tqdm import tqdm
 
     total, steps = None, 0
     for path in tqdm(rollouts, desc="attribution", disable=not progress):
+        if stop is not None and stop():
+            return None  # stopped by a signal
         data = np.load(path)
         part, n = rollout_attribution(policy, data["features"], data["frames"])
         total = part if total is None else [a + b for a, b in zip(total, part, strict=True)]
@@ -167,8 +171,15 @@ def main(argv: list[str] | None = None) -> int:
         help="rollout .npz files or a directory (bilateral-eval's rollouts/...)",
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing OUT matrix")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    if (args.out / "attribution.npy").exists() and not args.force:
+        parser.exit(
+            2,
+            f"bilateral-attribution: error: {args.out / 'attribution.npy'} exists; pass --force "
+            "to overwrite\n",
+        )
     try:
         policy, state = policy_from_checkpoint(args.policy)
     except CheckpointError as exc:
@@ -180,11 +191,20 @@ def main(argv: list[str] | None = None) -> int:
             f"bilateral-attribution: error: {args.rollouts}: no rollout .npz files", file=sys.stderr
         )
         return 2
+    from bilateral.signals import graceful_stop
+
     try:
-        matrix = attribution_matrix(policy, files, progress=not args.no_progress)
+        with graceful_stop() as stop:
+            matrix = attribution_matrix(policy, files, progress=not args.no_progress, stop=stop)
     except (ValueError, KeyError, OSError) as exc:
         print(f"bilateral-attribution: error: {args.rollouts}: {exc}", file=sys.stderr)
         return 2
+    if matrix is None:
+        print(
+            f"bilateral-attribution: stopped by {stop.signal_name}; nothing written",
+            file=sys.stderr,
+        )
+        return 130
     args.out.mkdir(parents=True, exist_ok=True)
     np.save(args.out / "attribution.npy", matrix)
     layers = policy.cfg.lstm_layers

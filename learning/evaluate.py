@@ -19,6 +19,19 @@ from pathlib import Path
 import numpy as np
 
 _POLICIES: dict = {}
+#: Run options of a rollout: held commands, the in-process link (what bilateral-run does by
+#: default). Rollouts cached without options were run with these.
+_DEFAULT_OPTIONS = {"interpolate": False, "link": None}
+
+
+class Interrupted(RuntimeError):
+    """SIGINT/SIGTERM stopped the evaluation; finished rollouts are kept for ``--resume``."""
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish a rollout
 
 
 def model_label(state: dict, path: Path) -> dict:
@@ -46,24 +59,48 @@ def _rollout(job: tuple) -> dict:
     from learning.checkpoint import policy_from_checkpoint
 
     torch.set_num_threads(1)
-    policy_path, position, trial, seed, rollout_dir, digest = job
+    policy_path, position, trial, seed, rollout_dir, digest, options = job
     name = f"p{position:+.1f}_t{trial}.npz"
     cached = Path(rollout_dir) / f"{Path(name).stem}.json"
     if digest is not None and cached.exists() and (Path(rollout_dir) / name).exists():
         done = json.loads(cached.read_text())
-        if done.get("seed") == seed and done.get("checkpoint_sha256") == digest:
+        same_options = done.get("options", _DEFAULT_OPTIONS) == options
+        if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
             return done  # resumed evaluation: this rollout of this checkpoint finished before
     if policy_path not in _POLICIES:
         _POLICIES[policy_path] = policy_from_checkpoint(policy_path)
     policy, state = _POLICIES[policy_path]
-    result = run_policy(policy, state, position, seed)
+    link, watchdog = None, None
+    if options["link"] is not None:
+        from bilateral.link_cli import link_from_spec
+
+        link, watchdog = link_from_spec(options["link"])
+    try:
+        result = run_policy(
+            policy,
+            state,
+            position,
+            seed,
+            interpolate=options["interpolate"],
+            link=link,
+            watchdog=watchdog,
+        )
+    finally:
+        if link is not None:
+            link.close()
     np.savez_compressed(
         Path(rollout_dir) / name,
         features=result.features,
         frames=result.frames,
         predictions=result.predictions,
     )
-    row = {**result.report, "trial": trial, "rollout": name, "checkpoint_sha256": digest}
+    row = {
+        **result.report,
+        "trial": trial,
+        "rollout": name,
+        "checkpoint_sha256": digest,
+        "options": options,
+    }
     # Written last: its presence means the rollout (and its .npz) is complete.
     cached.write_text(json.dumps(row) + "\n")
     return row
@@ -79,12 +116,17 @@ def evaluate(
     progress: bool = True,
     resume: bool = False,
     rollout_names: list[str] | None = None,
+    interpolate: bool = False,
+    link: dict | None = None,
+    stop=None,
 ) -> dict:
     """Every policy at every position x trial; writes success.{json,csv,md,png} into ``out``.
 
     With ``resume``, a rollout whose result is already in ``out/rollouts/`` (same checkpoint
     bytes, same seed) is read back instead of run again, so a killed evaluation continues.
-    ``rollout_names`` names each policy's folder under ``out/rollouts/`` (default ``model<m>``)."""
+    ``rollout_names`` names each policy's folder under ``out/rollouts/`` (default ``model<m>``).
+    ``interpolate`` and ``link`` (:func:`bilateral.link_cli.link_spec`) are bilateral-run's run
+    options. ``stop()`` true ends it early with :class:`Interrupted`."""
     import hashlib
 
     from tqdm import tqdm
@@ -109,21 +151,37 @@ def evaluate(
                         seed * 1_000_003 + 1000 * t + int(10 * p) + 77,
                         str(rollout_dir),
                         digest,
+                        {"interpolate": bool(interpolate), "link": link},
                     )
                 )
     results: dict[str, list] = {str(p): [] for p in policies}
     if workers > 1:
         import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, wait
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            for job, res in zip(
-                jobs,
-                tqdm(pool.map(_rollout, jobs), total=len(jobs), desc="eval", disable=not progress),
-                strict=True,
-            ):
-                results[job[0]].append(res)
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
+            futures = {pool.submit(_rollout, job): job for job in jobs}
+            bar = tqdm(total=len(jobs), desc="eval", disable=not progress)
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                for future in done:
+                    results[futures[future][0]].append(future.result())
+                    bar.update()
+                if stop is not None and stop():
+                    for future in pending:
+                        future.cancel()
+                    bar.close()
+                    raise Interrupted(stop.signal_name)
+            bar.close()
+        for path in results:  # the table in job order, whatever order the workers finished in
+            order = {(job[1], job[2]): i for i, job in enumerate(jobs) if job[0] == path}
+            results[path].sort(key=lambda r: order[(r["position"], r["trial"])])
     else:
         for job in tqdm(jobs, desc="eval", disable=not progress):
+            if stop is not None and stop():
+                raise Interrupted(stop.signal_name)
             results[job[0]].append(_rollout(job))
     table = {}
     for path, rows in results.items():
@@ -251,7 +309,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
     )
+    parser.add_argument("--force", action="store_true", help="overwrite an existing OUT table")
+    parser.add_argument(
+        "--interpolate",
+        action="store_true",
+        help="ramp theta between policy steps instead of holding it (as bilateral-run)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from bilateral.link_cli import add_link_arguments, link_spec
+
+    add_link_arguments(parser)
     args = parser.parse_args(argv)
     try:
         for p in args.positions:
@@ -260,20 +327,40 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--positions: {exc}")
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be >= 1")
-    try:
-        report = evaluate(
-            args.policy,
-            args.positions,
-            args.trials,
-            args.out,
-            args.workers,
-            args.seed,
-            progress=not args.no_progress,
-            resume=args.resume,
+    if (args.out / "success.json").exists() and not (args.force or args.resume):
+        parser.exit(
+            2,
+            f"bilateral-eval: error: {args.out / 'success.json'} exists; pass --resume to "
+            "continue it or --force to overwrite\n",
         )
+    link = link_spec(args, parser)
+    from bilateral.signals import graceful_stop
+
+    try:
+        with graceful_stop() as stop:
+            report = evaluate(
+                args.policy,
+                args.positions,
+                args.trials,
+                args.out,
+                args.workers,
+                args.seed,
+                progress=not args.no_progress,
+                resume=args.resume,
+                interpolate=args.interpolate,
+                link=link,
+                stop=stop,
+            )
     except CheckpointError as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(
+            f"bilateral-eval: stopped by {exc}; finished rollouts are in {args.out}/rollouts/ "
+            "(run again with --resume to continue)",
+            file=sys.stderr,
+        )
+        return 130
     print((args.out / "success.md").read_text())
     print(f"wrote {args.out}/success.json, success.csv, success.md, success.png, rollouts/")
     del report

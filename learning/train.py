@@ -27,6 +27,8 @@ from learning.config import Config, ConfigError
 from learning.dataset import TrainingSet, build_training_set
 from learning.models import Policy
 
+__all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
+
 #: Features left out of the loss: joint 2 (locked) theta, omega, tau (paper, Training).
 EXCLUDED = (2, 10, 18)
 LOSS_FEATURES = tuple(k for k in range(24) if k not in EXCLUDED)
@@ -398,9 +400,6 @@ def plot_losses(history: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-__all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
-
-
 def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
@@ -446,6 +445,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-minutes", type=float, help="stop and save after this long")
     parser.add_argument("--seed", type=int, help="training seed (default: the preset's)")
     parser.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="start over in an --out that already holds a run (its checkpoints are replaced)",
+    )
     parser.add_argument("--device", help="torch device (default: cuda when present, else cpu)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
@@ -482,10 +486,12 @@ def main(argv: list[str] | None = None) -> int:
         return fail("--epochs must be >= 1")
     if args.resume and not (args.out / "last.pt").exists():
         return fail(f"--resume: {args.out / 'last.pt'} does not exist")
-    if not args.resume and (args.out / "last.pt").exists():
+    if args.resume and args.force:
+        return fail("--resume and --force exclude each other")
+    if not args.resume and not args.force and (args.out / "last.pt").exists():
         return fail(
-            f"{args.out} already holds a run (last.pt); pass --resume to continue it "
-            "or choose another --out"
+            f"{args.out} already holds a run (last.pt); pass --resume to continue it, "
+            "--force to start over, or choose another --out"
         )
     device = pick_device(args.device)
     dist = setup_distributed(device)

@@ -157,15 +157,12 @@ TORQUE_CLIP = np.array([j.torque_clip for j in ARM_JOINTS])  # Nm
 LOWER_LIMIT = np.array([j.lower for j in ARM_JOINTS])  # rad
 UPPER_LIMIT = np.array([j.upper for j in ARM_JOINTS])  # rad
 COULOMB_FRICTION = np.array([j.coulomb_friction for j in ARM_JOINTS])  # Nm
-VISCOUS_DAMPING = np.array([j.viscous_damping for j in ARM_JOINTS])  # Nm s/rad
 ARMATURE = np.array([j.armature for j in ARM_JOINTS])  # kg m^2
 
 # Named poses (ROS2 SRDF), 8-vectors with the gripper appended.
-VERTICAL_POSE = np.zeros(N_JOINTS)
 HOME_POSE = np.array([0.0, 0.3979, 0.0, -2.1994, 0.0563, 0.4817, 0.0, 0.0046])
-#: RT's pick-and-place example: gripper opened to 60 deg, closed to 20 deg (finger_a angle).
+#: RT's pick-and-place example opens the gripper to 60 deg (finger_a angle).
 GRIPPER_OPEN = math.radians(60.0)
-GRIPPER_CLOSED = math.radians(20.0)
 
 # Simple collision and visual geometry: the reference gives meshes only, so the fingertips are ours.
 #: Finger length from pivot to tip along the finger's z axis [m].

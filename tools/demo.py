@@ -41,7 +41,7 @@ def model_summary() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from learning.report import PipelineConfig, run_pipeline
+    from learning.pipeline import PipelineConfig, run_pipeline
     from sim.render import RenderError
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
