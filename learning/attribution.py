@@ -157,7 +157,8 @@ def plot_matrix(matrix: np.ndarray, layers: int, path: Path, title: str) -> None
 
 
 def main(argv: list[str] | None = None) -> int:
-    from learning.checkpoint import CheckpointError, policy_from_checkpoint
+    from learning.checkpoint import CheckpointError
+    from learning.runner import PolicyRunner
 
     parser = argparse.ArgumentParser(
         prog="bilateral-attribution",
@@ -181,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
             "to overwrite\n",
         )
     try:
-        policy, state = policy_from_checkpoint(args.policy)
+        policy = PolicyRunner.load(args.policy).policy
     except CheckpointError as exc:
         print(f"bilateral-attribution: error: {exc}", file=sys.stderr)
         return 2

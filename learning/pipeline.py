@@ -40,10 +40,10 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     from bilateral.video import EpisodeVideo
     from learning.attribution import attribution_matrix, plot_matrix
     from learning.autonomous import run_policy
-    from learning.checkpoint import policy_from_checkpoint
     from learning.config import preset
     from learning.dataset import build_training_set
     from learning.evaluate import evaluate
+    from learning.runner import PolicyRunner
     from learning.train import Trainer
     from sim import GRID_POSITIONS
 
@@ -83,7 +83,8 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
 
     t0 = time.perf_counter()
     log("[4/5] attribution matrix ...")
-    policy, state = policy_from_checkpoint(run / f"{cfg.checkpoint}.pt")
+    runner = PolicyRunner.load(run / f"{cfg.checkpoint}.pt")
+    policy, state = runner.policy, runner.state
     rollouts = sorted((out / "eval" / "rollouts" / "model0").glob("*.npz"))
     matrix = attribution_matrix(policy, rollouts)
     np.save(out / "attribution.npy", matrix)
