@@ -24,6 +24,8 @@ so no frame of one episode reaches the next.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from bilateral.codec import (
@@ -38,6 +40,7 @@ from bilateral.codec import (
     Message,
     NonFiniteMessage,
 )
+from robot_model.timing import CONTROL_PERIOD_S
 
 __all__ = ["FOLLOWER", "LEADER", "PEER", "POLICY", "STALE", "CanLink", "Link", "LocalLink"]
 
@@ -145,11 +148,20 @@ class CanLink(Link):
     """Two python-can bus handles on one channel: the leader's and the follower's end."""
 
     def __init__(
-        self, interface: str = "virtual", channel: str = "bilateral", fd: bool = True, **bus_kwargs
+        self,
+        interface: str = "virtual",
+        channel: str = "bilateral",
+        fd: bool = True,
+        log: str | Path | None = None,
+        **bus_kwargs,
     ) -> None:
+        """``log``: record every frame put on the bus with python-can's logger for the file's
+        suffix (``.asc``, ``.blf``, ...), stamped with its simulated send time (tick x 2 ms);
+        ``tools/canlog.py`` reads it back."""
         import can
 
         super().__init__()
+        self._logger = can.Logger(str(log)) if log is not None else None
         self._can = can
         self.codec = FrameCodec(fd)
         self.fd = fd
@@ -164,24 +176,27 @@ class CanLink(Link):
     def transmit(self, msg: Message) -> None:
         bus = self._bus[self._sender_bus[msg.sender]]
         for arbitration_id, data in self.codec.encode(msg):
-            bus.send(
-                self._can.Message(
-                    arbitration_id=arbitration_id,
-                    data=data,
-                    is_fd=self.fd,
-                    bitrate_switch=self.fd,
-                    is_extended_id=False,
-                )
+            frame = self._can.Message(
+                timestamp=max(msg.tick, 0) * CONTROL_PERIOD_S,
+                arbitration_id=arbitration_id,
+                data=data,
+                is_fd=self.fd,
+                bitrate_switch=self.fd,
+                is_extended_id=False,
             )
+            bus.send(frame)
+            if self._logger is not None:
+                self._logger.on_message_received(frame)
         self.stats[PEER[msg.sender]].sent += 1
 
     def send_raw(self, from_side: int, arbitration_id: int, data: bytes, fd: bool) -> None:
-        """Put any frame on the bus (tests: fuzzing)."""
-        self._bus[from_side].send(
-            self._can.Message(
-                arbitration_id=arbitration_id, data=data, is_fd=fd, is_extended_id=False
-            )
+        """Put any frame on the bus (tests: fuzzing); logged like the link's own."""
+        frame = self._can.Message(
+            arbitration_id=arbitration_id, data=data, is_fd=fd, is_extended_id=False
         )
+        self._bus[from_side].send(frame)
+        if self._logger is not None:
+            self._logger.on_message_received(frame)
 
     def receive(self, receiver, tick):
         stats, newest = self.stats[receiver], None
@@ -230,5 +245,8 @@ class CanLink(Link):
                 pass
 
     def close(self) -> None:
+        if self._logger is not None:
+            self._logger.stop()
+            self._logger = None
         for bus in self._bus.values():
             bus.shutdown()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from bilateral.faults import Faults, FaultyLink
 from bilateral.link import CanLink, Link, LocalLink
 from bilateral.session import Watchdog
@@ -14,14 +16,16 @@ def make_link(
     channel: str | None = None,
     fd: bool = True,
     faults: Faults | None = None,
+    can_log: str | Path | None = None,
 ) -> Link:
-    """``local`` or ``can``, optionally wrapped with fault injection."""
+    """``local`` or ``can`` (its frames recorded to ``can_log`` when given), optionally
+    wrapped with fault injection."""
     if kind == "local":
         link: Link = LocalLink()
     elif kind == "can":
         import uuid
 
-        link = CanLink(interface, channel or f"bilateral-{uuid.uuid4().hex[:8]}", fd)
+        link = CanLink(interface, channel or f"bilateral-{uuid.uuid4().hex[:8]}", fd, can_log)
     else:
         raise ValueError(f"unknown link {kind!r}; expected 'local' or 'can'")
     if faults is not None and (
@@ -67,6 +71,12 @@ def add_link_arguments(parser) -> None:
     )
     group.add_argument("--fault-seed", type=int, default=0, help="seed of the fault injection")
     group.add_argument(
+        "--can-log",
+        type=Path,
+        help="record every CAN frame to this file (.asc or .blf, python-can's loggers; "
+        "read it back with tools/canlog.py); needs --link can",
+    )
+    group.add_argument(
         "--watchdog-ms",
         type=float,
         default=20.0,
@@ -106,10 +116,20 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
     except ValueError as exc:
         parser.error(str(exc))
     injected = bool(faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages)
+    can_log = getattr(args, "can_log", None)
+    if can_log is not None:
+        if args.link != "can":
+            parser.error("--can-log needs --link can")
+        if can_log.suffix.lower() not in (".asc", ".blf"):
+            parser.error(f"--can-log {can_log}: expected a .asc or .blf file")
+        if can_log.exists():
+            parser.exit(2, f"{parser.prog}: error: {can_log} exists; choose another --can-log\n")
     if args.link == "local" and not injected:
         return None, 1, watchdog
     try:
-        link = make_link(args.link, args.can_interface, args.can_channel, not args.classic, faults)
+        link = make_link(
+            args.link, args.can_interface, args.can_channel, not args.classic, faults, can_log
+        )
     except Exception as exc:  # python-can raises interface-specific errors
         parser.exit(
             2,
@@ -122,6 +142,8 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
 def link_spec(args, parser) -> dict | None:
     """The link options as plain data (picklable: evaluation workers build their own link from
     it with :func:`link_from_spec`); None for the zero-cost in-process path."""
+    if getattr(args, "can_log", None) is not None:
+        parser.error("--can-log records one run: use it with bilateral-collect or bilateral-run")
     link, _, watchdog = link_from_args(args, parser)
     if link is None:
         return None

@@ -1,0 +1,105 @@
+"""Read a CAN bus log back (``--can-log FILE.asc|.blf`` of bilateral-collect / bilateral-run, or
+any python-can log of this layout) and report what was on the bus.
+
+    python tools/canlog.py FILE [--json OUT]
+
+Per sender (leader, follower, policy): frames and messages, the message rate over the log's
+timestamps, the sequence gaps (messages lost before the bus) and frames out of order; and the
+frames the link's receiver would reject (unknown id, bad length, bad crc), by reason. CAN-FD
+and classic frames are told apart by the frame's FD flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+from bilateral.codec import CLASSIC_PARTS, FOLLOWER, LEADER, POLICY, FrameCodec, LinkStats  # noqa: E402
+
+SENDERS = {LEADER: "leader", FOLLOWER: "follower", POLICY: "policy"}
+
+
+def read_log(path: Path) -> dict:
+    """Summary of a bus log (see the module docstring)."""
+    import can
+
+    fd_codec, classic_codec = FrameCodec(True), FrameCodec(False)
+    rejected = LinkStats()
+    per: dict[int, dict] = {}
+    total = 0
+    for frame in can.LogReader(str(path)):
+        total += 1
+        data = bytes(frame.data)
+        if frame.is_fd:
+            decoded = fd_codec.decode_fd(frame.arbitration_id, data, rejected)
+            if decoded is None:
+                continue
+            sender, seq, tick, _, _ = decoded
+            modulo, part = 1 << 16, 0
+        else:
+            decoded = classic_codec.decode_classic(frame.arbitration_id, data, rejected)
+            if decoded is None:
+                continue
+            sender, seq, part, _ = decoded
+            modulo = 1 << 5
+        s = per.setdefault(
+            sender,
+            {"frames": 0, "messages": 0, "gaps": 0, "out_of_order": 0, "t0": None, "t1": None},
+        )
+        s["frames"] += 1
+        s["t0"] = frame.timestamp if s["t0"] is None else s["t0"]
+        s["t1"] = frame.timestamp
+        if part != 0 and not frame.is_fd:
+            continue  # a classic message counts once, at its first part
+        s["messages"] += 1
+        last = s.get("seq")
+        if last is not None:
+            step = (seq - last) % modulo
+            if step == 0 or step >= modulo // 2:
+                s["out_of_order"] += 1
+                continue
+            s["gaps"] += step - 1
+        s["seq"] = seq
+    senders = {}
+    for sender, s in sorted(per.items()):
+        span = (s["t1"] - s["t0"]) if s["t0"] is not None else 0.0
+        senders[SENDERS.get(sender, str(sender))] = {
+            "frames": s["frames"],
+            "messages": s["messages"],
+            "rate_hz": (s["messages"] - 1) / span if span > 0 else None,
+            "sequence_gaps": s["gaps"],
+            "out_of_order": s["out_of_order"],
+        }
+    return {
+        "file": str(path),
+        "frames": total,
+        "senders": senders,
+        "rejected": dict(rejected.rejected),
+        "classic_parts_per_message": CLASSIC_PARTS,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="canlog", description=__doc__.split("\n\n")[0])
+    parser.add_argument("log", type=Path, help="bus log (.asc or .blf)")
+    parser.add_argument("--json", type=Path, help="write the summary here")
+    args = parser.parse_args(argv)
+    if not args.log.is_file():
+        parser.exit(2, f"canlog: error: {args.log}: no such file\n")
+    try:
+        summary = read_log(args.log)
+    except Exception as exc:  # python-can's readers raise format-specific errors
+        parser.exit(2, f"canlog: error: {args.log}: not a readable CAN log ({exc})\n")
+    text = json.dumps(summary, indent=1)
+    if args.json is not None:
+        args.json.write_text(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
