@@ -25,10 +25,19 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
 LEADER, FOLLOWER, POLICY = 0, 1, 2
+SENDER_NAMES = {LEADER: "leader", FOLLOWER: "follower", POLICY: "policy"}
+#: Signal names of the 24 values in the DBC files, in the response layout.
+VALUE_NAMES = tuple(f"{kind}_{j}" for kind in ("theta", "omega", "tau") for j in range(8))
+#: The published layouts (tools/make_dbc.py writes them; the codec packs through them).
+DBC_DIR = Path(__file__).with_name("dbc")
+FD_DBC = DBC_DIR / "crane_x7_bilateral_fd.dbc"
+CLASSIC_DBC = DBC_DIR / "crane_x7_bilateral_classic.dbc"
 BASE_ID = 0x100
 SCALE = np.repeat([1e-4, 1e-3, 1e-3], 8)  # theta, omega, tau per LSB
 _FD_HEAD = struct.Struct("<HI")
@@ -100,19 +109,28 @@ class LinkStats:
 
 
 def _crc8(data: bytes) -> int:
-    crc = 0
-    for byte in data:  # CRC-8/SMBUS, polynomial 0x07
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x07) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc
+    from crccheck.crc import Crc8Smbus  # CRC-8/SMBUS (polynomial 0x07), a cantools dependency
+
+    return Crc8Smbus.calc(data)
+
+
+@lru_cache(maxsize=2)
+def load_database(fd: bool = True):
+    """The published DBC database of a layout (cantools)."""
+    import cantools
+
+    return cantools.database.load_file(str(FD_DBC if fd else CLASSIC_DBC), strict=True)
 
 
 class FrameCodec:
-    """Encode and decode :class:`Message` as CAN frames (see the module docstring)."""
+    """Encode and decode :class:`Message` as CAN frames through cantools and the published DBC
+    (see the module docstring). The integrity checks (CRC-32 / CRC-8, part index) and the
+    rejection counters are the link's own; cantools packs and unpacks the signals."""
 
     def __init__(self, fd: bool = True) -> None:
         self.fd = fd
+        self._messages = {m.frame_id: m for m in load_database(fd).messages}
+        self._part_names = [VALUE_NAMES[3 * p : 3 * p + 3] for p in range(CLASSIC_PARTS)]
 
     @staticmethod
     def quantise(values: np.ndarray) -> np.ndarray:
@@ -125,22 +143,29 @@ class FrameCodec:
                 f"message of sender {msg.sender} at tick {msg.tick} has non-finite values "
                 f"at {np.flatnonzero(~np.isfinite(msg.values)).tolist()}; not encoded"
             )
-        q = self.quantise(msg.values)
+        raw = self.quantise(msg.values).tolist()
         if self.fd:
-            body = _FD_HEAD.pack(msg.seq & 0xFFFF, msg.tick & 0xFFFFFFFF) + q.tobytes()
-            body += bytes([msg.flags & 0xFF])
-            body += bytes(_FD_SIZE - 4 - len(body))
-            return [(BASE_ID | msg.sender << 4, body + struct.pack("<I", zlib.crc32(body)))]
+            frame_id = BASE_ID | msg.sender << 4
+            signals = dict(zip(VALUE_NAMES, raw, strict=True))
+            signals.update(seq=msg.seq & 0xFFFF, tick=msg.tick & 0xFFFFFFFF)
+            signals.update(flags=msg.flags & 0xFF, crc32=0)
+            data = bytearray(self._messages[frame_id].encode(signals, scaling=False, strict=False))
+            data[-4:] = struct.pack("<I", zlib.crc32(bytes(data[:-4])))
+            return [(frame_id, bytes(data))]
         frames = []
         for part in range(CLASSIC_PARTS):
-            head = (msg.seq & 0x1F) << 3 | part  # 5-bit sequence number, 3-bit part index
-            body = bytes([head]) + q[3 * part : 3 * part + 3].tobytes()
-            frames.append((BASE_ID | msg.sender << 4 | part, body + bytes([_crc8(body)])))
+            frame_id = BASE_ID | msg.sender << 4 | part
+            signals = dict(zip(self._part_names[part], raw[3 * part : 3 * part + 3], strict=True))
+            signals.update(part=part, seq=msg.seq & 0x1F, crc8=0)
+            data = bytearray(self._messages[frame_id].encode(signals, scaling=False, strict=False))
+            data[7] = _crc8(bytes(data[:7]))
+            frames.append((frame_id, bytes(data)))
         return frames
 
     def decode_fd(self, arbitration_id: int, data: bytes, stats: LinkStats):
         """(sender, seq, tick, values, flags) or None (counted in ``stats``)."""
-        if arbitration_id & ~0x3F != BASE_ID or arbitration_id & 0xF:
+        message = self._messages.get(arbitration_id)
+        if message is None:
             stats.reject("unknown id")
             return None
         if len(data) != _FD_SIZE:
@@ -149,24 +174,29 @@ class FrameCodec:
         if struct.unpack("<I", data[-4:])[0] != zlib.crc32(data[:-4]):
             stats.reject("bad crc")
             return None
-        seq, tick = _FD_HEAD.unpack_from(data)
-        q = np.frombuffer(data, "<i2", 24, _FD_HEAD.size)
-        flags = data[_FD_HEAD.size + 48]
-        return (arbitration_id >> 4) & 0x3, seq, tick, q * SCALE, flags
+        d = message.decode(data, decode_choices=False, scaling=False)
+        q = np.array([d[name] for name in VALUE_NAMES], dtype=np.int16)
+        return (arbitration_id >> 4) & 0x3, d["seq"], d["tick"], q * SCALE, d["flags"]
 
     def decode_classic(self, arbitration_id: int, data: bytes, stats: LinkStats):
         """(sender, seq, part, q3) or None."""
-        part = arbitration_id & 0xF
-        if arbitration_id & ~0x3F != BASE_ID or part >= CLASSIC_PARTS:
+        message = self._messages.get(arbitration_id)
+        if message is None:
             stats.reject("unknown id")
             return None
+        part = arbitration_id & 0xF
         if len(data) != 8:
             stats.reject("bad length")
             return None
-        if _crc8(data[:7]) != data[7] or data[0] & 0x7 != part:
+        if _crc8(data[:7]) != data[7]:
             stats.reject("bad crc")
             return None
-        return (arbitration_id >> 4) & 0x3, data[0] >> 3, part, np.frombuffer(data, "<i2", 3, 1)
+        d = message.decode(data, decode_choices=False, scaling=False)
+        if d["part"] != part:
+            stats.reject("bad crc")
+            return None
+        q = np.array([d[name] for name in self._part_names[part]], dtype=np.int16)
+        return (arbitration_id >> 4) & 0x3, d["seq"], part, q
 
 
 def frame_time_us(payload_bytes: int, fd: bool, nominal_bps: float, data_bps: float) -> float:
