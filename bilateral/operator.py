@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.params import ControllerParams
 from robot_model import spec
 
 #: reference(t) -> (theta_ref [rad] (8,), omega_ref [rad/s] (8,))
@@ -21,7 +22,7 @@ Reference = Callable[[float], tuple[np.ndarray, np.ndarray]]
 # A hand guiding the pair: the bilateral pair in free motion feels like an inertia of about 2 J
 # per joint (J: the nominal inertia), so K = 2 J wn^2 and B = 2 zeta wn 2 J with wn = 20 rad/s,
 # zeta = 0.7: a firm, well-damped grip that stays far above the servos' Coulomb friction.
-_NOMINAL_J = np.array([0.012258, 0.11299, 0.012028, 0.04, 0.005676, 0.0066, 0.006281, 0.006891])
+_NOMINAL_J = ControllerParams().J
 _K_HAND = 2.0 * _NOMINAL_J * 20.0**2  # Nm/rad
 _B_HAND = 2.0 * 0.7 * 20.0 * 2.0 * _NOMINAL_J  # Nm s/rad
 

@@ -20,6 +20,10 @@ from robot_model.dynamics import ArmDynamics
 from robot_model.kinematics import READY_POSE, solve_ik, top_down_rotation
 from sim.scene import TARGET_XY
 
+#: The start pose of every demonstration (both arms): ready above the workspace, hand half open.
+START_POSE = READY_POSE.copy()
+START_POSE[spec.GRIPPER] = 0.3
+
 
 @dataclass(frozen=True)
 class Variation:
@@ -121,8 +125,7 @@ def plan_demonstration(
         q[spec.GRIPPER] = gripper
         return q
 
-    start = READY_POSE.copy()
-    start[spec.GRIPPER] = 0.3
+    start = START_POSE.copy()
     above = ik(jitter(obj + [0, 0, geometry.hover]), READY_POSE, opened)
     at_grasp = ik(jitter(obj + [0, 0, geometry.grasp]), above, opened)
     closed = at_grasp.copy()
@@ -152,7 +155,3 @@ def plan_demonstration(
     knots = np.stack([start] + [q for _, q, _ in segments])
     return JointTrajectory(times, knots)
 
-
-#: The start pose of every demonstration (both arms): ready above the workspace, hand half open.
-START_POSE = READY_POSE.copy()
-START_POSE[spec.GRIPPER] = 0.3
