@@ -1,0 +1,30 @@
+"""Encode + decode time of one message through the frame codec (best of 3 x 1000).
+
+python tools/bench_codec.py LABEL
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from bilateral.codec import FrameCodec, LinkStats, Message  # noqa: E402
+
+res = {}
+for fd in (True, False):
+    c = FrameCodec(fd)
+    m = Message(0, 5, 100, np.random.default_rng(0).uniform(-1, 1, 24))
+    st = LinkStats()
+    best = 1e9
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(1000):
+            for i, d in c.encode(m):
+                (c.decode_fd if fd else c.decode_classic)(i, d, st)
+        best = min(best, (time.perf_counter() - t) / 1000 * 1e6)
+    res["fd" if fd else "classic"] = round(best, 1)
+print(sys.argv[1] if len(sys.argv) > 1 else "codec", res)
