@@ -154,4 +154,3 @@ def plan_demonstration(
     times = np.concatenate([[0.0], np.cumsum([d for _, _, d in segments])])
     knots = np.stack([start] + [q for _, q, _ in segments])
     return JointTrajectory(times, knots)
-
