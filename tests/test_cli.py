@@ -1,4 +1,4 @@
-"""The six commands share one vocabulary: the same flag means the same thing, one overwrite rule
+"""The eight commands share one vocabulary: the same flag means the same thing, one overwrite rule
 (refuse unless --force; collect appends), and a clean stop with exit 130 on SIGTERM."""
 
 import signal
@@ -15,10 +15,13 @@ COMMANDS = {
     "bilateral-run": "learning.autonomous",
     "bilateral-eval": "learning.evaluate",
     "bilateral-attribution": "learning.attribution",
+    "bilateral-export": "learning.export",
+    "bilateral-view": "bilateral.view",
 }
 FORCE = ["bilateral-replay", "bilateral-train", "bilateral-run", "bilateral-eval",
-         "bilateral-attribution"]  # fmt: skip
-NO_PROGRESS = ["bilateral-collect", "bilateral-train", "bilateral-eval", "bilateral-attribution"]
+         "bilateral-attribution", "bilateral-export", "bilateral-view"]  # fmt: skip
+NO_PROGRESS = ["bilateral-collect", "bilateral-train", "bilateral-eval", "bilateral-attribution",
+               "bilateral-export"]  # fmt: skip
 VIDEO_PATH = ["bilateral-replay", "bilateral-run"]
 RUN_OPTIONS = ["--interpolate", "--link", "--delay-ms", "--outage", "--watchdog-ms", "--max-age-ms"]
 
@@ -62,7 +65,7 @@ def test_shared_flags_mean_the_same_everywhere(helps):
     assert _has_option(helps["bilateral-collect"], "--videos")
     assert not _has_option(helps["bilateral-collect"], "--video")
     for command in ("bilateral-collect", "bilateral-train", "bilateral-eval",
-                    "bilateral-attribution"):  # fmt: skip
+                    "bilateral-attribution", "bilateral-export"):  # fmt: skip
         assert "--out OUT" in helps[command]
     for option in RUN_OPTIONS:  # evaluation runs what bilateral-run runs
         assert option in helps["bilateral-eval"] and option in helps["bilateral-run"], option
@@ -121,3 +124,20 @@ def test_eval_stops_cleanly_on_sigterm(checkpoint, tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "SIGTERM" in err and "Traceback" not in err
     assert "--resume" in err and not (out / "success.json").exists()
+
+
+def test_export_stops_cleanly_on_sigterm(small_dataset, tmp_path):
+    out = tmp_path / "ds"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "learning.export", str(small_dataset), "--out", str(out),
+         "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    partial = tmp_path / "ds.partial"
+    deadline = time.time() + 120
+    while not partial.exists() and time.time() < deadline:
+        time.sleep(0.02)  # the first episode is being written
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "SIGTERM" in err and "Traceback" not in err
+    assert not out.exists() and not partial.exists()
