@@ -8,7 +8,7 @@
 # other dependencies are installed there too, without its torch pin.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VENV=.venv-lerobot
+VENV=${LEROBOT_VENV:-.venv-lerobot}  # another place: LEROBOT_VENV=DIR
 PY=${PYTHON:-$(command -v python3.11 || command -v python3)}
 if [ ! -x "$VENV/bin/python" ]; then
     "$PY" -m venv "$VENV"
