@@ -1,0 +1,65 @@
+"""Classify the failed rollouts of evaluated runs by what the follower did (ad-hoc diagnostic
+for the reports' "no descent" counts).
+
+A failed rollout (object not lifted) is ``no descent`` when the follower's tool point never gets
+below 8 cm above the table (Pinocchio forward kinematics of the rollout's 50 Hz angles, every
+5th step), ``descends, hand never closes`` when the gripper angle moves by less than 0.2 rad,
+and ``descends and closes, not lifted`` otherwise.
+
+    python tools/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from robot_model.dynamics import ArmDynamics
+from robot_model.spec import GRIPPER
+
+NO_DESCENT_Z_M = 0.08
+GRIPPER_MOVE_RAD = 0.2
+
+
+def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for meta_path in sorted(rollouts.glob("*.json")):
+        meta = json.loads(meta_path.read_text())
+        if meta["lifted"]:
+            continue
+        theta = np.load(meta_path.with_suffix(".npz"))["features"][:, :8]
+        z = np.array([dyn.tcp_pose(q).translation[2] for q in theta[::5]])
+        grip = theta[:, GRIPPER]
+        if z.min() > NO_DESCENT_Z_M:
+            kind = "no descent"
+        elif np.ptp(grip) < GRIPPER_MOVE_RAD:
+            kind = "descends, hand never closes"
+        else:
+            kind = "descends and closes, not lifted"
+        counts[kind] = counts.get(kind, 0) + 1
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("rollouts", type=Path, nargs="+", help="rollout directories of runs")
+    parser.add_argument("--json", type=Path, help="also write the counts here")
+    args = parser.parse_args(argv)
+    dyn = ArmDynamics()
+    out = {}
+    for d in args.rollouts:
+        if not list(d.glob("*.json")):
+            parser.exit(2, f"failure_classes: error: {d}: no rollout *.json files\n")
+        out[d.name] = classify(d, dyn)
+        print(f"{d.name}: {out[d.name]}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
