@@ -26,7 +26,7 @@ from bilateral.storage import (
     write_episode,
 )
 from bilateral.task import DEMO_VARIATION, START_POSE, Variation, plan_demonstration
-from robot_model import spec
+from robot_model import seeds, spec
 from robot_model.timing import CONTROL_RATE_HZ, ticks
 
 CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
@@ -204,7 +204,7 @@ def collect(
     bar = tqdm(jobs, desc="collect", unit="demo", disable=not progress, dynamic_ncols=True)
     lifted = 0
     for i, (position, split) in enumerate(bar):
-        episode_seed = seed * 1_000_003 + first + i
+        episode_seed = seeds.episode_seed(seed, first + i)
         writer = None
         if video:
             from bilateral.video import EpisodeVideo

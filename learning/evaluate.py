@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robot_model import seeds
+
 _POLICIES: dict = {}
 #: Run options of a rollout: held commands, the in-process link (what bilateral-run does by
 #: default). Rollouts cached without options were run with these.
@@ -148,7 +150,7 @@ def evaluate(
                         str(path),
                         float(p),
                         t,
-                        seed * 1_000_003 + 1000 * t + int(10 * p) + 77,
+                        seeds.rollout_seed(seed, t, p),
                         str(rollout_dir),
                         digest,
                         {"interpolate": bool(interpolate), "link": link},

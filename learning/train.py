@@ -26,6 +26,7 @@ from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoin
 from learning.config import Config, ConfigError
 from learning.dataset import TrainingSet, build_training_set
 from learning.models import Policy
+from robot_model import seeds
 
 __all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
 
@@ -205,7 +206,7 @@ class Trainer:
         cfg = self.config.train
         if not (cfg.clip_min_steps or cfg.image_shift_px):
             return None, None
-        gen = np.random.default_rng([cfg.seed, epoch, step, 7])
+        gen = seeds.stream(cfg.seed, epoch, step, 7)
         windows = shifts = None
         if cfg.clip_min_steps:
             length = int(
@@ -225,7 +226,7 @@ class Trainer:
         k sequences come from one demonstration (different phase offsets), so a batch shows
         fewer distinct frames; k = 1 is a plain shuffle."""
         cfg = self.config.train
-        gen = np.random.default_rng([cfg.seed, epoch])
+        gen = seeds.stream(cfg.seed, epoch)
         k = cfg.offsets_per_batch
         if k <= 1:
             return gen.permutation(self.train_rows)
@@ -247,7 +248,7 @@ class Trainer:
         per_rank = cfg.batch_size
         global_batch = per_rank * self.dist.world
         rows = order[step * global_batch : (step + 1) * global_batch]
-        noise_gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch * 10_007 + step)
+        noise_gen = torch.Generator().manual_seed(seeds.noise_seed(cfg.seed, epoch, step))
         noise = torch.randn((len(rows), self.data.seq_len, 24), generator=noise_gen)
         noise = noise * math.sqrt(cfg.input_noise_var)
         if cfg.input_noise_space == "normalised":  # the variance holds after normalisation

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from robot_model import mjcf, spec
+from robot_model import mjcf, seeds, spec
 from robot_model.timing import CONTROL_PERIOD_S
 
 #: The paper's 11 object positions (Task design): trained at 0..4, evaluated at all.
@@ -293,10 +293,11 @@ class Scene:
     def _apply_mismatch(self, m: PlantMismatch) -> None:
         m.validate()
         self._delay: deque | None = None
-        self._noise_rng = np.random.default_rng(m.seed + 1) if m.torque_noise_nm else None
+        noise_seed = seeds.mismatch_noise_seed(m.seed)
+        self._noise_rng = np.random.default_rng(noise_seed) if m.torque_noise_nm else None
         if m.exact:
             return
-        rng = np.random.default_rng(m.seed)
+        rng = seeds.stream(m.seed)
         model = self.model
         for prefix in ("leader_", "follower_"):
             bodies = [

@@ -24,6 +24,7 @@ from tqdm import tqdm  # noqa: E402
 from bilateral.collect import run_demonstration  # noqa: E402
 from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402
+from robot_model import seeds  # noqa: E402
 from sim import GRID_POSITIONS  # noqa: E402
 
 
@@ -34,7 +35,7 @@ def measure(positions, per_position: int, seed: int = 0, progress: bool = True) 
     jobs = [(p, k) for p in positions for k in range(per_position)]
     for p, k in tqdm(jobs, desc="demos", disable=not progress):
         m = run_demonstration(
-            session, None, recorder, p, seed * 1_000_003 + 7919 * k + int(round(10 * p)) + 50
+            session, None, recorder, p, seeds.operator_trial_seed(seed, k, p)
         ).metrics
         rows.setdefault(str(p), []).append(m)
     result = {}
