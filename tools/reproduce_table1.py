@@ -734,7 +734,9 @@ def _table1_section(proto: Protocol, positions: list, by_run: dict) -> list[str]
 
 def _spread_line(totals: dict[str, list[float]]) -> str:
     return "Spread over training seeds (total success, %): " + "; ".join(
-        f"{label}: " + ", ".join(f"{v:.1f}" for v in vals) + f" (range {max(vals) - min(vals):.1f})"
+        f"{label}: "
+        + ", ".join(f"{v:.1f}" for v in vals)
+        + (f" (range {max(vals) - min(vals):.1f})" if len(vals) > 1 else " (one seed)")
         for label, vals in totals.items()
     )
 
