@@ -121,17 +121,9 @@ def build_training_set(
     episode files. ``seq_len`` overrides the padding length (e.g. a checkpoint's). Unreadable
     episodes are skipped with a :class:`SkippedEpisodeWarning` (``strict``: the
     :class:`EpisodeError` is raised)."""
-    files, skipped = [], []
-    episodes = []
-    for path in _resolve(source):
-        try:
-            episodes.append(read_episode(path))
-            files.append(path)
-        except EpisodeError as exc:
-            if strict:
-                raise
-            skipped.append((str(path), str(exc)))
-            warnings.warn(f"skipped {exc}", SkippedEpisodeWarning, stacklevel=2)
+    files = episode_files(source)
+    episodes, skipped = read_readable(files, read_episode, strict)
+    files = [f for f in files if str(f) not in {s for s, _ in skipped}]
     if not files:
         raise DatasetError(
             f"{source}: no readable episodes; skipped: " + "; ".join(r for _, r in skipped)
@@ -177,7 +169,25 @@ def build_training_set(
     )
 
 
-def _resolve(source) -> list[Path]:
+def read_readable(files, read, strict: bool = False) -> tuple[list, list[tuple[str, str]]]:
+    """``read(path)`` of every file; one that raises :class:`EpisodeError` is skipped with a
+    :class:`SkippedEpisodeWarning` (``strict``: the error is raised). Returns the results and
+    the (file, reason) of every skipped one."""
+    results, skipped = [], []
+    for path in files:
+        try:
+            results.append(read(path))
+        except EpisodeError as exc:
+            if strict:
+                raise
+            skipped.append((str(path), str(exc)))
+            warnings.warn(f"skipped {exc}", SkippedEpisodeWarning, stacklevel=3)
+    return results, skipped
+
+
+def episode_files(source) -> list[Path]:
+    """The episode files of a dataset directory (its ``episodes/``), an episode directory, one
+    episode file, or a list of files; :class:`DatasetError` when there are none."""
     if isinstance(source, (list, tuple)):
         files = [Path(p) for p in source]
     else:

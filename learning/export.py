@@ -41,15 +41,20 @@ import os
 import shutil
 import subprocess
 import sys
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from bilateral.storage import EpisodeError, list_episodes, read_episode
+from bilateral.storage import EpisodeError, read_episode
 from controllers.hybrid import RESPONSE_SIZE
-from learning.dataset import BuilderConfig, SkippedEpisodeWarning, episode_sequences
+from learning.dataset import (
+    BuilderConfig,
+    DatasetError,
+    episode_files,
+    episode_sequences,
+    read_readable,
+)
 from robot_model import spec
 from robot_model.timing import CAMERA_RATE_HZ
 
@@ -304,22 +309,14 @@ def export_lerobot(
     source, out = Path(source), Path(out)
     if out.exists() and not force:
         raise ExportError(f"{out} exists; pass --force to replace it")
-    directory = source / "episodes" if (source / "episodes").is_dir() else source
-    files = list_episodes(directory)
-    if not files:
-        raise ExportError(f"{source}: no episode_*.h5 files")
 
-    episodes, skipped = [], []
-    for path in _progress(files, progress, "read"):
+    def read(path: Path) -> ExportedEpisode:
         if stop is not None and stop():
             raise ExportStopped(str(out))
-        try:
-            episodes.append(export_frames(path, config))
-        except EpisodeError as exc:
-            if strict:
-                raise
-            skipped.append((str(path), str(exc)))
-            warnings.warn(f"skipped {exc}", SkippedEpisodeWarning, stacklevel=2)
+        return export_frames(path, config)
+
+    files = episode_files(source)
+    episodes, skipped = read_readable(_progress(files, progress, "read"), read, strict)
     if not episodes:
         raise ExportError(f"{source}: no readable episodes")
     splits = sorted({e.split for e in episodes}, key=lambda s: (s != "train", s))
@@ -604,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
             info = export_lerobot(
                 args.data, args.out, config, args.force, args.strict, not args.no_progress, stop
             )
-    except (ExportError, EpisodeError) as exc:
+    except (ExportError, EpisodeError, DatasetError) as exc:
         print(f"bilateral-export: error: {exc}", file=sys.stderr)
         return 2
     except subprocess.CalledProcessError as exc:

@@ -7,6 +7,7 @@ import pytest
 
 from bilateral import view
 from bilateral.storage import list_episodes, read_episode, write_episode
+from sim.scene import LEADER_BASE
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
@@ -56,12 +57,20 @@ def test_recording_holds_the_episode(small_dataset, tmp_path):
 
     _, xyz = _columns(out, "/world/object", "Transform3D:translation")
     np.testing.assert_allclose(np.array(xyz, float)[:, 0], ep.object_pose[:, :3], atol=1e-6)
+    _, quat = _columns(out, "/world/object", "Transform3D:quaternion")
+    wxyz = ep.object_pose[:, 3:]  # storage: w first; rerun: x, y, z, w
+    np.testing.assert_allclose(np.array(quat, float)[:, 0], wxyz[:, [1, 2, 3, 0]], atol=1e-6)
 
     t_tcp, tcp = _columns(out, "/world/follower/tcp", "Points3D:positions")
     assert len(t_tcp) == len(range(0, ep.n_samples, 10))
     # The follower's tool point starts above the table and reaches down to the object.
     z = np.array([p[0][2] for p in tcp])
     assert z[0] > 0.1 and z.min() < ep.object_pose[0, 2] + 0.05
+
+    # The leader stands at the scene's leader base and starts in the follower's pose.
+    _, leader_tcp = _columns(out, "/world/leader/tcp", "Points3D:positions")
+    offset = np.array(leader_tcp[0][0]) - np.array(tcp[0][0])
+    np.testing.assert_allclose(offset, LEADER_BASE, atol=0.01)
 
     t_ev, text = _columns(out, "/events/safety", "TextLog:text")
     assert [row[0] for row in text] == ["follower: velocity (joints [3])"]
