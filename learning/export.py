@@ -41,7 +41,7 @@ import os
 import shutil
 import subprocess
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -108,11 +108,11 @@ class ExportConfig:
             raise ExportError(f"{path}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
         builder = raw.pop("builder", {})
         try:
-            b = BuilderConfig(**{**asdict(BuilderConfig(offsets=(0,))), **builder})
+            b = replace(cls().builder, **builder)
         except TypeError as exc:
             raise ExportError(f"{path}: [builder]: {exc}") from exc
         if b.offsets is not None:
-            b = BuilderConfig(b.decimation, b.lowpass_hz, b.lowpass_order, tuple(b.offsets))
+            b = replace(b, offsets=tuple(b.offsets))
         return cls(**raw, builder=b)
 
 
@@ -590,8 +590,6 @@ def main(argv: list[str] | None = None) -> int:
             if v is not None
         }
         if overrides:
-            from dataclasses import replace
-
             config = replace(config, **overrides)
         if args.json is not None and args.json.exists() and not args.force:
             raise ExportError(f"{args.json} exists; pass --force to overwrite")

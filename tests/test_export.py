@@ -176,3 +176,15 @@ def test_loads_in_lerobot(exported, small_dataset):
             assert err < MAX_MEAN_PIXEL_ERROR
             assert item["task"] == export.DEFAULT_TASK
         start += len(x)
+
+
+def test_config_from_toml_sets_the_builder_and_names_bad_keys(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text("crf = 5\n[builder]\noffsets = [3]\nlowpass_hz = 8.0\n")
+    config = export.ExportConfig.from_toml(good)
+    assert config.crf == 5 and config.builder.offsets == (3,)
+    assert config.builder.lowpass_hz == 8.0 and config.builder.decimation == 10
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[builder]\ncutoff = 8.0\n")
+    with pytest.raises(export.ExportError, match=r"bad\.toml: \[builder\].*cutoff"):
+        export.ExportConfig.from_toml(bad)
