@@ -176,6 +176,27 @@ OPEN_QUESTIONS = (
         train=(("image_shift_px", SHIFT_PX),),
         group="shift",
     ),
+    # The issue's input-noise candidate at full length (a 58-epoch pilot was inconclusive):
+    # the paper's variance 0.01 drawn after normalisation instead of in raw units.
+    Variant(
+        "mlp-w-noise-norm",
+        "mlp",
+        True,
+        "w/, noise after normalisation",
+        train=(("input_noise_space", "normalised"),),
+        group="noise",
+    ),
+    # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
+    Variant("ss-wo", "spatial-softmax", False, "spatial softmax, w/o", group="ss-layers"),
+    Variant("ss-w", "spatial-softmax", True, "spatial softmax, w/", group="ss-layers"),
+    Variant(
+        "ss-second-half",
+        "spatial-softmax",
+        True,
+        "spatial softmax, second half of the LSTM layers",
+        mask="second-half",
+        group="ss-layers",
+    ),
 )
 STUDIES = {"table1": TABLE1, "open-questions": OPEN_QUESTIONS}
 
@@ -758,6 +779,16 @@ QUESTIONS = (
         "Does image-shift augmentation help?",
         ("mlp-wo", "mlp-wo-shift", "mlp-w", "mlp-w-shift"),
     ),
+    (
+        "noise",
+        "Does the input-noise scale matter (raw units vs after normalisation)?",
+        ("mlp-wo", "mlp-w", "mlp-w-noise-norm"),
+    ),
+    (
+        "ss-layers",
+        "Does the second-half mask carry over to CNN+spatial softmax?",
+        ("ss-wo", "ss-w", "ss-second-half"),
+    ),
 )
 
 
@@ -938,7 +969,8 @@ def main(argv: list[str] | None = None) -> int:
         choices=tuple(STUDIES),
         default="table1",
         help="the models: table1 (the paper's four, default) or open-questions (image input "
-        "at some layers only, random temporal clipping, image shift; CNN+MLP)",
+        "at some layers only, random temporal clipping, image shift, input-noise space; CNN+MLP, "
+        "plus the second-half mask on CNN+spatial softmax)",
     )
     parser.add_argument(
         "--variants",
