@@ -162,5 +162,41 @@ def test_a_run_with_another_configuration_is_not_reused(trained, tmp_path):
     assert result.returncode == 0, result.stderr
     assert "differs from mlp-w-s0" in result.stdout
     assert not (out / "runs" / "mlp-w-s0").exists()
-    bad = _tool("--study", "open-questions", "--out", out, "--variants", "ss-w")
-    assert bad.returncode == 2 and "ss-w" in bad.stderr
+    bad = _tool("--study", "open-questions", "--out", out, "--variants", "ss-first-half")
+    assert bad.returncode == 2 and "ss-first-half" in bad.stderr
+
+
+def _load_tool():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_table1", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["reproduce_table1"] = module  # dataclasses look the module up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
+    """The configurations bilateral-train gets (at the table1 preset's 6 layers): the noise
+    variant changes only where the noise is drawn, ss-second-half only the mask, and the
+    open questions' spatial-softmax baselines are Table I's (so they are reused, not retrained)."""
+    tool = _load_tool()
+    oq = tool.Protocol(study="open-questions")
+    t1 = tool.Protocol(study="table1")
+    variants = {v.name: v for v in tool.STUDIES["open-questions"]}
+    table1 = {v.name: v for v in tool.STUDIES["table1"]}
+
+    def config(proto, variant):
+        return tool.expected_config(tmp_path, proto, variant, 0)
+
+    noise = config(oq, variants["mlp-w-noise-norm"])
+    base = config(t1, table1["mlp-w"])
+    assert noise["train"].pop("input_noise_space") == "normalised"
+    assert base["train"].pop("input_noise_space") == "raw"
+    assert noise == base
+    half = config(oq, variants["ss-second-half"])
+    assert half["model"]["feature_mask"] == [False, False, False, True, True, True, False]
+    assert half["model"]["encoder"] == "spatial-softmax"
+    assert half["train"]["max_minutes"] == 55.0  # the same wall budget as ss-w
+    for name in ("ss-wo", "ss-w"):
+        assert config(oq, variants[name]) == config(t1, table1[name])
