@@ -194,6 +194,11 @@ def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
     assert noise["train"].pop("input_noise_space") == "normalised"
     assert base["train"].pop("input_noise_space") == "raw"
     assert noise == base
+    louder = config(oq, variants["mlp-w-noise-x2"])
+    assert louder["train"].pop("input_noise_var") == 0.04
+    assert base["train"].pop("input_noise_var") == 0.01
+    louder["train"].pop("input_noise_space")
+    assert louder == base
     half = config(oq, variants["ss-second-half"])
     assert half["model"]["feature_mask"] == [False, False, False, True, True, True, False]
     assert half["model"]["encoder"] == "spatial-softmax"

@@ -186,6 +186,16 @@ OPEN_QUESTIONS = (
         train=(("input_noise_space", "normalised"),),
         group="noise",
     ),
+    # Normalised noise (weaker on the joints that move) made it worse (results/open_questions):
+    # the other direction, the paper's raw-unit noise at twice its standard deviation.
+    Variant(
+        "mlp-w-noise-x2",
+        "mlp",
+        True,
+        "w/, noise std x2 (variance 0.04)",
+        train=(("input_noise_var", 0.04),),
+        group="noise",
+    ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     Variant("ss-wo", "spatial-softmax", False, "spatial softmax, w/o", group="ss-layers"),
     Variant("ss-w", "spatial-softmax", True, "spatial softmax, w/", group="ss-layers"),
@@ -782,7 +792,7 @@ QUESTIONS = (
     (
         "noise",
         "Does the input-noise scale matter (raw units vs after normalisation)?",
-        ("mlp-wo", "mlp-w", "mlp-w-noise-norm"),
+        ("mlp-wo", "mlp-w", "mlp-w-noise-norm", "mlp-w-noise-x2"),
     ),
     (
         "ss-layers",
