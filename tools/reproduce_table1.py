@@ -41,7 +41,7 @@ import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from dataclasses import asdict, dataclass, field  # noqa: E402
+from dataclasses import asdict, dataclass, field, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -197,8 +197,9 @@ OPEN_QUESTIONS = (
         group="noise",
     ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
-    Variant("ss-wo", "spatial-softmax", False, "spatial softmax, w/o", group="ss-layers"),
-    Variant("ss-w", "spatial-softmax", True, "spatial softmax, w/", group="ss-layers"),
+    # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
+    replace(TABLE1[2], label="spatial softmax, w/o", group="ss-layers"),
+    replace(TABLE1[3], label="spatial softmax, w/", group="ss-layers"),
     Variant(
         "ss-second-half",
         "spatial-softmax",
@@ -435,7 +436,6 @@ def _train_command(out: Path, proto: Protocol, variant: Variant, seed: int) -> l
 
 def expected_config(out: Path, proto: Protocol, variant: Variant, seed: int) -> dict:
     """The configuration ``bilateral-train`` writes to ``config.json`` for this job."""
-    from dataclasses import replace
 
     from learning.config import Config, preset
 
