@@ -208,6 +208,25 @@ OPEN_QUESTIONS = (
         mask="second-half",
         group="ss-layers",
     ),
+    # Training length, the lever results/table1 could not afford for spatial softmax (111-123
+    # epochs in its 55-minute budget): both spatial-softmax models at the CNN+MLP's 300 epochs.
+    # Run with --train-minutes 0 0 so the wall budget does not cut them.
+    Variant(
+        "ss-wo-300",
+        "spatial-softmax",
+        False,
+        "spatial softmax, w/o, 300 epochs",
+        train=(("epochs", 300),),
+        group="length",
+    ),
+    Variant(
+        "ss-w-300",
+        "spatial-softmax",
+        True,
+        "spatial softmax, w/, 300 epochs",
+        train=(("epochs", 300),),
+        group="length",
+    ),
 )
 STUDIES = {"table1": TABLE1, "open-questions": OPEN_QUESTIONS}
 
