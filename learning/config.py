@@ -24,6 +24,11 @@ IMAGE_FEATURES = 32  # paper: 32 image features for both encoders
 JOINT_FEATURES = RESPONSE_SIZE  # (theta, omega, tau^res) x 8: controllers.hybrid's layout
 
 
+#: Training settings that change only how fast the same function and gradients are computed:
+#: a checkpoint trained with other values resumes, and a finished run is reused, under any.
+SPEED_ONLY_TRAIN_FIELDS = ("encoder_chunk_frames", "encoder_compile")
+
+
 class ConfigError(ValueError):
     """A configuration value is missing or invalid."""
 
@@ -91,6 +96,12 @@ class TrainConfig:
     #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
     #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
     encoder_bf16: bool = False
+    #: Encode a batch's frames in chunks of this many, each chunk's activations recomputed in
+    #: the backward pass, so its full-resolution maps stay in the CPU cache (0 = the whole
+    #: batch at once). Speed only: same function and gradients (Policy.set_training_encoder).
+    encoder_chunk_frames: int = 0
+    #: Run the encoder through torch.compile in training (speed only; needs a C++ compiler).
+    encoder_compile: bool = False
     #: Random temporal clipping (the paper's open question; 0 = off, the paper: whole padded
     #: sequences). Each step draws one window length in [clip_min_steps, padded length] for the
     #: batch and a start per sequence; the LSTM starts from zero at the window's start, so it
@@ -102,6 +113,11 @@ class TrainConfig:
     image_shift_px: int = 0
 
     def validate(self) -> None:
+        if self.encoder_chunk_frames < 0:
+            raise ConfigError(
+                f"encoder_chunk_frames must be >= 0 (0 = whole batch), got "
+                f"{self.encoder_chunk_frames}"
+            )
         if self.clip_min_steps < 0:
             raise ConfigError(f"clip_min_steps must be >= 0, got {self.clip_min_steps}")
         if not 0 <= self.image_shift_px <= 16:
@@ -198,6 +214,11 @@ def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Co
             offsets_per_batch=10,
             encoder_bf16=True,
         )
+        if encoder == "spatial-softmax":
+            # Its four full-resolution convolutions dominate CPU training: 32-frame chunks
+            # recomputed in the backward pass and a compiled encoder, x1.9 per epoch against the
+            # whole batch (BENCHMARKS.md: trainer). CNN+MLP's maps are small: no gain there.
+            train = replace(train, encoder_chunk_frames=32, encoder_compile=True)
     elif name == "cpu":
         model = ModelConfig(
             lstm_layers=4,

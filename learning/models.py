@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.utils.checkpoint import checkpoint
 
 from learning.config import IMAGE_FEATURES, JOINT_FEATURES, ModelConfig
 
@@ -109,15 +110,24 @@ class SpatialSoftmaxEncoder(nn.Module):
             c_in = c
         self.conv = nn.Sequential(*layers)
         self.log_temperature = nn.Parameter(torch.tensor(float(temperature)).log())
-        self._grid: tuple[int, int, torch.Tensor, torch.Tensor] | None = None
+        # The 64x64 grid as buffers (not saved: the state dict is unchanged), so the encoder
+        # has no state that changes between calls (torch.compile and recomputation see the
+        # same graph every time); other sizes are computed per call.
+        gx, gy = self._grid(64, 64, None)
+        self.register_buffer("grid_x", gx, persistent=False)
+        self.register_buffer("grid_y", gy, persistent=False)
 
-    def _coordinates(self, h: int, w: int, device, dtype):
-        if self._grid is None or self._grid[:2] != (h, w) or self._grid[2].device != device:
-            xs = torch.linspace(-1.0, 1.0, w, device=device, dtype=dtype)
-            ys = torch.linspace(-1.0, 1.0, h, device=device, dtype=dtype)
-            gy, gx = torch.meshgrid(ys, xs, indexing="ij")
-            self._grid = (h, w, gx.reshape(-1), gy.reshape(-1))
-        return self._grid[2], self._grid[3]
+    @staticmethod
+    def _grid(h: int, w: int, device) -> tuple[torch.Tensor, torch.Tensor]:
+        xs = torch.linspace(-1.0, 1.0, w, device=device)
+        ys = torch.linspace(-1.0, 1.0, h, device=device)
+        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+        return gx.reshape(-1), gy.reshape(-1)
+
+    def _coordinates(self, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+        if (h, w) == (64, 64):
+            return self.grid_x, self.grid_y
+        return self._grid(h, w, self.grid_x.device)
 
     def keypoint_maps(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) -> (B, 16, H, W) last-layer maps, already divided by the temperature.
@@ -137,7 +147,7 @@ class SpatialSoftmaxEncoder(nn.Module):
         b, c, h, w = maps.shape
         with _float32(maps):  # the softmax and the expected coordinates stay float32
             attention = torch.softmax(maps.float().reshape(b, c, h * w), dim=-1)
-            gx, gy = self._coordinates(h, w, maps.device, torch.float32)
+            gx, gy = self._coordinates(h, w)
             x = attention @ gx  # (B, 16) expected x of each keypoint
             y = attention @ gy
         return torch.cat([x, y], dim=-1)
@@ -195,6 +205,7 @@ class Policy(nn.Module):
         self.cfg = cfg
         self.encoder = make_encoder(cfg)
         self.lstm = EachLayerLSTM(cfg.lstm_layers, cfg.lstm_hidden, cfg.mask())
+        self.set_training_encoder()
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             self.register_buffer(
                 name, torch.zeros(JOINT_FEATURES) if "mean" in name else torch.ones(JOINT_FEATURES)
@@ -202,16 +213,64 @@ class Policy(nn.Module):
         self._fused: list[tuple[torch.Tensor, torch.Tensor]] | None = None
 
     # ------------------------------------------------------------------------ training path
-    def encode(self, images: torch.Tensor, bf16: bool = False) -> torch.Tensor:
-        """(..., 64, 64, 3) uint8 -> (..., 32) float32 features. ``bf16`` runs the encoder under
-        bfloat16 autocast (training option ``encoder_bf16``; inference stays float32)."""
-        lead = images.shape[:-3]
+    def set_training_encoder(self, chunk_frames: int = 0, compile: bool = False) -> None:
+        """Speed settings of :meth:`encode` (training options ``encoder_chunk_frames`` and
+        ``encoder_compile``); neither changes the function or its gradients.
+
+        ``chunk_frames`` > 0 encodes the frames in chunks of that many and, when gradients are
+        on, recomputes each chunk's activations in the backward pass (activation checkpointing)
+        instead of keeping the whole batch's. A chunk's full-resolution maps then stay in the
+        CPU's cache between its forward and backward pass: the spatial softmax's 922-frame
+        batch of (8, 64, 64) maps is 60 MB per layer, a 32-frame chunk 2 MB (BENCHMARKS.md:
+        trainer). The last chunk is padded with repeated frames, so every chunk has the same
+        shape. ``compile`` runs the encoder through ``torch.compile`` (fused elementwise
+        passes around the convolutions; needs a C++ compiler on a CPU)."""
+        if chunk_frames < 0:
+            raise ValueError(f"chunk_frames must be >= 0, got {chunk_frames}")
+        self._chunk_frames = int(chunk_frames)
+        # A plain attribute, not a submodule: the state dict keeps only ``encoder.*``.
+        self._compiled_encoder = (
+            torch.compile(self.encoder.forward, dynamic=False) if compile else None
+        )
+
+    def _encode_frames(self, frames: torch.Tensor, bf16: bool) -> torch.Tensor:
         # The permuted view of NHWC frames is channels-last in memory, the layout oneDNN's
         # convolutions prefer on a CPU.
-        x = images.reshape(-1, *images.shape[-3:]).permute(0, 3, 1, 2).float() / 255.0
+        x = frames.permute(0, 3, 1, 2).float() / 255.0
         with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
-            z = self.encoder(x)
-        return z.float().reshape(*lead, IMAGE_FEATURES)
+            z = (self._compiled_encoder or self.encoder)(x)
+        return z.float()
+
+    def encode(self, images: torch.Tensor, bf16: bool = False) -> torch.Tensor:
+        """(..., 64, 64, 3) uint8 -> (..., 32) float32 features. ``bf16`` runs the encoder under
+        bfloat16 autocast (training option ``encoder_bf16``; inference stays float32); see
+        :meth:`set_training_encoder` for the chunked, recomputed training path."""
+        lead = images.shape[:-3]
+        flat = images.reshape(-1, *images.shape[-3:])
+        n, chunk = flat.shape[0], self._chunk_frames
+        if chunk <= 0:
+            z = self._encode_frames(flat, bf16)
+        else:
+            pad = (-n) % chunk
+            if pad:
+                flat = torch.cat([flat, flat[:1].expand(pad, *flat.shape[1:])])
+            parts = []
+            for start in range(0, n + pad, chunk):
+                part = flat[start : start + chunk]
+                if torch.is_grad_enabled():
+                    parts.append(
+                        checkpoint(
+                            self._encode_frames,
+                            part,
+                            bf16,
+                            use_reentrant=False,
+                            preserve_rng_state=False,  # the encoders draw no random numbers
+                        )
+                    )
+                else:
+                    parts.append(self._encode_frames(part, bf16))
+            z = torch.cat(parts)[:n]
+        return z.reshape(*lead, IMAGE_FEATURES)
 
     def forward(
         self,

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from learning.config import Config, ConfigError
+from learning.config import SPEED_ONLY_TRAIN_FIELDS, Config, ConfigError
 from learning.dataset import TrainingSet, build_training_set
 from learning.models import Policy
 from robot_model import seeds
@@ -64,6 +64,19 @@ def pick_device(name: str | None = None) -> torch.device:
         local = int(os.environ.get("LOCAL_RANK", "0"))
         return torch.device(f"cuda:{local}")
     return torch.device("cpu")
+
+
+def require_compiler() -> None:
+    """torch.compile on a CPU builds C++: fail before training, not in its first step."""
+    from torch._inductor.cpp_builder import get_cpp_compiler
+
+    try:
+        get_cpp_compiler()  # searches the toolchain the compile would use (CXX, g++, ...)
+    except Exception as exc:
+        raise ConfigError(
+            f"train.encoder_compile needs a C++ compiler for torch.compile ({exc}); install "
+            "one or set encoder_compile = false in the [train] table of --config (speed only)"
+        ) from None
 
 
 def normalisation(ts: TrainingSet, floor: float) -> dict:
@@ -127,6 +140,11 @@ class Trainer:
         else:
             for key, value in self.norm.items():
                 getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+        if config.train.encoder_compile:
+            require_compiler()
+        self.policy.set_training_encoder(
+            config.train.encoder_chunk_frames, config.train.encoder_compile
+        )
         self.model = self.policy
         if self.dist.world > 1:
             from torch.nn.parallel import DistributedDataParallel
@@ -161,7 +179,8 @@ class Trainer:
                 f"{s}.{k}: checkpoint {theirs[s].get(k)!r} vs now {v!r}"
                 for s in ours
                 for k, v in ours[s].items()
-                if k != "epochs" and k != "max_minutes" and theirs.get(s, {}).get(k) != v
+                if k not in ("epochs", "max_minutes", *SPEED_ONLY_TRAIN_FIELDS)
+                and theirs.get(s, {}).get(k) != v
             ]
             if diff:
                 raise CheckpointError(

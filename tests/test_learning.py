@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from learning.checkpoint import CheckpointError, policy_from_checkpoint, save_checkpoint
-from learning.config import Config, ConfigError, preset
+from learning.config import IMAGE_FEATURES, Config, ConfigError, preset
 from learning.dataset import build_training_set
 from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder
 from learning.train import Trainer, masked_mse
@@ -599,3 +599,85 @@ def test_augmentation_off_is_todays_training(data, tmp_path):
         torch.use_deterministic_algorithms(False)
     assert all(torch.equal(p, q) for p, q in zip(default, off, strict=True))
     assert not all(torch.equal(p, q) for p, q in zip(default, shifted, strict=True))
+
+
+def _encode_with_grads(policy, frames, weights, chunk, compiled):
+    policy.set_training_encoder(chunk, compiled)
+    policy.zero_grad()
+    z = policy.encode(frames)
+    (z * weights).sum().backward()
+    grads = torch.cat([p.grad.flatten() for p in policy.encoder.parameters()])
+    return z.detach(), grads
+
+
+@pytest.mark.parametrize(
+    "encoder, compiled", [("mlp", False), ("spatial-softmax", False), ("spatial-softmax", True)]
+)
+def test_chunked_encoder_has_the_whole_batchs_features_and_gradients(encoder, compiled):
+    """encoder_chunk_frames / encoder_compile are speed settings: same features, same gradients
+    (45 frames = 3 chunks of 12 and a padded fourth), the same state dict."""
+    torch.manual_seed(3)
+    policy = Policy(preset("smoke", encoder).model)
+    keys = set(policy.state_dict())
+    frames = torch.randint(0, 256, (45, 64, 64, 3), dtype=torch.uint8)
+    weights = torch.randn(45, IMAGE_FEATURES)
+    z_whole, g_whole = _encode_with_grads(policy, frames, weights, 0, False)
+    z_chunk, g_chunk = _encode_with_grads(policy, frames, weights, 12, compiled)
+    torch.testing.assert_close(z_chunk, z_whole, atol=2e-6, rtol=1e-5)
+    assert float(g_whole.norm()) > 0
+    assert float((g_chunk - g_whole).norm()) < 1e-4 * float(g_whole.norm())
+    with torch.no_grad():  # the no-gradient path (validation) chunks without recomputation
+        torch.testing.assert_close(policy.encode(frames), z_whole, atol=2e-6, rtol=1e-5)
+    assert set(policy.state_dict()) == keys
+    with pytest.raises(ValueError, match="chunk_frames"):
+        policy.set_training_encoder(-1)
+
+
+def test_chunked_encoder_keeps_no_full_resolution_maps():
+    """With chunks, the backward pass recomputes each chunk's maps: nothing of the batch's
+    (N, C, 64, 64) activations is kept between the forward and the backward pass."""
+    torch.manual_seed(4)
+    policy = Policy(preset("smoke", "spatial-softmax").model)
+    frames = torch.randint(0, 256, (40, 64, 64, 3), dtype=torch.uint8)
+
+    def saved_bytes(chunk: int) -> int:
+        policy.set_training_encoder(chunk)
+        total = 0
+
+        def pack(t):
+            nonlocal total
+            total += t.numel() * t.element_size()
+            return t
+
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            policy.encode(frames).sum().backward()
+        return total
+
+    one_layer = 40 * 4 * 64 * 64 * 4  # float32 maps of the first 4-channel convolution
+    assert saved_bytes(0) > 3 * one_layer
+    assert saved_bytes(8) < one_layer / 4
+
+
+def test_speed_settings_do_not_block_a_resume(data, tmp_path):
+    """A run trained with the whole batch resumes with chunks (and the other way); a setting
+    that changes the training still refuses to resume."""
+    cfg = preset("smoke", "spatial-softmax")
+    Trainer(cfg, data, tmp_path, torch.device("cpu")).run(epochs=1, progress=False)
+    chunked = Config(cfg.model, replace(cfg.train, encoder_chunk_frames=8))
+    resumed = Trainer(chunked, data, tmp_path, torch.device("cpu"), resume=True)
+    assert resumed.start_epoch == 1
+    resumed.run(epochs=2, progress=False)
+    assert len(resumed.history) == 2
+    other = Config(cfg.model, replace(cfg.train, encoder_chunk_frames=8, lr=5e-4))
+    with pytest.raises(CheckpointError, match="lr"):
+        Trainer(other, data, tmp_path, torch.device("cpu"), resume=True)
+
+
+def test_encoder_compile_without_a_compiler_is_a_clear_error(data, tmp_path, monkeypatch):
+    from torch._inductor import config as inductor_config
+
+    monkeypatch.setattr(inductor_config.cpp, "cxx", (None, "no-such-c++-compiler"))
+    cfg = preset("smoke", "spatial-softmax")
+    cfg = Config(cfg.model, replace(cfg.train, encoder_compile=True))
+    with pytest.raises(ConfigError, match="C\\+\\+ compiler"):
+        Trainer(cfg, data, tmp_path, torch.device("cpu"))

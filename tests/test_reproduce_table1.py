@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -205,3 +206,36 @@ def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
     assert half["train"]["max_minutes"] == 55.0  # the same wall budget as ss-w
     for name in ("ss-wo", "ss-w"):
         assert config(oq, variants[name]) == config(t1, table1[name])
+    assert half["train"]["encoder_chunk_frames"] == 32 and half["train"]["encoder_compile"]
+    unlimited = replace(oq, train_minutes={"mlp": None, "spatial-softmax": None})
+    long_w = config(unlimited, variants["ss-w-300"])
+    short_w = config(t1, table1["ss-w"])
+    assert long_w["train"].pop("epochs") == 300 and long_w["train"].pop("max_minutes") is None
+    short_w["train"].pop("epochs"), short_w["train"].pop("max_minutes")
+    assert long_w == short_w
+
+
+def test_a_run_with_other_speed_settings_is_reused(trained, tmp_path):
+    """encoder_chunk_frames / encoder_compile change only the speed: a finished run trained
+    with other values (or before they existed) is reused."""
+    import shutil
+
+    table1, _ = trained
+    source = tmp_path / "source"
+    shutil.copytree(table1, source, ignore=shutil.ignore_patterns(".lock"))
+    manifest = json.loads((source / "manifest.json").read_text())
+    manifest["protocol"]["data"] = str(table1 / "data")
+    (source / "manifest.json").write_text(json.dumps(manifest))
+    path = source / "runs" / "ss-w-s0" / "config.json"
+    config = json.loads(path.read_text())
+    config["train"]["encoder_chunk_frames"] = 7
+    config["train"].pop("encoder_compile", None)
+    path.write_text(json.dumps(config))
+    out = tmp_path / "again"
+    result = _tool(
+        "--out", out, "--data", table1 / "data", "--reuse", source, *SMALL,
+        "--variants", "ss-w", "--stages", "train",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert "ss-w-s0 reused from" in result.stdout
+    assert (out / "runs" / "ss-w-s0" / "REUSED_FROM.txt").exists()

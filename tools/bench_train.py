@@ -11,11 +11,16 @@ dataset, model configuration, batch composition and threads. Cases, per encoder:
   commit (8 sequences, 4 phase offsets of a demonstration per batch) on the ``table1`` model;
 - ``baseline``: the baseline code with the ``table1`` batching (20 = 2 demonstrations x all
   10 phase offsets: every frame encoded once per epoch);
-- ``now, float32``: today's code, same settings (the spatial softmax's temperature folded into
-  the last convolution);
-- ``now`` : today's code with the preset's settings (``encoder_bf16``: bfloat16 convolutions).
+- ``now, float32``: today's code, same settings, the whole batch's frames encoded at once
+  (the spatial softmax's temperature folded into the last convolution);
+- ``now, bf16``: the same with ``encoder_bf16`` (bfloat16 convolutions);
+- ``now, bf16, chunks of N``: the frames encoded in chunks of ``--chunk-frames``, each chunk
+  recomputed in the backward pass (``encoder_chunk_frames``);
+- ``now, bf16, chunks, compiled``: the same through ``torch.compile`` (``encoder_compile``);
+- ``now (the preset)``: the preset's own settings.
 
-Each case times ``--steps`` optimiser steps after one warm-up step and reports seconds per
+Each case times ``--steps`` optimiser steps after one warm-up step (which also compiles) and
+reports seconds per
 epoch (steps x steps per epoch) and the speed-up over the first case. With ``--epochs-total``
 it also extrapolates the time of a whole training (the paper: 5000 epochs took 10 h for
 CNN+MLP and 24 h for CNN+spatial softmax on an RTX A6000).
@@ -99,6 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--encoders", nargs="+", default=["mlp", "spatial-softmax"])
     parser.add_argument("--epochs-total", type=int, help="extrapolate a training of N epochs")
+    parser.add_argument(
+        "--chunk-frames",
+        type=int,
+        default=32,
+        help="encoder chunk size of the chunked cases (default 32)",
+    )
     parser.add_argument("--no-baseline", action="store_true", help="time today's code only")
     parser.add_argument("--json", type=Path, help="write the results here")
     args = parser.parse_args(argv)
@@ -142,11 +153,19 @@ def main(argv: list[str] | None = None) -> int:
                      old_cfg.TrainConfig(**cpu_batching)),
                     ("baseline", old_cfg, old_train, old_model, old_cfg.TrainConfig(**same)),
                 ]  # fmt: skip
+            whole = dict(encoder_chunk_frames=0, encoder_compile=False)
+            chunked = dict(encoder_chunk_frames=args.chunk_frames, encoder_compile=False)
+            compiled = dict(encoder_chunk_frames=args.chunk_frames, encoder_compile=True)
             cases += [
-                ("now, float32", now_config, now_train, now.model,
-                 replace(now.train, encoder_bf16=False)),
-                ("now", now_config, now_train, now.model, now.train),
-            ]  # fmt: skip
+                (label, now_config, now_train, now.model, replace(now.train, **fields))
+                for label, fields in (
+                    ("now, float32", dict(whole, encoder_bf16=False)),
+                    ("now, bf16", dict(whole, encoder_bf16=True)),
+                    (f"now, bf16, chunks of {args.chunk_frames}", dict(chunked, encoder_bf16=True)),
+                    ("now, bf16, chunks, compiled", dict(compiled, encoder_bf16=True)),
+                    ("now (the preset)", {}),
+                )
+            ]
             first = None
             for label, cmod, tmod, mcfg, tcfg in cases:
                 timing = time_case(cmod, tmod, data, mcfg, tcfg, device, args.steps)

@@ -469,6 +469,14 @@ def expected_config(out: Path, proto: Protocol, variant: Variant, seed: int) -> 
     return json.loads(json.dumps(config.to_dict()))
 
 
+def _without_speed_fields(config: dict) -> dict:
+    """A configuration without the settings that change only training speed."""
+    from learning.config import SPEED_ONLY_TRAIN_FIELDS
+
+    train = {k: v for k, v in config["train"].items() if k not in SPEED_ONLY_TRAIN_FIELDS}
+    return {**config, "train": train}
+
+
 def reuse_runs(out: Path, proto: Protocol, jobs: list, manifest: Manifest) -> None:
     """Copy finished runs of ``proto.reuse`` that this study needs: same name, same
     configuration, trained on a dataset with the same summary. Anything else is trained."""
@@ -491,7 +499,9 @@ def reuse_runs(out: Path, proto: Protocol, jobs: list, manifest: Manifest) -> No
         # Fields added since that run was trained take their defaults (off = the same training).
         config = Config.from_dict(json.loads((src / "config.json").read_text()), str(src))
         config = json.loads(json.dumps(config.to_dict()))
-        if not same_data or config != expected_config(out, proto, variant, seed):
+        if not same_data or _without_speed_fields(config) != _without_speed_fields(
+            expected_config(out, proto, variant, seed)
+        ):
             log(f"train: {src} differs from {name} (data or configuration); not reused")
             continue
         shutil.copytree(src, dst)
