@@ -828,6 +828,11 @@ QUESTIONS = (
         "Does the second-half mask carry over to CNN+spatial softmax?",
         ("ss-wo", "ss-w", "ss-second-half"),
     ),
+    (
+        "length",
+        "Does CNN+spatial softmax need the CNN+MLP's 300 epochs (not its 55-minute budget)?",
+        ("ss-wo", "ss-w", "ss-wo-300", "ss-w-300"),
+    ),
 )
 
 
@@ -1009,7 +1014,7 @@ def main(argv: list[str] | None = None) -> int:
         default="table1",
         help="the models: table1 (the paper's four, default) or open-questions (image input "
         "at some layers only, random temporal clipping, image shift, input-noise space; CNN+MLP, "
-        "plus the second-half mask on CNN+spatial softmax)",
+        "plus the second-half mask and 300 epochs on CNN+spatial softmax)",
     )
     parser.add_argument(
         "--variants",
