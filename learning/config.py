@@ -216,8 +216,9 @@ def preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Co
         )
         if encoder == "spatial-softmax":
             # Its four full-resolution convolutions dominate CPU training: 32-frame chunks
-            # recomputed in the backward pass and a compiled encoder, x1.9 per epoch against the
-            # whole batch (BENCHMARKS.md: trainer). CNN+MLP's maps are small: no gain there.
+            # recomputed in the backward pass and a compiled encoder, x1.55 per epoch in use
+            # (x1.2-1.9 in bench_train; BENCHMARKS.md: trainer). CNN+MLP's maps are small and
+            # the same settings slow it down.
             train = replace(train, encoder_chunk_frames=32, encoder_compile=True)
     elif name == "cpu":
         model = ModelConfig(

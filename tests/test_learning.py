@@ -610,12 +610,24 @@ def _encode_with_grads(policy, frames, weights, chunk, compiled):
     return z.detach(), grads
 
 
+def _have_cpp_compiler() -> bool:
+    from torch._inductor.cpp_builder import get_cpp_compiler
+
+    try:
+        get_cpp_compiler()
+        return True
+    except Exception:
+        return False
+
+
 @pytest.mark.parametrize(
     "encoder, compiled", [("mlp", False), ("spatial-softmax", False), ("spatial-softmax", True)]
 )
 def test_chunked_encoder_has_the_whole_batchs_features_and_gradients(encoder, compiled):
     """encoder_chunk_frames / encoder_compile are speed settings: same features, same gradients
     (45 frames = 3 chunks of 12 and a padded fourth), the same state dict."""
+    if compiled and not _have_cpp_compiler():
+        pytest.skip("no C++ compiler for torch.compile here (encoder_compile needs one)")
     torch.manual_seed(3)
     policy = Policy(preset("smoke", encoder).model)
     keys = set(policy.state_dict())
