@@ -179,8 +179,9 @@ def _load_tool():
 
 def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
     """The configurations bilateral-train gets (at the table1 preset's 6 layers): the noise
-    variant changes only where the noise is drawn, ss-second-half only the mask, and the
-    open questions' spatial-softmax baselines are Table I's (so they are reused, not retrained)."""
+    variants change only where the noise is drawn or its variance, ss-second-half only the
+    mask, and the open questions' spatial-softmax baselines are Table I's (so they are reused,
+    not retrained)."""
     tool = _load_tool()
     oq = tool.Protocol(study="open-questions")
     t1 = tool.Protocol(study="table1")
@@ -200,6 +201,10 @@ def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
     assert base["train"].pop("input_noise_var") == 0.01
     louder["train"].pop("input_noise_space")
     assert louder == base
+    loudest = config(oq, variants["mlp-w-noise-x3"])
+    assert loudest["train"].pop("input_noise_var") == 0.09
+    loudest["train"].pop("input_noise_space")
+    assert loudest == base
     half = config(oq, variants["ss-second-half"])
     assert half["model"]["feature_mask"] == [False, False, False, True, True, True, False]
     assert half["model"]["encoder"] == "spatial-softmax"

@@ -196,6 +196,16 @@ OPEN_QUESTIONS = (
         train=(("input_noise_var", 0.04),),
         group="noise",
     ),
+    # x2 ended the "no descent" stalls (results/open_questions); the next point of the dose
+    # response, three times the paper's standard deviation.
+    Variant(
+        "mlp-w-noise-x3",
+        "mlp",
+        True,
+        "w/, noise std x3 (variance 0.09)",
+        train=(("input_noise_var", 0.09),),
+        group="noise",
+    ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
     replace(TABLE1[2], label="spatial softmax, w/o", group="ss-layers"),
@@ -821,7 +831,7 @@ QUESTIONS = (
     (
         "noise",
         "Does the input-noise scale matter (raw units vs after normalisation)?",
-        ("mlp-wo", "mlp-w", "mlp-w-noise-norm", "mlp-w-noise-x2"),
+        ("mlp-wo", "mlp-w", "mlp-w-noise-norm", "mlp-w-noise-x2", "mlp-w-noise-x3"),
     ),
     (
         "ss-layers",
