@@ -76,6 +76,8 @@ def rollout_attribution(policy: Policy, features: np.ndarray, frames: np.ndarray
     L = len(policy.lstm.layers)
     with torch.no_grad():
         z_all = policy.encode(torch.as_tensor(frames))
+        if policy.cfg.image_frames == "first":  # what the policy saw (Policy.forward)
+            z_all = z_all[:1].expand_as(z_all)
         x_all = (torch.as_tensor(features) - policy.in_mean) / policy.in_std
         state = policy.initial_state(1)
         hs, cs = [], []

@@ -20,6 +20,9 @@ from controllers.hybrid import RESPONSE_SIZE
 ENCODERS = ("mlp", "spatial-softmax")
 PRESETS = ("paper", "table1", "cpu", "smoke")
 NOISE_SPACES = ("raw", "normalised")
+#: Which camera frame the policy sees at step t: ``live`` the frame of step t (the paper), or
+#: ``first`` the episode's first frame at every step (a diagnostic, see ModelConfig).
+IMAGE_FRAMES = ("live", "first")
 IMAGE_FEATURES = 32  # paper: 32 image features for both encoders
 JOINT_FEATURES = RESPONSE_SIZE  # (theta, omega, tau^res) x 8: controllers.hybrid's layout
 
@@ -48,6 +51,11 @@ class ModelConfig:
     mlp_hidden: int = 1024
     ss_channels: tuple[int, ...] = (16, 16, 16, 16)  # four 3x3 stride-1 convolutions
     ss_temperature: float = 0.1  # initial softmax temperature (learnable)
+    #: ``live`` (the paper): the image of the current step. ``first``: the episode's first
+    #: image at every step, in training and at run time. The first image already shows where
+    #: the object is; what it no longer shows is the arm moving, a noise-free copy of the joint
+    #: inputs that the input noise does not reach (results/demos_x2/analysis.md).
+    image_frames: str = "live"
 
     def mask(self) -> tuple[bool, ...]:
         if self.feature_mask is not None:
@@ -59,6 +67,10 @@ class ModelConfig:
     def validate(self) -> None:
         if self.encoder not in ENCODERS:
             raise ConfigError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.image_frames not in IMAGE_FRAMES:
+            raise ConfigError(
+                f"image_frames must be one of {IMAGE_FRAMES}, got {self.image_frames!r}"
+            )
         if self.lstm_layers < 1 or self.lstm_hidden < 1:
             raise ConfigError("lstm_layers and lstm_hidden must be >= 1")
         if len(self.mask()) != self.lstm_layers + 1:

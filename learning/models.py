@@ -288,7 +288,15 @@ class Policy(nn.Module):
         ``image_index`` (B, T): then each distinct frame is encoded once, however many
         sequences show it (the 10 phase offsets of a demonstration share their frames).
         ``image_shift`` (B, 2) integer (dy, dx) moves every frame of sequence b (training-time
-        augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once."""
+        augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once.
+        With ``image_frames = "first"`` every step sees the sequence's first image."""
+        if self.cfg.image_frames == "first":
+            if features is not None:
+                features = features[:, :1].expand_as(features)
+            elif frames is not None:
+                image_index = image_index[:, :1].expand_as(image_index)
+            else:
+                images = images[:, :1].expand_as(images)
         if features is not None:
             z = features
         elif frames is not None and image_shift is not None:

@@ -38,6 +38,7 @@ class PolicyRunner:
         self.features = np.zeros(N_FEATURES)
         self._primed = False
         self._lstm = None
+        self._held_features = None  # image_frames = "first": the episode's first image encoded
 
     @classmethod
     def load(cls, path: str | Path) -> PolicyRunner:
@@ -50,6 +51,7 @@ class PolicyRunner:
         """A new episode: the filter is primed by the next observation, the LSTM starts at 0."""
         self._primed = False
         self._lstm = self.policy.initial_state(1)
+        self._held_features = None
 
     def observe(self, theta: np.ndarray, omega: np.ndarray, tau_res: np.ndarray) -> np.ndarray:
         """One 500 Hz sample of the follower's response -> the filtered features (24,)."""
@@ -65,10 +67,17 @@ class PolicyRunner:
         -> the predicted leader (theta, omega, tau^res) (24,), denormalised [rad, rad/s, Nm]."""
         if self._lstm is None:
             self.reset()
+        image, held = torch.as_tensor(frame)[None], None
+        if self.policy.cfg.image_frames == "first":
+            if self._held_features is None:
+                with torch.no_grad():
+                    self._held_features = self.policy.encode(image)
+            image, held = None, self._held_features
         with torch.no_grad():
             pred, self._lstm = self.policy.step(
                 torch.as_tensor(self.features, dtype=torch.float32)[None],
-                torch.as_tensor(frame)[None],
+                image,
                 self._lstm,
+                features=held,
             )
         return pred[0].numpy().astype(float)

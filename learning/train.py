@@ -174,7 +174,12 @@ class Trainer:
         path = self.out / "last.pt"
         state = load_checkpoint(path, self.device)
         if state["config"] != self.config.to_dict():
-            theirs, ours = state["config"], self.config.to_dict()
+            # Fields added since the checkpoint was written take their defaults.
+            try:
+                theirs = Config.from_dict(state["config"], f"{path}: config").to_dict()
+            except (ConfigError, TypeError) as exc:
+                raise CheckpointError(str(exc)) from None
+            ours = self.config.to_dict()
             diff = [
                 f"{s}.{k}: checkpoint {theirs[s].get(k)!r} vs now {v!r}"
                 for s in ours

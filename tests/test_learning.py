@@ -693,3 +693,132 @@ def test_encoder_compile_without_a_compiler_is_a_clear_error(data, tmp_path, mon
     cfg = Config(cfg.model, replace(cfg.train, encoder_compile=True))
     with pytest.raises(ConfigError, match="C\\+\\+ compiler"):
         Trainer(cfg, data, tmp_path, torch.device("cpu"))
+
+
+def _first_frame_policy(encoder: str = "mlp") -> Policy:
+    torch.manual_seed(3)
+    model = replace(preset("smoke", encoder).model, image_frames="first")
+    policy = Policy(model).eval()
+    policy.in_std.copy_(torch.linspace(0.5, 2.0, 24))
+    policy.out_std.copy_(torch.linspace(0.1, 3.0, 24))
+    return policy
+
+
+@pytest.mark.parametrize("encoder", ["mlp", "spatial-softmax"])
+def test_first_frame_policy_sees_the_first_image_at_every_step(encoder):
+    """image_frames = "first": the later frames change nothing, the first one does, and the
+    result is the live policy's on the first frame repeated, through every input path."""
+    policy = _first_frame_policy(encoder)
+    live = Policy(replace(policy.cfg, image_frames="live")).eval()
+    live.load_state_dict(policy.state_dict())
+    joints = torch.randn(2, 7, 24)
+    images = torch.randint(0, 255, (2, 7, 64, 64, 3), dtype=torch.uint8)
+    others = images.clone()
+    others[:, 1:] = torch.randint(0, 255, (2, 6, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        y = policy(joints, images)
+        np.testing.assert_array_equal(policy(joints, others).numpy(), y.numpy())
+        repeated = images[:, :1].expand_as(images).contiguous()
+        np.testing.assert_allclose(live(joints, repeated).numpy(), y.numpy(), atol=1e-6)
+        assert np.abs(live(joints, images).numpy() - y.numpy()).max() > 1e-4
+        frames = images.reshape(-1, 64, 64, 3)
+        index = torch.arange(14).reshape(2, 7)
+        by_index = policy(joints, frames=frames, image_index=index)
+        np.testing.assert_allclose(by_index.numpy(), y.numpy(), atol=1e-6)
+        z = policy.encode(images)
+        np.testing.assert_allclose(policy(joints, features=z).numpy(), y.numpy(), atol=1e-6)
+        changed = images.clone()
+        changed[:, 0] = 255 - changed[:, 0]
+        assert np.abs(policy(joints, changed).numpy() - y.numpy()).max() > 1e-4
+
+
+def test_first_frame_runner_and_attribution_hold_the_first_image():
+    """At run time the runner encodes the episode's first frame and keeps it until reset, so
+    its steps equal forward; the attribution then sees a constant image (dz/dt = 0: no image
+    column), while the joint columns are non-zero."""
+    from learning.attribution import rollout_attribution
+    from learning.runner import PolicyRunner
+
+    policy = _first_frame_policy()
+    joints = torch.randn(1, 6, 24)
+    images = torch.randint(0, 255, (1, 6, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        full = policy(joints, images)[0].numpy()
+    runner = PolicyRunner(policy, {"seq_len": 6})
+    for episode in range(2):  # reset must forget the previous episode's image
+        runner.reset()
+        if episode == 1:
+            runner.features = joints[0, 0].numpy()
+            runner.act(255 - images[0, 0].numpy())
+            runner.reset()
+        steps = []
+        for t in range(6):
+            runner.features = joints[0, t].numpy()
+            steps.append(runner.act(images[0, t].numpy()))
+        np.testing.assert_allclose(np.array(steps), full, atol=1e-5)
+    total, n = rollout_attribution(policy, joints[0].numpy(), images[0].numpy())
+    assert n == 5
+    joint_cols, image_cols = total[0], total[1]  # blocks: joints, image, then h and c
+    assert image_cols.shape == (24, IMAGE_FEATURES)
+    assert np.abs(image_cols).max() == 0.0 and np.abs(joint_cols).max() > 0.0
+
+
+def test_image_frames_is_checked_and_old_checkpoints_resume(data, tmp_path):
+    """A bad value is a ConfigError naming the field; a checkpoint written before the field
+    existed resumes as "live" (its default), and one trained "live" does not resume "first"."""
+    with pytest.raises(ConfigError, match="image_frames"):
+        replace(preset("smoke").model, image_frames="last").validate()
+    cfg = preset("smoke")
+    Trainer(cfg, data, tmp_path, torch.device("cpu")).run(epochs=1, progress=False)
+    state = torch.load(tmp_path / "last.pt", weights_only=False)
+    del state["config"]["model"]["image_frames"]
+    torch.save(state, tmp_path / "last.pt")
+    assert Trainer(cfg, data, tmp_path, torch.device("cpu"), resume=True).start_epoch == 1
+    first = Config(replace(cfg.model, image_frames="first"), cfg.train)
+    with pytest.raises(CheckpointError, match="image_frames"):
+        Trainer(first, data, tmp_path, torch.device("cpu"), resume=True)
+
+
+def test_image_reliance_conditions(smoke_run, tmp_path):
+    """tools/image_reliance.py on real demonstrations (validation at 0 and 4): the copy
+    baseline is the follower's angle against the leader's next one; a live policy's loss moves
+    when its images are held, a first-frame policy's does not (it already sees the first frame
+    only); without validation pairs the CLI fails with exit 2 and keeps an existing file."""
+    from bilateral.collect import collect
+    from tools import image_reliance
+
+    data_dir = tmp_path / "val"
+    collect(data_dir, [0.0, 4.0], 1, 1, seed=21, progress=False)
+    live = image_reliance.reliance(smoke_run[0] / "best.pt", data_dir)
+    onset = live["windows"][0]
+    assert live["sequences"] == 2 * len(image_reliance.OFFSETS)
+    assert onset["loss_first"] != onset["loss_true"]
+    ts = build_training_set(data_dir, seq_len=torch.load(smoke_run[0] / "best.pt")["seq_len"])
+    rows = [r for r in range(len(ts.offset)) if ts.offset[r] in image_reliance.OFFSETS]
+    expected = np.mean([(ts.inputs[r, :50, 0] - ts.targets[r, :50, 0]) ** 2 for r in rows])
+    assert onset["theta0_copy"] == pytest.approx(expected, rel=1e-5)
+
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    held = Config.from_dict(state["config"])
+    held = Config(replace(held.model, image_frames="first"), held.train)
+    path = tmp_path / "first.pt"
+    save_checkpoint(
+        path, policy, None, held, 0, {k: state[k] for k in ("seq_len", "normalisation")}
+    )
+    first = image_reliance.reliance(path, data_dir)["windows"]
+    for w in first:
+        assert w["loss_first"] == pytest.approx(w["loss_true"], rel=1e-6)
+        assert w["loss_first-other"] != pytest.approx(w["loss_first"], rel=1e-6)
+
+    out = tmp_path / "kept.json"
+    out.write_text("{}")
+    assert image_reliance.main(["--data", str(data_dir), "--policy", str(path)]) == 0
+    no_pairs = tmp_path / "one"
+    collect(no_pairs, [2.0], 1, 1, seed=22, progress=False)
+    args = ["--data", str(no_pairs), "--policy", str(path), "--json", str(tmp_path / "new.json")]
+    assert image_reliance.main(args) == 2
+    assert (
+        image_reliance.main(["--data", str(data_dir), "--policy", str(path), "--json", str(out)])
+        == 2
+    )
+    assert out.read_text() == "{}"

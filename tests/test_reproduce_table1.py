@@ -244,3 +244,21 @@ def test_a_run_with_other_speed_settings_is_reused(trained, tmp_path):
     assert result.returncode == 0, result.stderr + result.stdout
     assert "ss-w-s0 reused from" in result.stdout
     assert (out / "runs" / "ss-w-s0" / "REUSED_FROM.txt").exists()
+
+
+def test_first_frame_variants_change_only_the_image_frames(tmp_path):
+    """mlp-w-first-frame / mlp-wo-first-frame are Table I's mlp-w / mlp-wo with the image held
+    at the first frame (a [model] override), nothing else."""
+    tool = _load_tool()
+    oq = tool.Protocol(study="open-questions")
+    t1 = tool.Protocol(study="table1")
+    variants = {v.name: v for v in tool.STUDIES["open-questions"]}
+    table1 = {v.name: v for v in tool.STUDIES["table1"]}
+    for name in ("mlp-w", "mlp-wo"):
+        held = tool.expected_config(tmp_path, oq, variants[f"{name}-first-frame"], 0)
+        base = tool.expected_config(tmp_path, t1, table1[name], 0)
+        assert held["model"].pop("image_frames") == "first"
+        assert base["model"].pop("image_frames") == "live"
+        assert held == base
+    toml = (tmp_path / "configs" / "mlp-w-first-frame.toml").read_text()
+    assert 'image_frames = "first"' in toml

@@ -75,6 +75,7 @@ class Variant:
     #: "" = from ``each``.
     mask: str = ""
     train: tuple = ()  # ((field, value), ...) for [train]
+    model: tuple = ()  # ((field, value), ...) for [model], on top of the mask
     #: Budget unit: once the wall budget is spent, a (group, seed) whose first training has
     #: begun is still finished, no other is begun (Table I: one group, so a seed's four models
     #: are always complete; the open questions: one group per question).
@@ -85,6 +86,8 @@ class Variant:
         parts = {}
         if self.mask:
             parts["model"] = {"feature_mask": list(MASKS[self.mask](layers))}
+        if self.model:
+            parts.setdefault("model", {}).update(dict(self.model))
         if self.train:
             parts["train"] = dict(self.train)
         return parts
@@ -205,6 +208,25 @@ OPEN_QUESTIONS = (
         "w/, noise std x3 (variance 0.09)",
         train=(("input_noise_var", 0.09),),
         group="noise",
+    ),
+    # The image as a noise-free view of the arm (results/demos_x2/analysis.md): the policy
+    # sees the episode's first frame at every step, which shows where the object is and not
+    # how the arm moves, so the joint state comes only from the noisy joint inputs.
+    Variant(
+        "mlp-w-first-frame",
+        "mlp",
+        True,
+        "w/, first frame held",
+        model=(("image_frames", "first"),),
+        group="first-frame",
+    ),
+    Variant(
+        "mlp-wo-first-frame",
+        "mlp",
+        False,
+        "w/o, first frame held",
+        model=(("image_frames", "first"),),
+        group="first-frame",
     ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
@@ -834,6 +856,11 @@ QUESTIONS = (
         ("mlp-wo", "mlp-w", "mlp-w-noise-norm", "mlp-w-noise-x2", "mlp-w-noise-x3"),
     ),
     (
+        "first-frame",
+        "Does the policy need the live image, or only where the object is (the first frame)?",
+        ("mlp-wo", "mlp-wo-first-frame", "mlp-w", "mlp-w-first-frame"),
+    ),
+    (
         "ss-layers",
         "Does the second-half mask carry over to CNN+spatial softmax?",
         ("ss-wo", "ss-w", "ss-second-half"),
@@ -1023,7 +1050,8 @@ def main(argv: list[str] | None = None) -> int:
         choices=tuple(STUDIES),
         default="table1",
         help="the models: table1 (the paper's four, default) or open-questions (image input "
-        "at some layers only, random temporal clipping, image shift, input-noise space; CNN+MLP, "
+        "at some layers only, random temporal clipping, image shift, input-noise space and "
+        "scale, the first frame held; CNN+MLP, "
         "plus the second-half mask and 300 epochs on CNN+spatial softmax)",
     )
     parser.add_argument(
