@@ -852,7 +852,7 @@ QUESTIONS = (
     ),
     (
         "noise",
-        "Does the input-noise scale matter (raw units vs after normalisation)?",
+        "Does the input noise matter (raw units vs after normalisation; its size)?",
         ("mlp-wo", "mlp-w", "mlp-w-noise-norm", "mlp-w-noise-x2", "mlp-w-noise-x3"),
     ),
     (
