@@ -49,10 +49,15 @@ def positions_of(data: Path) -> dict[str, float]:
     return {Path(e["file"]).name: float(e["position"]) for e in summary["episodes"]}
 
 
-def reliance(policy_path: Path, data: Path) -> dict:
-    """Per window: mean training loss and theta_0 squared error under each image condition."""
+def reliance(policy_path: Path, data: Path, sets: dict | None = None) -> dict:
+    """Per window: mean training loss and theta_0 squared error under each image condition.
+    ``sets`` caches the built sequences by padded length across calls (policies trained on the
+    same data share them; building reads every episode's frames)."""
     policy, state = policy_from_checkpoint(policy_path)
-    ts = build_training_set(data, seq_len=state["seq_len"])
+    sets = {} if sets is None else sets
+    if state["seq_len"] not in sets:
+        sets[state["seq_len"]] = build_training_set(data, seq_len=state["seq_len"])
+    ts = sets[state["seq_len"]]
     position = positions_of(data)
     by_key = {
         (position[Path(ts.files[ts.episode[r]]).name], int(ts.offset[r])): r
@@ -132,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"image_reliance: {args.json} exists; not overwritten", file=sys.stderr)
         return 2
     try:
-        results = [reliance(p, args.data) for p in args.policy]
+        sets: dict = {}
+        results = [reliance(p, args.data, sets) for p in args.policy]
     except (CheckpointError, DatasetError, FileNotFoundError, KeyError) as exc:
         print(f"image_reliance: {exc}", file=sys.stderr)
         return 2

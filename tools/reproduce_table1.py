@@ -199,8 +199,8 @@ OPEN_QUESTIONS = (
         train=(("input_noise_var", 0.04),),
         group="noise",
     ),
-    # x2 ended the "no descent" stalls (results/open_questions); the next point of the dose
-    # response, three times the paper's standard deviation.
+    # x2 did better than the paper's noise (results/open_questions); the next point of the
+    # dose response, three times the paper's standard deviation.
     Variant(
         "mlp-w-noise-x3",
         "mlp",
