@@ -56,6 +56,14 @@ class ModelConfig:
     #: the object is; what it no longer shows is the arm moving, a noise-free copy of the joint
     #: inputs that the input noise does not reach (results/demos_x2/analysis.md).
     image_frames: str = "live"
+    #: Horizons (50 Hz steps, each >= 2) of an extra training target: a linear head beside the
+    #: output layer predicts the leader's features that many steps ahead, and its MSE joins the
+    #: loss (TrainConfig.future_loss_weight). Not the paper's (it trains on the next step only):
+    #: the next-step loss is paid almost entirely by following the arm, so it hardly asks where
+    #: the object is (results/open_questions: what the next-step loss asks of the image); the
+    #: leader 0.2-2 s ahead depends on it. The policy's command stays the next-step output.
+    #: () = off (the paper).
+    future_steps: tuple[int, ...] = ()
 
     def mask(self) -> tuple[bool, ...]:
         if self.feature_mask is not None:
@@ -77,6 +85,13 @@ class ModelConfig:
             raise ConfigError(
                 f"feature_mask needs {self.lstm_layers + 1} flags (one per LSTM "
                 f"layer and the output layer), got {len(self.mask())}"
+            )
+        if any(int(h) != h or h < 2 for h in self.future_steps) or len(
+            set(self.future_steps)
+        ) != len(self.future_steps):
+            raise ConfigError(
+                "future_steps: distinct whole numbers of 50 Hz steps, each >= 2 (1 is the "
+                f"next-step output itself), got {list(self.future_steps)}"
             )
         if len(self.mlp_channels) != 3:
             raise ConfigError("mlp_channels: the CNN+MLP encoder has exactly 3 convolutions")
@@ -123,6 +138,11 @@ class TrainConfig:
     #: (edge pixels replicated), the same shift for every frame of a sequence; the sequences of
     #: one demonstration in a batch share it, so each frame is still encoded once.
     image_shift_px: int = 0
+    #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
+    #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a
+    #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
+    #: the two terms are of the same order once the head has learnt something.
+    future_loss_weight: float = 0.1
 
     def validate(self) -> None:
         if self.encoder_chunk_frames < 0:
@@ -140,6 +160,8 @@ class TrainConfig:
             )
         if self.epochs < 1 or self.batch_size < 1 or self.offsets_per_batch < 1:
             raise ConfigError("epochs, batch_size and offsets_per_batch must be >= 1")
+        if not self.future_loss_weight >= 0:
+            raise ConfigError(f"future_loss_weight must be >= 0, got {self.future_loss_weight}")
         if not (self.lr > 0 and self.input_noise_var >= 0):
             raise ConfigError("lr must be > 0 and input_noise_var >= 0")
 

@@ -163,9 +163,15 @@ def make_encoder(cfg: ModelConfig) -> nn.Module:
 
 
 class EachLayerLSTM(nn.Module):
-    """Stacked LSTM with the image features concatenated to the inputs of the masked layers."""
+    """Stacked LSTM with the image features concatenated to the inputs of the masked layers.
 
-    def __init__(self, layers: int, hidden: int, mask: tuple[bool, ...]) -> None:
+    ``future_heads`` > 0 adds a linear head beside the output layer, on the same input, that
+    predicts the leader's features that many horizons ahead (ModelConfig.future_steps): a
+    training signal only; the policy's output is the output layer's alone."""
+
+    def __init__(
+        self, layers: int, hidden: int, mask: tuple[bool, ...], future_heads: int = 0
+    ) -> None:
         super().__init__()
         self.mask = tuple(mask)
         self.hidden = hidden
@@ -174,13 +180,14 @@ class EachLayerLSTM(nn.Module):
             nn.LSTM(sizes[k] + (IMAGE_FEATURES if self.mask[k] else 0), hidden, batch_first=True)
             for k in range(layers)
         )
-        self.output = nn.Linear(hidden + (IMAGE_FEATURES if self.mask[-1] else 0), JOINT_FEATURES)
+        top = hidden + (IMAGE_FEATURES if self.mask[-1] else 0)
+        self.output = nn.Linear(top, JOINT_FEATURES)
+        # Absent (not a zero-sized layer) without horizons: older checkpoints load unchanged.
+        self.future = nn.Linear(top, JOINT_FEATURES * future_heads) if future_heads else None
 
-    def forward(self, joints: torch.Tensor, features: torch.Tensor, state=None):
-        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state.
-
-        ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
-        test can tell through which layer a gradient arrives."""
+    def top(self, joints: torch.Tensor, features, state=None):
+        """The output layer's input (B, T, hidden [+ 32]) and the final state; ``features`` as
+        in :meth:`forward`."""
         per_input = (
             features if isinstance(features, (list, tuple)) else [features] * (len(self.layers) + 1)
         )
@@ -192,8 +199,15 @@ class EachLayerLSTM(nn.Module):
             x, (h, c) = lstm(inp, hc)  # one fused call over the whole sequence
             new_state.append((h, c))
         out_in = torch.cat([x, per_input[-1]], dim=-1) if self.mask[-1] else x
-        out = self.output(out_in)
-        return out, new_state
+        return out_in, new_state
+
+    def forward(self, joints: torch.Tensor, features: torch.Tensor, state=None):
+        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state.
+
+        ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
+        test can tell through which layer a gradient arrives."""
+        out_in, new_state = self.top(joints, features, state)
+        return self.output(out_in), new_state
 
 
 class Policy(nn.Module):
@@ -204,7 +218,9 @@ class Policy(nn.Module):
         cfg.validate()
         self.cfg = cfg
         self.encoder = make_encoder(cfg)
-        self.lstm = EachLayerLSTM(cfg.lstm_layers, cfg.lstm_hidden, cfg.mask())
+        self.lstm = EachLayerLSTM(
+            cfg.lstm_layers, cfg.lstm_hidden, cfg.mask(), len(cfg.future_steps)
+        )
         self.set_training_encoder()
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             self.register_buffer(
@@ -281,7 +297,8 @@ class Policy(nn.Module):
         image_index: torch.Tensor | None = None,
         bf16: bool = False,
         image_shift: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+        with_future: bool = False,
+    ):
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
         precomputed features (B, T, 32), or as a frame store ``frames`` (F, 64, 64, 3) with
@@ -289,7 +306,11 @@ class Policy(nn.Module):
         sequences show it (the 10 phase offsets of a demonstration share their frames).
         ``image_shift`` (B, 2) integer (dy, dx) moves every frame of sequence b (training-time
         augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once.
-        With ``image_frames = "first"`` every step sees the sequence's first image."""
+        With ``image_frames = "first"`` every step sees the sequence's first image.
+
+        ``with_future`` (training, with ``future_steps``) also returns the future head's
+        denormalised predictions (B, T, H, 24): the leader's features ``future_steps[j]`` steps
+        after step t, at [:, t, j]."""
         if self.cfg.image_frames == "first":
             if features is not None:
                 features = features[:, :1].expand_as(features)
@@ -307,8 +328,14 @@ class Policy(nn.Module):
         else:
             z = self.encode(images, bf16)
         x = (joints_raw - self.in_mean) / self.in_std
-        y, _ = self.lstm(x, z)
-        return y * self.out_std + self.out_mean
+        out_in, _ = self.lstm.top(x, z)
+        y = self.lstm.output(out_in) * self.out_std + self.out_mean
+        if not with_future:
+            return y
+        if self.lstm.future is None:
+            raise ValueError("with_future needs a model with future_steps")
+        future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
+        return y, future * self.out_std + self.out_mean
 
     def _encode_shifted(self, frames, image_index, image_shift, bf16: bool) -> torch.Tensor:
         span = 129  # shift codes for |dy|, |dx| <= 64

@@ -104,12 +104,26 @@ def dataset_fingerprint(ts: TrainingSet) -> str:
     return h.hexdigest()[:16]
 
 
-def clip_windows(x, image_index, y, starts: np.ndarray, length: int):
+def clip_windows(x, image_index, y, starts: np.ndarray, length: int, future=None):
     """Each sequence b cut to its window [starts[b], starts[b] + length) (random temporal
-    clipping): inputs (B, T, 24), image indices (B, T), targets (B, T, 24)."""
+    clipping): inputs (B, T, 24), image indices (B, T), targets (B, T, 24), and the future
+    targets (B, T, H, 24) when given (cut after they were taken from the whole sequence)."""
     t = torch.as_tensor(starts, device=x.device)[:, None] + torch.arange(length, device=x.device)
     features = t[..., None].expand(-1, -1, x.shape[-1])
-    return x.gather(1, features), image_index.gather(1, t), y.gather(1, features)
+    clipped = (x.gather(1, features), image_index.gather(1, t), y.gather(1, features))
+    if future is None:
+        return clipped
+    rows = torch.arange(future.shape[0], device=x.device)[:, None]
+    return (*clipped, future[rows, t])
+
+
+def future_targets(targets: torch.Tensor, steps: tuple[int, ...]) -> torch.Tensor:
+    """(B, T, 24) next-step targets -> (B, T, H, 24): at [:, t, j] the leader's features
+    ``steps[j]`` samples after sample t, i.e. ``targets[:, t + steps[j] - 1]`` (targets[t] is
+    the leader at t + 1); past the padded end, the last value (the padding's own rule)."""
+    t = torch.arange(targets.shape[1], device=targets.device)
+    idx = torch.stack([(t + h - 1).clamp(max=targets.shape[1] - 1) for h in steps], 1)
+    return targets[:, idx]
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -134,6 +148,7 @@ class Trainer:
         torch.manual_seed(config.train.seed)
         self.policy = Policy(config.model).to(device)
         self.start_epoch, self.best_val, self.history = 0, math.inf, []
+        self.last_future_loss = self.epoch_future_loss = 0.0
         self.norm = normalisation(data, config.train.std_floor)
         if resume:
             self._resume()
@@ -214,13 +229,17 @@ class Trainer:
             x = x + noise
         return x, self.image_index[rows_t], self.targets[rows_t]
 
-    def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor, shift=None):
+    def _predict(
+        self, model, x: torch.Tensor, image_index: torch.Tensor, shift=None, with_future=False
+    ):
+        extra = {"with_future": True} if with_future else {}
         return model(
             x,
             frames=self.frames,
             image_index=image_index,
             bf16=self.config.train.encoder_bf16,
             image_shift=shift,
+            **extra,
         )
 
     def augmentation(self, epoch: int, step: int, rows: np.ndarray):
@@ -265,8 +284,10 @@ class Trainer:
         return max(1, len(self.train_rows) // global_batch)
 
     def train_step(self, epoch: int, step: int, order: np.ndarray | None = None) -> float:
-        """One optimiser step on the epoch's ``step``-th global batch; returns the loss averaged
-        over every rank (= the loss of the whole global batch)."""
+        """One optimiser step on the epoch's ``step``-th global batch; returns the next-step
+        loss averaged over every rank (= the loss of the whole global batch). With
+        ``future_steps`` the optimised loss adds ``future_loss_weight`` x the future head's
+        MSE, which is left in ``last_future_loss``."""
         cfg = self.config.train
         order = self.epoch_order(epoch) if order is None else order
         per_rank = cfg.batch_size
@@ -281,20 +302,38 @@ class Trainer:
         mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
         self.model.train()
         x, image_index, y = self._batch(rows[mine], noise[mine])
+        steps = self.config.model.future_steps
+        y_future = future_targets(y, steps) if steps else None
         windows, shifts = self.augmentation(epoch, step, rows)
         if windows is not None:
-            x, image_index, y = clip_windows(x, image_index, y, windows[0][mine], windows[1])
+            x, image_index, y, *rest = clip_windows(
+                x, image_index, y, windows[0][mine], windows[1], y_future
+            )
+            y_future = rest[0] if rest else None
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
-        loss = masked_mse(self._predict(self.model, x, image_index, shift), y)
+        pred = self._predict(self.model, x, image_index, shift, with_future=bool(steps))
+        if steps:
+            pred, pred_future = pred
+            future_loss = masked_mse(pred_future, y_future)
+        loss = masked_mse(pred, y)
+        total = loss + cfg.future_loss_weight * future_loss if steps else loss
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        total.backward()
         self.optimizer.step()
+        if steps:
+            self.last_future_loss = self._mean_across_ranks(future_loss.detach())
         return self._mean_across_ranks(loss.detach())
 
     def train_epoch(self, epoch: int) -> float:
+        """The epoch's mean next-step loss (the future head's in ``epoch_future_loss``)."""
         order = self.epoch_order(epoch)
         steps = self.steps_per_epoch()
-        return sum(self.train_step(epoch, s, order) for s in range(steps)) / steps
+        total = future = 0.0
+        for s in range(steps):
+            total += self.train_step(epoch, s, order)
+            future += self.last_future_loss
+        self.epoch_future_loss = future / steps
+        return total / steps
 
     def _mean_across_ranks(self, value: torch.Tensor) -> float:
         if self.dist.world > 1:
@@ -358,6 +397,8 @@ class Trainer:
                 "val_loss": val_loss,
                 "seconds": time.perf_counter() - t0,
             }
+            if self.config.model.future_steps:
+                row["train_future_loss"] = self.epoch_future_loss
             self.history.append(row)
             improved = val_loss < self.best_val
             if improved:

@@ -822,3 +822,82 @@ def test_image_reliance_conditions(smoke_run, tmp_path):
         == 2
     )
     assert out.read_text() == "{}"
+
+
+def test_future_targets_are_the_leader_that_many_samples_later(data):
+    """At [:, t, j] the builder's leader features at sample t + steps[j], taken straight from
+    the filtered, decimated episode (not from the padded targets), and the last value past the
+    end; a window cut after them keeps each step's own future."""
+    from bilateral.storage import read_episode
+    from learning.dataset import filter_episode
+    from learning.train import clip_windows, future_targets
+
+    row = int(data.subset("train")[3])
+    ep = read_episode(data.files[data.episode[row]])
+    leader, _ = filter_episode(ep, data.config)
+    decimated = leader[data.offset[row] :: data.config.decimation]
+    y = torch.as_tensor(data.targets[row : row + 1])
+    future = future_targets(y, (5, 40))
+    n = min(len(decimated), data.seq_len)
+    for j, h in enumerate((5, 40)):
+        for t in (0, 17, n - h - 1):
+            np.testing.assert_allclose(future[0, t, j].numpy(), decimated[t + h], atol=1e-5)
+    torch.testing.assert_close(future[0, -1, 1], y[0, -1])  # past the end: the last value
+    x = torch.as_tensor(data.inputs[row : row + 1])
+    idx = torch.as_tensor(data.image_index[row : row + 1])
+    *_, cut = clip_windows(x, idx, y, np.array([30]), 20, future)
+    torch.testing.assert_close(cut[0, 0, 1], future[0, 30, 1])  # 40 steps past 30, not past 0
+
+
+def test_future_head_trains_the_encoder_and_leaves_the_command_alone(data, tmp_path):
+    """With weight 0 the future head changes nothing the command depends on (bit-identical to
+    a model without it after one step); with a weight its loss reaches the encoder; the log
+    has its column; step = forward for such a model and its checkpoint loads with the head."""
+    base = preset("smoke")
+    future_model = replace(base.model, future_steps=(5, 25))
+
+    def after_step(model_cfg, weight, out):
+        torch.manual_seed(0)
+        cfg = Config(model_cfg, replace(base.train, future_loss_weight=weight))
+        out.mkdir()
+        trainer = Trainer(cfg, data, out, torch.device("cpu"))
+        trainer.train_step(0, 0)
+        named = dict(trainer.policy.named_parameters())
+        return trainer, {k: v.detach().clone() for k, v in named.items() if "future" not in k}
+
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        _, plain = after_step(base.model, 0.1, tmp_path / "a")
+        _, unweighted = after_step(future_model, 0.0, tmp_path / "b")
+        trainer, weighted = after_step(future_model, 1.0, tmp_path / "c")
+    finally:
+        torch.use_deterministic_algorithms(False)
+    assert plain.keys() == unweighted.keys()
+    assert all(torch.equal(plain[k], unweighted[k]) for k in plain)
+    encoder = [k for k in plain if k.startswith("encoder.")]
+    assert any(not torch.equal(plain[k], weighted[k]) for k in encoder)
+    assert trainer.last_future_loss > 0
+    trainer.run(epochs=1, progress=False)
+    header = (tmp_path / "c" / "log.csv").read_text().splitlines()[0]
+    assert header == "epoch,train_loss,val_loss,seconds,train_future_loss"
+    policy, _ = policy_from_checkpoint(tmp_path / "c" / "last.pt")
+    assert policy.lstm.future.out_features == 2 * 24
+    policy.eval()
+    joints = torch.randn(1, 6, 24)
+    images = torch.randint(0, 255, (1, 6, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        full = policy(joints, images=images)
+        both = policy(joints, images=images, with_future=True)
+    assert torch.equal(both[0], full) and both[1].shape == (1, 6, 2, 24)
+    state = policy.initial_state()
+    for t in range(6):
+        y, state = policy.step(joints[:, t], images[:, t], state)
+        np.testing.assert_allclose(y.numpy(), full[:, t].numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize("steps", [(1,), (0, 5), (5, 5), (2.5,)])
+def test_future_steps_are_checked(steps):
+    with pytest.raises(ConfigError, match="future_steps"):
+        replace(preset("smoke").model, future_steps=steps).validate()
+    with pytest.raises(ConfigError, match="future_loss_weight"):
+        replace(preset("smoke").train, future_loss_weight=-1.0).validate()

@@ -262,3 +262,22 @@ def test_first_frame_variants_change_only_the_image_frames(tmp_path):
         assert held == base
     toml = (tmp_path / "configs" / "mlp-w-first-frame.toml").read_text()
     assert 'image_frames = "first"' in toml
+
+
+def test_future_variant_adds_only_the_future_target(tmp_path):
+    """mlp-w-future is Table I's mlp-w with the future head's horizons (a [model] override) and
+    the default loss weight, nothing else; the TOML it writes loads back to the same horizons."""
+    from learning.config import Config
+
+    tool = _load_tool()
+    oq = tool.Protocol(study="open-questions")
+    t1 = tool.Protocol(study="table1")
+    future = {v.name: v for v in tool.STUDIES["open-questions"]}["mlp-w-future"]
+    mlp_w = {v.name: v for v in tool.STUDIES["table1"]}["mlp-w"]
+    with_future = tool.expected_config(tmp_path, oq, future, 0)
+    base = tool.expected_config(tmp_path, t1, mlp_w, 0)
+    assert with_future["model"].pop("future_steps") == [10, 25, 50, 100]
+    assert base["model"].pop("future_steps") == []
+    assert with_future == base
+    path = tmp_path / "configs" / "mlp-w-future.toml"
+    assert Config.load(path).model.future_steps == (10, 25, 50, 100)

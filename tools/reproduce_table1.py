@@ -117,6 +117,11 @@ CLIP_MIN_STEPS = 100
 SHIFT_PX = 2
 
 
+#: The future target's horizons in 50 Hz steps (0.2, 0.5, 1, 2 s): from the next step's scale
+#: out to the approach, whose direction is where the object is (1-3 s into the task).
+FUTURE_STEPS = (10, 25, 50, 100)
+
+
 #: The paper's open questions (Conclusion) and image augmentation, on the encoder that did
 #: better in results/table1 (CNN+MLP); the first and last masks are Table I's w/o and w/ runs.
 OPEN_QUESTIONS = (
@@ -227,6 +232,18 @@ OPEN_QUESTIONS = (
         "w/o, first frame held",
         model=(("image_frames", "first"),),
         group="first-frame",
+    ),
+    # A training signal for where the object is (results/open_questions: what the next-step
+    # loss asks of the image): a head beside the output layer also predicts the leader 0.2,
+    # 0.5, 1 and 2 s ahead (learning.config: future_steps). The paper's structure, noise and
+    # next-step command are unchanged; only the loss gains a term.
+    Variant(
+        "mlp-w-future",
+        "mlp",
+        True,
+        "w/, + future target (0.2-2 s)",
+        model=(("future_steps", FUTURE_STEPS),),
+        group="future",
     ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
@@ -859,6 +876,11 @@ QUESTIONS = (
         "first-frame",
         "Does the policy need the live image, or only where the object is (the first frame)?",
         ("mlp-wo", "mlp-wo-first-frame", "mlp-w", "mlp-w-first-frame"),
+    ),
+    (
+        "future",
+        "Does a target 0.2-2 s ahead (beside the next step) make the policy read the object?",
+        ("mlp-wo", "mlp-w", "mlp-w-future"),
     ),
     (
         "ss-layers",
