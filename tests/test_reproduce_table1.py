@@ -281,3 +281,10 @@ def test_future_variant_adds_only_the_future_target(tmp_path):
     assert with_future == base
     path = tmp_path / "configs" / "mlp-w-future.toml"
     assert Config.load(path).model.future_steps == (10, 25, 50, 100)
+    ss_future = {v.name: v for v in tool.STUDIES["open-questions"]}["ss-w-future"]
+    ss_w = {v.name: v for v in tool.STUDIES["table1"]}["ss-w"]
+    ss_with = tool.expected_config(tmp_path, oq, ss_future, 0)
+    ss_base = tool.expected_config(tmp_path, t1, ss_w, 0)
+    assert ss_with["model"].pop("future_steps") == [10, 25, 50, 100]
+    assert ss_base["model"].pop("future_steps") == []
+    assert ss_with == ss_base  # the same 55-minute budget and speed settings as ss-w

@@ -245,6 +245,15 @@ OPEN_QUESTIONS = (
         model=(("future_steps", FUTURE_STEPS),),
         group="future",
     ),
+    # The same target on spatial softmax, at Table I's ss-w budget (55 minutes).
+    Variant(
+        "ss-w-future",
+        "spatial-softmax",
+        True,
+        "spatial softmax, w/, + future target (0.2-2 s)",
+        model=(("future_steps", FUTURE_STEPS),),
+        group="future",
+    ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
     replace(TABLE1[2], label="spatial softmax, w/o", group="ss-layers"),
@@ -880,7 +889,7 @@ QUESTIONS = (
     (
         "future",
         "Does a target 0.2-2 s ahead (beside the next step) make the policy read the object?",
-        ("mlp-wo", "mlp-w", "mlp-w-future"),
+        ("mlp-wo", "mlp-w", "mlp-w-future", "ss-wo", "ss-w", "ss-w-future"),
     ),
     (
         "ss-layers",
