@@ -288,3 +288,9 @@ def test_future_variant_adds_only_the_future_target(tmp_path):
     assert ss_with["model"].pop("future_steps") == [10, 25, 50, 100]
     assert ss_base["model"].pop("future_steps") == []
     assert ss_with == ss_base  # the same 55-minute budget and speed settings as ss-w
+    variants = {v.name: v for v in tool.STUDIES["open-questions"]}
+    half_future = tool.expected_config(tmp_path, oq, variants["mlp-second-half-future"], 0)
+    half = tool.expected_config(tmp_path, oq, variants["mlp-second-half"], 0)
+    assert half_future["model"].pop("future_steps") == [10, 25, 50, 100]
+    assert half["model"].pop("future_steps") == []
+    assert half_future == half

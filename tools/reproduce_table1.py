@@ -245,6 +245,16 @@ OPEN_QUESTIONS = (
         model=(("future_steps", FUTURE_STEPS),),
         group="future",
     ),
+    # The same target with the best CNN+MLP mask of question 1 (layers 4-6).
+    Variant(
+        "mlp-second-half-future",
+        "mlp",
+        True,
+        "second half of the LSTM layers, + future target (0.2-2 s)",
+        mask="second-half",
+        model=(("future_steps", FUTURE_STEPS),),
+        group="future",
+    ),
     # The same target on spatial softmax, at Table I's ss-w budget (55 minutes).
     Variant(
         "ss-w-future",
@@ -889,7 +899,16 @@ QUESTIONS = (
     (
         "future",
         "Does a target 0.2-2 s ahead (beside the next step) make the policy read the object?",
-        ("mlp-wo", "mlp-w", "mlp-w-future", "ss-wo", "ss-w", "ss-w-future"),
+        (
+            "mlp-wo",
+            "mlp-w",
+            "mlp-w-future",
+            "mlp-second-half",
+            "mlp-second-half-future",
+            "ss-wo",
+            "ss-w",
+            "ss-w-future",
+        ),
     ),
     (
         "ss-layers",
