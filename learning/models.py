@@ -201,13 +201,17 @@ class EachLayerLSTM(nn.Module):
         out_in = torch.cat([x, per_input[-1]], dim=-1) if self.mask[-1] else x
         return out_in, new_state
 
-    def forward(self, joints: torch.Tensor, features: torch.Tensor, state=None):
-        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state.
+    def forward(
+        self, joints: torch.Tensor, features: torch.Tensor, state=None, return_top: bool = False
+    ):
+        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state
+        (and, with ``return_top``, the output layer's input, for the future head).
 
         ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
         test can tell through which layer a gradient arrives."""
         out_in, new_state = self.top(joints, features, state)
-        return self.output(out_in), new_state
+        out = self.output(out_in)
+        return (out, new_state, out_in) if return_top else (out, new_state)
 
 
 class Policy(nn.Module):
@@ -328,12 +332,13 @@ class Policy(nn.Module):
         else:
             z = self.encode(images, bf16)
         x = (joints_raw - self.in_mean) / self.in_std
-        out_in, _ = self.lstm.top(x, z)
-        y = self.lstm.output(out_in) * self.out_std + self.out_mean
         if not with_future:
-            return y
+            y, _ = self.lstm(x, z)
+            return y * self.out_std + self.out_mean
         if self.lstm.future is None:
             raise ValueError("with_future needs a model with future_steps")
+        y, _, out_in = self.lstm(x, z, return_top=True)
+        y = y * self.out_std + self.out_mean
         future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
         return y, future * self.out_std + self.out_mean
 
