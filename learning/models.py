@@ -185,9 +185,14 @@ class EachLayerLSTM(nn.Module):
         # Absent (not a zero-sized layer) without horizons: older checkpoints load unchanged.
         self.future = nn.Linear(top, JOINT_FEATURES * future_heads) if future_heads else None
 
-    def top(self, joints: torch.Tensor, features, state=None):
-        """The output layer's input (B, T, hidden [+ 32]) and the final state; ``features`` as
-        in :meth:`forward`."""
+    def forward(
+        self, joints: torch.Tensor, features: torch.Tensor, state=None, return_top: bool = False
+    ):
+        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state
+        (and, with ``return_top``, the output layer's input, for the future head).
+
+        ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
+        test can tell through which layer a gradient arrives."""
         per_input = (
             features if isinstance(features, (list, tuple)) else [features] * (len(self.layers) + 1)
         )
@@ -199,17 +204,6 @@ class EachLayerLSTM(nn.Module):
             x, (h, c) = lstm(inp, hc)  # one fused call over the whole sequence
             new_state.append((h, c))
         out_in = torch.cat([x, per_input[-1]], dim=-1) if self.mask[-1] else x
-        return out_in, new_state
-
-    def forward(
-        self, joints: torch.Tensor, features: torch.Tensor, state=None, return_top: bool = False
-    ):
-        """joints (B, T, 24), features (B, T, 32) -> outputs (B, T, 24) and the final state
-        (and, with ``return_top``, the output layer's input, for the future head).
-
-        ``features`` may also be a list with one tensor per layer (L LSTM layers + output), so a
-        test can tell through which layer a gradient arrives."""
-        out_in, new_state = self.top(joints, features, state)
         out = self.output(out_in)
         return (out, new_state, out_in) if return_top else (out, new_state)
 

@@ -232,14 +232,13 @@ class Trainer:
     def _predict(
         self, model, x: torch.Tensor, image_index: torch.Tensor, shift=None, with_future=False
     ):
-        extra = {"with_future": True} if with_future else {}
         return model(
             x,
             frames=self.frames,
             image_index=image_index,
             bf16=self.config.train.encoder_bf16,
             image_shift=shift,
-            **extra,
+            with_future=with_future,
         )
 
     def augmentation(self, epoch: int, step: int, rows: np.ndarray):

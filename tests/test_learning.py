@@ -889,6 +889,11 @@ def test_future_head_trains_the_encoder_and_leaves_the_command_alone(data, tmp_p
         full = policy(joints, images=images)
         both = policy(joints, images=images, with_future=True)
     assert torch.equal(both[0], full) and both[1].shape == (1, 6, 2, 24)
+    with torch.no_grad():  # a head that predicts 0 in network units gives the mean in raw ones
+        policy.lstm.future.weight.zero_()
+        policy.lstm.future.bias.zero_()
+        _, zero = policy(joints, images=images, with_future=True)
+    torch.testing.assert_close(zero, policy.out_mean.expand_as(zero))
     state = policy.initial_state()
     for t in range(6):
         y, state = policy.step(joints[:, t], images[:, t], state)

@@ -272,25 +272,19 @@ def test_future_variant_adds_only_the_future_target(tmp_path):
     tool = _load_tool()
     oq = tool.Protocol(study="open-questions")
     t1 = tool.Protocol(study="table1")
-    future = {v.name: v for v in tool.STUDIES["open-questions"]}["mlp-w-future"]
-    mlp_w = {v.name: v for v in tool.STUDIES["table1"]}["mlp-w"]
-    with_future = tool.expected_config(tmp_path, oq, future, 0)
-    base = tool.expected_config(tmp_path, t1, mlp_w, 0)
-    assert with_future["model"].pop("future_steps") == [10, 25, 50, 100]
-    assert base["model"].pop("future_steps") == []
-    assert with_future == base
+    studies = {name: {v.name: v for v in tool.STUDIES[name]} for name in tool.STUDIES}
+    # (variant, its twin without the target, the twin's protocol); ss-w keeps its 55-minute
+    # budget and speed settings.
+    pairs = (
+        ("mlp-w-future", "mlp-w", t1),
+        ("ss-w-future", "ss-w", t1),
+        ("mlp-second-half-future", "mlp-second-half", oq),
+    )
+    for name, twin, proto in pairs:
+        with_future = tool.expected_config(tmp_path, oq, studies["open-questions"][name], 0)
+        base = tool.expected_config(tmp_path, proto, studies[proto.study][twin], 0)
+        assert with_future["model"].pop("future_steps") == [10, 25, 50, 100], name
+        assert base["model"].pop("future_steps") == [], name
+        assert with_future == base, name
     path = tmp_path / "configs" / "mlp-w-future.toml"
     assert Config.load(path).model.future_steps == (10, 25, 50, 100)
-    ss_future = {v.name: v for v in tool.STUDIES["open-questions"]}["ss-w-future"]
-    ss_w = {v.name: v for v in tool.STUDIES["table1"]}["ss-w"]
-    ss_with = tool.expected_config(tmp_path, oq, ss_future, 0)
-    ss_base = tool.expected_config(tmp_path, t1, ss_w, 0)
-    assert ss_with["model"].pop("future_steps") == [10, 25, 50, 100]
-    assert ss_base["model"].pop("future_steps") == []
-    assert ss_with == ss_base  # the same 55-minute budget and speed settings as ss-w
-    variants = {v.name: v for v in tool.STUDIES["open-questions"]}
-    half_future = tool.expected_config(tmp_path, oq, variants["mlp-second-half-future"], 0)
-    half = tool.expected_config(tmp_path, oq, variants["mlp-second-half"], 0)
-    assert half_future["model"].pop("future_steps") == [10, 25, 50, 100]
-    assert half["model"].pop("future_steps") == []
-    assert half_future == half
