@@ -264,6 +264,28 @@ OPEN_QUESTIONS = (
         model=(("future_steps", FUTURE_STEPS),),
         group="future",
     ),
+    # Do the levers add up? Each was found on the 11 x 5 evaluations at --eval-seed 0, so the
+    # combinations are judged, beside their parts, at a fresh evaluation seed
+    # (results/combined). First with the paper's structure (every layer + output) ...
+    Variant(
+        "mlp-w-noise-x2-future",
+        "mlp",
+        True,
+        "w/, noise std x2 + future target (0.2-2 s)",
+        train=(("input_noise_var", 0.04),),
+        model=(("future_steps", FUTURE_STEPS),),
+        group="combined",
+    ),
+    # ... then with question 1's best mask (layers 4-6).
+    Variant(
+        "mlp-second-half-noise-x2",
+        "mlp",
+        True,
+        "second half of the LSTM layers, noise std x2",
+        mask="second-half",
+        train=(("input_noise_var", 0.04),),
+        group="combined",
+    ),
     # The best CNN+MLP mask on the other encoder (its baselines: results/table1's ss runs).
     # Table I's own runs (same configuration, so --reuse copies them), relabelled for this table.
     replace(TABLE1[2], label="spatial softmax, w/o", group="ss-layers"),
