@@ -288,3 +288,47 @@ def test_future_variant_adds_only_the_future_target(tmp_path):
         assert with_future == base, name
     path = tmp_path / "configs" / "mlp-w-future.toml"
     assert Config.load(path).model.future_steps == (10, 25, 50, 100)
+
+
+def test_combined_variants_are_their_parts_and_nothing_else(tmp_path):
+    """The combinations judged in results/combined are exactly their parts: mlp-w-noise-x2-future
+    is mlp-w-future with noise std x2 (= mlp-w-noise-x2 with the future target), and
+    mlp-second-half-noise-x2 is mlp-second-half with noise std x2."""
+    tool = _load_tool()
+    oq = tool.Protocol(study="open-questions")
+    variants = {v.name: v for v in tool.STUDIES["open-questions"]}
+
+    def config(name):
+        return tool.expected_config(tmp_path, oq, variants[name], 0)
+
+    both = config("mlp-w-noise-x2-future")
+    future, noise = config("mlp-w-future"), config("mlp-w-noise-x2")
+    assert both["train"]["input_noise_var"] == 0.04 and future["train"]["input_noise_var"] == 0.01
+    assert both["model"]["future_steps"] == [10, 25, 50, 100] == future["model"]["future_steps"]
+    future["train"]["input_noise_var"] = 0.04
+    assert both == future
+    noise["model"]["future_steps"] = [10, 25, 50, 100]
+    assert both == noise
+    masked = config("mlp-second-half-noise-x2")
+    half = config("mlp-second-half")
+    assert masked["model"]["feature_mask"] == [False, False, False, True, True, True, False]
+    assert masked["train"].pop("input_noise_var") == 0.04
+    assert half["train"].pop("input_noise_var") == 0.01
+    assert masked == half
+
+
+def test_a_report_shows_the_questions_of_its_models():
+    """A report of one question's models (results/combined) shows that question alone; a report
+    of a few scattered models shows each question that has one, with those rows only."""
+    tool = _load_tool()
+    titles = {name: title for name, title, _ in tool.QUESTIONS}
+    names = next(models for name, _, models in tool.QUESTIONS if name == "combined")
+    assert tool._shown_questions(set(names)) == [(titles["combined"], names)]
+    every = {v.name for v in tool.STUDIES["open-questions"]}
+    assert len(tool._shown_questions(every)) == len(tool.QUESTIONS)
+    shown = dict(tool._shown_questions({"mlp-w-future", "ss-w-300"}))
+    assert shown == {
+        titles["future"]: ("mlp-w-future",),
+        titles["combined"]: ("mlp-w-future",),
+        titles["length"]: ("ss-w-300",),
+    }

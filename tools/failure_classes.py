@@ -4,7 +4,9 @@ for the reports' "no descent" counts).
 A failed rollout (object not lifted) is ``no descent`` when the follower's tool point never gets
 below 8 cm above the table (Pinocchio forward kinematics of the rollout's 50 Hz angles, every
 5th step), ``descends, hand never closes`` when the gripper angle moves by less than 0.2 rad,
-and ``descends and closes, not lifted`` otherwise.
+and ``descends and closes, not lifted`` otherwise. For the ``no descent`` failures it also
+counts those whose *command* (the policy's predicted leader angles) never gets below 8 cm
+either (``no descent: command too``): the policy stalled, not the follower's tracking.
 
     python tools/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
 """
@@ -23,6 +25,12 @@ from robot_model.spec import GRIPPER
 
 NO_DESCENT_Z_M = 0.08
 GRIPPER_MOVE_RAD = 0.2
+STALLED = "no descent: command too"
+
+
+def _lowest_tool_point(theta: np.ndarray, dyn: ArmDynamics) -> float:
+    """The tool point's lowest height above the table [m] over 50 Hz joint angles [rad]."""
+    return min(dyn.tcp_pose(q).translation[2] for q in theta[::5])
 
 
 def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
@@ -31,11 +39,14 @@ def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
         meta = json.loads(meta_path.read_text())
         if meta["lifted"]:
             continue
-        theta = np.load(meta_path.with_suffix(".npz"))["features"][:, :8]
-        z = np.array([dyn.tcp_pose(q).translation[2] for q in theta[::5]])
+        arrays = np.load(meta_path.with_suffix(".npz"))
+        theta = arrays["features"][:, :8]
         grip = theta[:, GRIPPER]
-        if z.min() > NO_DESCENT_Z_M:
+        if _lowest_tool_point(theta, dyn) > NO_DESCENT_Z_M:
             kind = "no descent"
+            command = arrays["predictions"][:, :8]
+            if _lowest_tool_point(command, dyn) > NO_DESCENT_Z_M:
+                counts[STALLED] = counts.get(STALLED, 0) + 1
         elif np.ptp(grip) < GRIPPER_MOVE_RAD:
             kind = "descends, hand never closes"
         else:

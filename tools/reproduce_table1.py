@@ -818,8 +818,8 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         f"lifted); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
         f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
         f"{len(report['positions'])} positions x {proto.eval_trials} trials with the same "
-        "seeded perturbations for every model. Success = the object lifted (paper, Task "
-        "design).",
+        f"seeded perturbations for every model (evaluation seed {proto.eval_seed}). Success = "
+        "the object lifted (paper, Task design).",
         "",
     ]
     if proto.study == "table1":
@@ -933,6 +933,18 @@ QUESTIONS = (
         ),
     ),
     (
+        "combined",
+        "Do the levers add up? (judged at a fresh evaluation seed: results/combined)",
+        (
+            "mlp-w",
+            "mlp-w-noise-x2",
+            "mlp-w-future",
+            "mlp-w-noise-x2-future",
+            "mlp-second-half",
+            "mlp-second-half-noise-x2",
+        ),
+    ),
+    (
         "ss-layers",
         "Does the second-half mask carry over to CNN+spatial softmax?",
         ("ss-wo", "ss-w", "ss-second-half"),
@@ -945,10 +957,21 @@ QUESTIONS = (
 )
 
 
+def _shown_questions(selected: set[str]) -> list[tuple[str, tuple[str, ...]]]:
+    """The questions (title, models) a report of the ``selected`` models shows: those whose
+    models are all selected (results/combined selects one question's six); when there is none,
+    every question with a selected model, with those models only."""
+    whole = [(title, names) for _, title, names in QUESTIONS if set(names) <= selected]
+    if whole:
+        return whole
+    parts = [(title, tuple(n for n in names if n in selected)) for _, title, names in QUESTIONS]
+    return [(title, names) for title, names in parts if names]
+
+
 def _questions_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
     variants = {v.name: v for v in STUDIES[proto.study]}
     lines = []
-    for _, title, names in QUESTIONS:
+    for title, names in _shown_questions({v.name for v in proto.variants()}):
         lines += [
             f"## {title}",
             "",

@@ -1,0 +1,56 @@
+"""tools/failure_classes.py on rollout files written here (Pinocchio forward kinematics of the
+CRANE-X7): a stall above the table is told apart from a descent, and a stalled command from a
+follower that did not follow it."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "failure_classes.py"
+#: Shoulder and elbow [rad] with the tool point 0.70 m (upright) and 0.006 m above the table.
+HIGH = {}
+LOW = {1: -0.9, 3: -1.5}
+
+
+def _posture(joints: dict) -> np.ndarray:
+    features = np.zeros(24)
+    for joint, angle in joints.items():
+        features[joint] = angle
+    return features
+
+
+def _rollout(folder: Path, name: str, follower: dict, command: dict, lifted=False):
+    steps = 20
+    features = np.tile(_posture(follower), (steps, 1))
+    features[steps // 2 :, 7] = 0.5  # the hand closes halfway
+    predictions = np.tile(_posture(command), (steps, 1))
+    np.savez(folder / f"{name}.npz", features=features, predictions=predictions)
+    (folder / f"{name}.json").write_text(json.dumps({"lifted": lifted}))
+
+
+def test_classes_and_stalled_commands(tmp_path):
+    runs = tmp_path / "run-s0"
+    runs.mkdir()
+    _rollout(runs, "stalled", HIGH, HIGH)
+    _rollout(runs, "not-followed", HIGH, LOW)
+    _rollout(runs, "closed-beside", LOW, LOW)
+    _rollout(runs, "lifted", LOW, LOW, lifted=True)
+    out = tmp_path / "counts.json"
+    done = subprocess.run(
+        [sys.executable, TOOL, runs, "--json", out], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    counts = json.loads(out.read_text())["run-s0"]
+    assert counts == {
+        "no descent": 2,
+        "no descent: command too": 1,
+        "descends and closes, not lifted": 1,
+    }
+
+
+def test_a_folder_without_rollouts_is_an_error(tmp_path):
+    done = subprocess.run([sys.executable, TOOL, tmp_path], capture_output=True, text=True)
+    assert done.returncode == 2 and str(tmp_path) in done.stderr
