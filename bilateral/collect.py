@@ -25,7 +25,7 @@ from bilateral.storage import (
     next_index,
     write_episode,
 )
-from bilateral.task import DEMO_VARIATION, START_POSE, Variation, plan_demonstration
+from bilateral.task import DEMO_VARIATION, SEGMENTS, START_POSE, Variation, plan_demonstration
 from robot_model import seeds, spec
 from robot_model.timing import CONTROL_RATE_HZ, ticks
 
@@ -73,11 +73,13 @@ def run_demonstration(
     variation: Variation = DEMO_VARIATION,
     video=None,
     stop=None,
+    flow_through: tuple[str, ...] = (),
 ) -> DemoResult | None:
     """One teleoperated demonstration at grid ``position``; None if ``stop()`` became true.
 
     ``camera`` (:class:`sim.render.AsyncCamera`) renders the 50 Hz frames into the recorder;
-    None records black frames (for operator-only measurements)."""
+    None records black frames (for operator-only measurements). ``flow_through``: segments whose
+    end the operator's hand passes without stopping (bilateral.task.plan_demonstration)."""
     scene = session.scene
     session.reset(position, START_POSE, START_POSE, perturbation_seed=seed)
     plan = plan_demonstration(
@@ -86,6 +88,7 @@ def run_demonstration(
         scene.config.object_half_size[2],
         np.random.default_rng(seed),
         variation,
+        flow_through=flow_through,
     )
     operator = JointImpedanceOperator(plan)
     n = ticks(plan.duration + TAIL_S)
@@ -111,6 +114,7 @@ def run_demonstration(
         "object_position": float(position),
         "object_perturbation_m": scene.object_offset.tolist(),
         "seed": int(seed),
+        "flow_through": " ".join(flow_through),
         "controller_params": session.params.to_toml(),
         "safety": {
             "counts": dict(session.controller.safety.counts),
@@ -130,6 +134,29 @@ def plan_collection(positions, per_position: int, val_per_position: int) -> list
         for k in range(per_position):
             jobs.append((float(p), "val" if k >= per_position - val_per_position else "train"))
     return jobs
+
+
+def check_flow_through(out: Path, flow_through: tuple[str, ...]) -> None:
+    """ValueError if ``out`` already holds demonstrations of another ``flow_through``: one
+    dataset, one way of moving."""
+    episode_dir = out / "episodes"
+    if not episode_dir.is_dir():
+        return
+    wanted = " ".join(flow_through)
+    other = {_flow_through(p) for p in list_episodes(episode_dir)} - {wanted}
+    if other:
+        raise ValueError(
+            f"{episode_dir} holds demonstrations collected with flow_through "
+            f"{sorted(other)} ('' = none), not {wanted!r}; collect into another directory"
+        )
+
+
+def _flow_through(path: Path) -> str:
+    """The episode's ``flow_through`` attribute ("" for none, and for older episodes)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return str(f.attrs.get("flow_through", ""))
 
 
 def summarise(directory: Path) -> dict:
@@ -155,7 +182,10 @@ def summarise(directory: Path) -> dict:
     for stats in by_position.values():
         stats["lift_rate"] = stats["lifted"] / stats["episodes"]
         stats["place_rate"] = stats["placed"] / stats["episodes"]
+    flows = sorted({_flow_through(path) for path in list_episodes(directory / "episodes")})
+    operator = {"flow_through": flows} if flows != [""] and flows else {}
     return {
+        **({"operator": operator} if operator else {}),
         "episodes": episodes,
         "by_position": by_position,
         "total": {
@@ -188,11 +218,15 @@ def collect(
     progress: bool = True,
     stop=None,
     session=None,
+    flow_through: tuple[str, ...] = (),
 ) -> dict:
+    """Append ``per_position`` demonstrations at each of ``positions`` to ``out``; refuses (a
+    ValueError, nothing written) to mix demonstrations of another ``flow_through``."""
     from tqdm import tqdm
 
     from sim.render import AsyncCamera
 
+    check_flow_through(out, flow_through)
     episode_dir = out / "episodes"
     episode_dir.mkdir(parents=True, exist_ok=True)
     session = session or BilateralSession()
@@ -212,7 +246,14 @@ def collect(
             (out / "videos").mkdir(exist_ok=True)
             writer = EpisodeVideo(out / "videos" / f"pending_{i}.mp4")
         result = run_demonstration(
-            session, camera, recorder, position, episode_seed, video=writer, stop=stop
+            session,
+            camera,
+            recorder,
+            position,
+            episode_seed,
+            video=writer,
+            stop=stop,
+            flow_through=flow_through,
         )
         if result is None:  # stopped: the unfinished episode is dropped, finished ones stay
             camera.wait()
@@ -293,6 +334,16 @@ def main(argv: list[str] | None = None) -> int:
         help="also write OUT/videos/episode_NNNNN.mp4 of each demonstration (side view + "
         "camera); --video PATH elsewhere names one file",
     )
+    parser.add_argument(
+        "--flow-through",
+        nargs="+",
+        default=[],
+        choices=SEGMENTS[:-1],
+        metavar="SEGMENT",
+        help="segments whose end the operator's hand passes without stopping (default none: "
+        "every segment ends at rest); 'approach' goes on from above the object into the "
+        f"descent. Segments: {' '.join(SEGMENTS[:-1])}",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_from_args
 
@@ -309,6 +360,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--val-per-position must be between 0 and --per-position")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} exists and is not a directory")
+    try:
+        check_flow_through(args.out, tuple(args.flow_through))
+    except ValueError as exc:
+        parser.error(f"--flow-through: {exc}")
 
     from bilateral.signals import graceful_stop
 
@@ -326,6 +381,7 @@ def main(argv: list[str] | None = None) -> int:
                 progress=not args.no_progress,
                 stop=stop,
                 session=session,
+                flow_through=tuple(args.flow_through),
             )
     finally:
         if link is not None:

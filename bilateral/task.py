@@ -57,10 +57,14 @@ class TaskTiming:
 
 @dataclass
 class JointTrajectory:
-    """Minimum-jerk segments through joint-space knots: (theta, omega) at any time [s]."""
+    """Quintic segments through joint-space knots: (theta, omega) at any time [s].
+
+    Every knot has zero acceleration; its velocity is ``velocities[k]`` [rad/s], zero by default,
+    which makes each segment the minimum-jerk motion between two rests."""
 
     times: np.ndarray  # (K,) knot times, strictly increasing, times[0] = 0
     knots: np.ndarray  # (K, 8) joint angles [rad]
+    velocities: np.ndarray | None = None  # (K, 8) knot velocities [rad/s]; None: all zero
 
     def __post_init__(self) -> None:
         self.times = np.asarray(self.times, float)
@@ -68,6 +72,24 @@ class JointTrajectory:
         self._delta = np.diff(self.knots, axis=0)
         self._dt = np.diff(self.times)
         self._segment = 0  # last segment used: time usually moves forward by one tick
+        self._coeffs = None
+        if self.velocities is not None:
+            self.velocities = np.asarray(self.velocities, float)
+            if self.velocities.shape != self.knots.shape:
+                raise ValueError(
+                    f"velocities: expected shape {self.knots.shape}, got {self.velocities.shape}"
+                )
+            # Quintic with zero end accelerations in u = (t - t_k) / T: position
+            # q_k + V0 u + c3 u^3 + c4 u^4 + c5 u^5, with D the change and V = v T.
+            v0 = self.velocities[:-1] * self._dt[:, None]
+            v1 = self.velocities[1:] * self._dt[:, None]
+            d = self._delta
+            self._coeffs = (
+                v0,
+                10.0 * d - 6.0 * v0 - 4.0 * v1,
+                -15.0 * d + 8.0 * v0 + 7.0 * v1,
+                6.0 * d - 3.0 * v0 - 3.0 * v1,
+            )
 
     @property
     def duration(self) -> float:
@@ -75,16 +97,39 @@ class JointTrajectory:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if t >= self.times[-1]:
-            return self.knots[-1], np.zeros(self.knots.shape[1])
+            last = self.velocities[-1] if self.velocities is not None else 0.0
+            return self.knots[-1], np.zeros(self.knots.shape[1]) + last
         k = self._segment
         if not self.times[k] <= t < self.times[k + 1]:
             k = max(int(np.searchsorted(self.times, t, side="right")) - 1, 0)
             self._segment = k
         dt = self._dt[k]
         u = (t - self.times[k]) / dt
-        shape = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-        rate = 30.0 * u * u * (1.0 - u) ** 2 / dt
-        return self.knots[k] + self._delta[k] * shape, self._delta[k] * rate
+        if self._coeffs is None:
+            shape = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+            rate = 30.0 * u * u * (1.0 - u) ** 2 / dt
+            return self.knots[k] + self._delta[k] * shape, self._delta[k] * rate
+        v0, c3, c4, c5 = (c[k] for c in self._coeffs)
+        theta = self.knots[k] + u * (v0 + u * u * (c3 + u * (c4 + u * c5)))
+        omega = (v0 + u * u * (3.0 * c3 + u * (4.0 * c4 + u * 5.0 * c5))) / dt
+        return theta, omega
+
+
+#: Segments of a demonstration, in order (plan_demonstration).
+SEGMENTS = ("approach", "descend", "grasp", "lift", "carry", "lower", "release", "retreat", "rest")
+
+
+def via_velocities(times: np.ndarray, knots: np.ndarray, through: list[int]) -> np.ndarray:
+    """Knot velocities [rad/s] that pass through the knots ``through`` without stopping: per
+    joint the mean of the two adjacent segments' average rates where they have the same sign,
+    else zero (the hand turns back there, so it stops); every other knot is a rest."""
+    slopes = np.diff(knots, axis=0) / np.diff(times)[:, None]
+    velocities = np.zeros_like(knots)
+    for k in through:
+        before, after = slopes[k - 1], slopes[k]
+        same_way = np.sign(before) == np.sign(after)
+        velocities[k] = np.where(same_way, 0.5 * (before + after), 0.0)
+    return velocities
 
 
 @dataclass(frozen=True)
@@ -105,9 +150,20 @@ def plan_demonstration(
     variation: Variation = NO_VARIATION,
     timing: TaskTiming = TaskTiming(),
     geometry: TaskGeometry = TaskGeometry(),
+    flow_through: tuple[str, ...] = (),
 ) -> JointTrajectory:
     """Joint reference for pick-and-place of the object at ``object_xyz`` (world = follower base
-    frame) [m]. ``rng`` draws the variation; ``None`` with NO_VARIATION gives the nominal plan."""
+    frame) [m]. ``rng`` draws the variation; ``None`` with NO_VARIATION gives the nominal plan.
+
+    The hand comes to rest at the end of every segment (minimum jerk), except the segments named
+    in ``flow_through`` (of SEGMENTS but the last), whose end it passes moving on into the next
+    (:func:`via_velocities`): ``("approach",)`` goes on from above the object into the descent
+    without the stop a next-step policy can settle in. Default: every segment ends at rest."""
+    unknown = [name for name in flow_through if name not in SEGMENTS[:-1]]
+    if unknown:
+        raise ValueError(
+            f"flow_through: unknown segment(s) {unknown}; expected some of {SEGMENTS[:-1]}"
+        )
     rng = rng or np.random.default_rng(0)
     obj = np.asarray(object_xyz, float)
     target = np.array([TARGET_XY[0], TARGET_XY[1], object_half_height])
@@ -151,6 +207,10 @@ def plan_demonstration(
         ("retreat", retreat, scaled(timing.retreat)),
         ("rest", retreat, scaled(timing.rest)),
     ]
+    assert tuple(name for name, _, _ in segments) == SEGMENTS
     times = np.concatenate([[0.0], np.cumsum([d for _, _, d in segments])])
     knots = np.stack([start] + [q for _, q, _ in segments])
-    return JointTrajectory(times, knots)
+    if not flow_through:
+        return JointTrajectory(times, knots)
+    through = [SEGMENTS.index(name) + 1 for name in flow_through]  # the segment's end knot
+    return JointTrajectory(times, knots, via_velocities(times, knots, through))

@@ -121,6 +121,22 @@ def test_bad_input_is_an_error(tmp_path):
     assert result.returncode == 2 and "missing.toml" in result.stderr
 
 
+def test_demonstrations_of_another_operator_are_refused(trained, tmp_path):
+    """--flow-through names how the demonstrations were collected: data collected without it
+    is refused for a flowing protocol (exit 2, the path named, nothing written there)."""
+    table1, _ = trained
+    before = sorted(p.name for p in (table1 / "data" / "episodes").iterdir())
+    result = _tool(
+        "--out", tmp_path / "flow", "--data", table1 / "data", *SMALL,
+        "--flow-through", "approach", "--stages", "collect",
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr + result.stdout
+    assert "flow_through" in result.stderr and str(table1 / "data") in result.stderr
+    assert sorted(p.name for p in (table1 / "data" / "episodes").iterdir()) == before
+    result = _tool("--out", tmp_path / "x", "--flow-through", "hover", "--stages", "collect")
+    assert result.returncode == 2 and "hover" in result.stderr
+
+
 def test_open_questions_reuse_table1_runs_and_train_the_variants(trained, tmp_path):
     table1, _ = trained
     out = tmp_path / "oq"

@@ -331,6 +331,9 @@ class Protocol:
     per_position: int = 5  # paper: 4 training + 1 validation per position
     val_per_position: int = 1
     collect_seed: int = 0
+    #: Segments whose end the simulated operator passes without stopping (bilateral-collect
+    #: --flow-through); () = the default operator, every segment ending at rest.
+    flow_through: tuple[str, ...] = ()
     seeds: tuple[int, ...] = (0, 1)
     #: Wall-time budget per training [min] by encoder (None: train the preset's epochs).
     #: The committed results/table1 run: CNN+MLP its 300 epochs, spatial softmax 55 minutes.
@@ -445,6 +448,13 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
     summary_path = data / "summary.json"
     if summary_path.exists():
         summary = json.loads(summary_path.read_text())
+        flows = summary.get("operator", {}).get("flow_through", [""])
+        if flows != [" ".join(proto.flow_through)]:
+            raise SystemExit(
+                f"reproduce_table1: error: {data}: its demonstrations were collected with "
+                f"flow_through {flows} ('' = none), the protocol's is "
+                f"{' '.join(proto.flow_through)!r}; use --flow-through to match or another --out"
+            )
         if summary.get("total", {}).get("episodes") == expected:
             log(f"collect: {data} already holds {expected} demonstrations")
             return summary
@@ -464,6 +474,7 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
         proto.val_per_position,
         proto.collect_seed,
         progress=progress,
+        flow_through=proto.flow_through,
     )
     manifest.stage("collect", time.perf_counter() - t0, total=summary["total"])
     return summary
@@ -815,7 +826,13 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         f"{', '.join(f'{p:g}' for p in proto.positions)} "
         f"({proto.per_position - proto.val_per_position} training + "
         f"{proto.val_per_position} validation each; {summary['total']['lifted']} "
-        f"lifted); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
+        "lifted"
+        + (
+            f"; the operator passes the end of {', '.join(proto.flow_through)} without stopping"
+            if proto.flow_through
+            else ""
+        )
+        + f"); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
         f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
         f"{len(report['positions'])} positions x {proto.eval_trials} trials with the same "
         f"seeded perturbations for every model (evaluation seed {proto.eval_seed}). Success = "
@@ -1132,6 +1149,7 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
 
 # --------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
+    from bilateral.task import SEGMENTS
     from learning.config import PRESETS
 
     parser = argparse.ArgumentParser(
@@ -1211,6 +1229,16 @@ def main(argv: list[str] | None = None) -> int:
         "--eval-positions", type=float, nargs="+", help="evaluation positions (default the 11)"
     )
     parser.add_argument("--eval-seed", type=int, default=0, help="base seed of the perturbations")
+    parser.add_argument(
+        "--flow-through",
+        nargs="+",
+        default=[],
+        choices=SEGMENTS[:-1],
+        metavar="SEGMENT",
+        help="collect demonstrations whose operator passes the end of these segments without "
+        "stopping (bilateral-collect --flow-through; default none, the paper-protocol "
+        "runs; 'approach': no rest above the object before the descent); --data must match",
+    )
     parser.add_argument("--workers", type=int, default=2, help="evaluation processes")
     parser.add_argument("--parallel", type=int, default=2, help="trainings at a time")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per training")
@@ -1274,6 +1302,7 @@ def main(argv: list[str] | None = None) -> int:
         eval_positions=tuple(args.eval_positions) if args.eval_positions else None,
         eval_trials=args.trials,
         eval_seed=args.eval_seed,
+        flow_through=tuple(args.flow_through),
         workers=args.workers,
         parallel=args.parallel,
         threads=args.threads,
@@ -1298,6 +1327,11 @@ def main(argv: list[str] | None = None) -> int:
     lock.write_text(str(os.getpid()))
     try:
         return _run(args, proto, out)
+    except SystemExit as exc:
+        if not isinstance(exc.code, str):
+            raise
+        print(exc.code, file=sys.stderr)  # the stages' input errors: exit 2, as for flags
+        return 2
     finally:
         lock.unlink(missing_ok=True)
 
