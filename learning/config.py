@@ -143,6 +143,12 @@ class TrainConfig:
     #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
     #: the two terms are of the same order once the head has learnt something.
     future_loss_weight: float = 0.1
+    #: Clip the global gradient norm to this before each optimiser step (0 = off: the paper
+    #: states no clipping, and every committed run trained without it). An option because
+    #: 7 of 40 runs here had a loss spike (the train MSE x5-30 within one epoch, an LSTM's
+    #: exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
+    #: (results/flow/analysis.md).
+    grad_clip_norm: float = 0.0
 
     def validate(self) -> None:
         if self.encoder_chunk_frames < 0:
@@ -160,6 +166,8 @@ class TrainConfig:
             )
         if self.epochs < 1 or self.batch_size < 1 or self.offsets_per_batch < 1:
             raise ConfigError("epochs, batch_size and offsets_per_batch must be >= 1")
+        if not self.grad_clip_norm >= 0:
+            raise ConfigError(f"grad_clip_norm must be >= 0 (0 = off), got {self.grad_clip_norm}")
         if not self.future_loss_weight >= 0:
             raise ConfigError(f"future_loss_weight must be >= 0, got {self.future_loss_weight}")
         if not (self.lr > 0 and self.input_noise_var >= 0):

@@ -318,6 +318,8 @@ class Trainer:
         total = loss + cfg.future_loss_weight * future_loss if steps else loss
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
+        if cfg.grad_clip_norm > 0:  # after DDP's all-reduce: every rank clips the same gradient
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip_norm)
         self.optimizer.step()
         if steps:
             self.last_future_loss = self._mean_across_ranks(future_loss.detach())

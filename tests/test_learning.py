@@ -849,6 +849,28 @@ def test_future_targets_are_the_leader_that_many_samples_later(data):
     torch.testing.assert_close(cut[0, 0, 1], future[0, 30, 1])  # 40 steps past 30, not past 0
 
 
+def test_gradient_clipping_bounds_the_step_s_gradient(data, tmp_path):
+    """grad_clip_norm: the gradient the optimiser steps on has at most that global norm; 0 (the
+    default) leaves it as backward made it; a negative value is a ConfigError."""
+    base = preset("smoke")
+
+    def gradient_norm(clip, out):
+        torch.manual_seed(0)
+        trainer = Trainer(
+            Config(base.model, replace(base.train, grad_clip_norm=clip)), data, out, "cpu"
+        )
+        trainer.train_step(0, 0)
+        grads = [p.grad for p in trainer.policy.parameters() if p.grad is not None]
+        return torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])).item()
+
+    free = gradient_norm(0.0, tmp_path / "free")
+    assert free > 1e-2
+    assert gradient_norm(1e-3, tmp_path / "clipped") == pytest.approx(1e-3, rel=1e-3)
+    assert gradient_norm(10 * free, tmp_path / "loose") == pytest.approx(free, rel=1e-5)
+    with pytest.raises(ConfigError, match="grad_clip_norm"):
+        replace(base.train, grad_clip_norm=-1.0).validate()
+
+
 def test_future_head_trains_the_encoder_and_leaves_the_command_alone(data, tmp_path):
     """With weight 0 the future head changes nothing the command depends on (bit-identical to
     a model without it after one step); with a weight its loss reaches the encoder; the log
