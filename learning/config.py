@@ -145,8 +145,8 @@ class TrainConfig:
     future_loss_weight: float = 0.1
     #: Clip the global gradient norm to this before each optimiser step (0 = off: the paper
     #: states no clipping, and every committed run trained without it). An option because
-    #: 7 of the 37 trainings here had a loss spike (the train MSE x5-30 within one epoch, an LSTM's
-    #: exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
+    #: 7 of the 37 trainings here had a loss spike (the train MSE x5-30 within one epoch, an
+    #: LSTM's exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
     #: (results/flow/analysis.md).
     grad_clip_norm: float = 0.0
 
