@@ -112,6 +112,10 @@ class TrainConfig:
     std_floor: float = 1e-3  # features with a smaller std are normalised by this
     max_minutes: float | None = None  # stop (and save) after this much training time
     checkpoint_every: int = 1  # epochs between last.pt saves
+    #: Also keep the weights after every N-th epoch as ``epoch_NNNN.pt`` (0 = off), so that
+    #: late checkpoints can be evaluated side by side: closed-loop success moved by 9-31 points
+    #: between a run's best and last checkpoints (results/flow/analysis.md).
+    keep_every: int = 0
     #: Sequences per batch drawn from one demonstration (see Trainer.epoch_order); 1 = the
     #: paper's plain shuffle. The cpu preset groups 4 so a batch encodes 4x fewer frames.
     offsets_per_batch: int = 1
@@ -166,6 +170,8 @@ class TrainConfig:
             )
         if self.epochs < 1 or self.batch_size < 1 or self.offsets_per_batch < 1:
             raise ConfigError("epochs, batch_size and offsets_per_batch must be >= 1")
+        if self.keep_every < 0:
+            raise ConfigError(f"keep_every must be >= 0 (0 = off), got {self.keep_every}")
         if not self.grad_clip_norm >= 0:
             raise ConfigError(f"grad_clip_norm must be >= 0 (0 = off), got {self.grad_clip_norm}")
         if not self.future_loss_weight >= 0:

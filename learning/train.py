@@ -409,6 +409,8 @@ class Trainer:
                     self._save("best.pt", epoch, with_optimizer=False)
                 if epoch == epochs - 1 or (epoch + 1) % cfg.checkpoint_every == 0:
                     self._save("last.pt", epoch)
+                if cfg.keep_every and (epoch + 1) % cfg.keep_every == 0:
+                    self._save(f"epoch_{epoch + 1:04d}.pt", epoch, with_optimizer=False)
                 self._log(row)
             bar.set_postfix(
                 train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", best=f"{self.best_val:.4g}"

@@ -849,6 +849,26 @@ def test_future_targets_are_the_leader_that_many_samples_later(data):
     torch.testing.assert_close(cut[0, 0, 1], future[0, 30, 1])  # 40 steps past 30, not past 0
 
 
+def test_keep_every_keeps_the_weights_of_those_epochs(data, tmp_path):
+    """keep_every = 2 over 4 epochs: epoch_0002.pt and epoch_0004.pt, loadable policies; the
+    last one has last.pt's weights, the earlier one other weights."""
+    base = preset("smoke")
+    cfg = Config(base.model, replace(base.train, keep_every=2))
+    Trainer(cfg, data, tmp_path, torch.device("cpu")).run(epochs=4, progress=False)
+    assert sorted(p.name for p in tmp_path.glob("epoch_*.pt")) == [
+        "epoch_0002.pt",
+        "epoch_0004.pt",
+    ]
+    last, _ = policy_from_checkpoint(tmp_path / "last.pt")
+    fourth, _ = policy_from_checkpoint(tmp_path / "epoch_0004.pt")
+    second, _ = policy_from_checkpoint(tmp_path / "epoch_0002.pt")
+    weights = [dict(m.named_parameters()) for m in (last, fourth, second)]
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    assert any(not torch.equal(weights[0][k], weights[2][k]) for k in weights[0])
+    with pytest.raises(ConfigError, match="keep_every"):
+        replace(base.train, keep_every=-1).validate()
+
+
 def test_gradient_clipping_bounds_the_step_s_gradient(data, tmp_path):
     """grad_clip_norm: the gradient the optimiser steps on has at most that global norm; 0 (the
     default) leaves it as backward made it; a negative value is a ConfigError."""
