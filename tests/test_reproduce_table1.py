@@ -164,7 +164,8 @@ def test_open_questions_reuse_table1_runs_and_train_the_variants(trained, tmp_pa
     for title in ("Which layers need the image?", "random temporal clipping", "image-shift"):
         assert title in report
     assert "| first layer + output | 101 | 0 |" in report
-    assert "| output layer only | 001 | 0 | not run |" in report
+    # Four models of several questions: each question shows the selected models only.
+    assert "| output layer only |" not in report and "| w/o, clipped" not in report
     assert len(json.loads((out / "success.json").read_text())["models"]) == 4
 
 
