@@ -54,3 +54,16 @@ def test_classes_and_stalled_commands(tmp_path):
 def test_a_folder_without_rollouts_is_an_error(tmp_path):
     done = subprocess.run([sys.executable, TOOL, tmp_path], capture_output=True, text=True)
     assert done.returncode == 2 and str(tmp_path) in done.stderr
+
+
+def test_an_existing_json_is_not_overwritten(tmp_path):
+    runs = tmp_path / "run-s0"
+    runs.mkdir()
+    _rollout(runs, "stalled", HIGH, HIGH)
+    kept = tmp_path / "counts.json"
+    kept.write_text("earlier counts")
+    done = subprocess.run(
+        [sys.executable, TOOL, runs, "--json", kept], capture_output=True, text=True
+    )
+    assert done.returncode == 2 and str(kept) in done.stderr
+    assert kept.read_text() == "earlier counts"

@@ -58,8 +58,10 @@ def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("rollouts", type=Path, nargs="+", help="rollout directories of runs")
-    parser.add_argument("--json", type=Path, help="also write the counts here")
+    parser.add_argument("--json", type=Path, help="also write the counts here (a new file)")
     args = parser.parse_args(argv)
+    if args.json is not None and args.json.exists():
+        parser.exit(2, f"failure_classes: error: --json {args.json} exists; name a new file\n")
     dyn = ArmDynamics()
     out = {}
     for d in args.rollouts:
