@@ -136,6 +136,19 @@ def plan_collection(positions, per_position: int, val_per_position: int) -> list
     return jobs
 
 
+def add_flow_through_argument(parser, help_text: str) -> None:
+    """The ``--flow-through SEGMENT...`` option of the commands that collect demonstrations
+    (bilateral-collect, tools/reproduce_table1.py); ``help_text`` says what it does there."""
+    parser.add_argument(
+        "--flow-through",
+        nargs="+",
+        default=[],
+        choices=SEGMENTS[:-1],
+        metavar="SEGMENT",
+        help=f"{help_text}. Segments: {' '.join(SEGMENTS[:-1])}",
+    )
+
+
 def check_flow_through(out: Path, flow_through: tuple[str, ...]) -> None:
     """ValueError if ``out`` already holds demonstrations of another ``flow_through``: one
     dataset, one way of moving."""
@@ -163,7 +176,7 @@ def summarise(directory: Path) -> dict:
     """summary.json content from every finished episode in ``directory/episodes``."""
     import h5py
 
-    episodes = []
+    episodes, flows = [], set()
     for path in list_episodes(directory / "episodes"):
         with h5py.File(path, "r") as f:
             row = {"file": f"episodes/{path.name}"}
@@ -171,6 +184,7 @@ def summarise(directory: Path) -> dict:
                 value = f.attrs.get("object_position" if key == "position" else key)
                 row[key] = value.item() if isinstance(value, np.generic) else value
             episodes.append(row)
+            flows.add(str(f.attrs.get("flow_through", "")))
     by_position = {}
     for row in episodes:
         stats = by_position.setdefault(
@@ -182,10 +196,10 @@ def summarise(directory: Path) -> dict:
     for stats in by_position.values():
         stats["lift_rate"] = stats["lifted"] / stats["episodes"]
         stats["place_rate"] = stats["placed"] / stats["episodes"]
-    flows = sorted({_flow_through(path) for path in list_episodes(directory / "episodes")})
-    operator = {"flow_through": flows} if flows != [""] and flows else {}
+    # Only datasets of the flowing operator name it: older summaries stay as they were.
+    operator = {"operator": {"flow_through": sorted(flows)}} if flows - {""} else {}
     return {
-        **({"operator": operator} if operator else {}),
+        **operator,
         "episodes": episodes,
         "by_position": by_position,
         "total": {
@@ -334,15 +348,10 @@ def main(argv: list[str] | None = None) -> int:
         help="also write OUT/videos/episode_NNNNN.mp4 of each demonstration (side view + "
         "camera); --video PATH elsewhere names one file",
     )
-    parser.add_argument(
-        "--flow-through",
-        nargs="+",
-        default=[],
-        choices=SEGMENTS[:-1],
-        metavar="SEGMENT",
-        help="segments whose end the operator's hand passes without stopping (default none: "
-        "every segment ends at rest); 'approach' goes on from above the object into the "
-        f"descent. Segments: {' '.join(SEGMENTS[:-1])}",
+    add_flow_through_argument(
+        parser,
+        "segments whose end the operator's hand passes without stopping (default none: every "
+        "segment ends at rest); 'approach' goes on from above the object into the descent",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_from_args

@@ -135,6 +135,16 @@ def test_demonstrations_of_another_operator_are_refused(trained, tmp_path):
     assert sorted(p.name for p in (table1 / "data" / "episodes").iterdir()) == before
     result = _tool("--out", tmp_path / "x", "--flow-through", "hover", "--stages", "collect")
     assert result.returncode == 2 and "hover" in result.stderr
+    # The protocol's operator reaches the collection: its dataset says how it was collected.
+    flowing = tmp_path / "flowing"
+    result = _tool(
+        "--out", flowing, "--positions", "1", "--per-position", "2", "--flow-through",
+        "approach", "--stages", "collect",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    summary = json.loads((flowing / "data" / "summary.json").read_text())
+    assert summary["operator"] == {"flow_through": ["approach"]}
+    assert summary["total"]["lifted"] == 2
 
 
 def test_open_questions_reuse_table1_runs_and_train_the_variants(trained, tmp_path):

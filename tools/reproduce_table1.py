@@ -1149,7 +1149,7 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
 
 # --------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
-    from bilateral.task import SEGMENTS
+    from bilateral.collect import add_flow_through_argument
     from learning.config import PRESETS
 
     parser = argparse.ArgumentParser(
@@ -1229,15 +1229,11 @@ def main(argv: list[str] | None = None) -> int:
         "--eval-positions", type=float, nargs="+", help="evaluation positions (default the 11)"
     )
     parser.add_argument("--eval-seed", type=int, default=0, help="base seed of the perturbations")
-    parser.add_argument(
-        "--flow-through",
-        nargs="+",
-        default=[],
-        choices=SEGMENTS[:-1],
-        metavar="SEGMENT",
-        help="collect demonstrations whose operator passes the end of these segments without "
-        "stopping (bilateral-collect --flow-through; default none, the paper-protocol "
-        "runs; 'approach': no rest above the object before the descent); --data must match",
+    add_flow_through_argument(
+        parser,
+        "collect demonstrations whose operator passes the end of these segments without "
+        "stopping (bilateral-collect --flow-through; default none, the paper-protocol runs; "
+        "'approach': no rest above the object before the descent); --data must match",
     )
     parser.add_argument("--workers", type=int, default=2, help="evaluation processes")
     parser.add_argument("--parallel", type=int, default=2, help="trainings at a time")
