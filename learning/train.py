@@ -149,6 +149,8 @@ class Trainer:
         self.policy = Policy(config.model).to(device)
         self.start_epoch, self.best_val, self.history = 0, math.inf, []
         self.last_future_loss = self.epoch_future_loss = 0.0
+        self.last_grad_norm = 0.0
+        self.epoch_grad_norms: list[float] = []
         self.norm = normalisation(data, config.train.std_floor)
         if resume:
             self._resume()
@@ -318,8 +320,10 @@ class Trainer:
         total = loss + cfg.future_loss_weight * future_loss if steps else loss
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
-        if cfg.grad_clip_norm > 0:  # after DDP's all-reduce: every rank clips the same gradient
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip_norm)
+        # After DDP's all-reduce, so every rank measures (and clips) the same gradient; with
+        # clipping off the limit is infinite and the gradient is left as it was (x 1.0).
+        limit = cfg.grad_clip_norm if cfg.grad_clip_norm > 0 else math.inf
+        self.last_grad_norm = float(torch.nn.utils.clip_grad_norm_(self.model.parameters(), limit))
         self.optimizer.step()
         if steps:
             self.last_future_loss = self._mean_across_ranks(future_loss.detach())
@@ -330,10 +334,13 @@ class Trainer:
         order = self.epoch_order(epoch)
         steps = self.steps_per_epoch()
         total = future = 0.0
+        norms = []
         for s in range(steps):
             total += self.train_step(epoch, s, order)
             future += self.last_future_loss
+            norms.append(self.last_grad_norm)
         self.epoch_future_loss = future / steps
+        self.epoch_grad_norms = norms
         return total / steps
 
     def _mean_across_ranks(self, value: torch.Tensor) -> float:
@@ -397,6 +404,10 @@ class Trainer:
                 "train_loss": train_loss,
                 "val_loss": val_loss,
                 "seconds": time.perf_counter() - t0,
+                # The gradient's L2 norm over the epoch's steps, before any clipping: where a
+                # loss spike starts and what a grad_clip_norm would cut.
+                "grad_norm_median": float(np.median(self.epoch_grad_norms)),
+                "grad_norm_max": float(np.max(self.epoch_grad_norms)),
             }
             if self.config.model.future_steps:
                 row["train_future_loss"] = self.epoch_future_loss
