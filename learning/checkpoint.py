@@ -28,6 +28,13 @@ def save_checkpoint(
         "epoch": epoch,
         **extra,
     }
+    save_checkpoint_state(path, state)
+
+
+def save_checkpoint_state(path: Path, state: dict) -> None:
+    """Write a checkpoint's contents atomically (temporary file, then rename), so a reader or
+    a killed writer never leaves a half-written file under ``path``."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     torch.save(state, tmp)
     tmp.replace(path)

@@ -134,7 +134,10 @@ def test_smoke_training_lowers_the_validation_loss(smoke_run):
     for name in ("best.pt", "last.pt", "log.csv", "loss.png"):
         assert (out / name).exists()
     rows = (out / "log.csv").read_text().splitlines()
-    assert rows[0] == "epoch,train_loss,val_loss,seconds" and len(rows) == 41
+    assert rows[0] == "epoch,train_loss,val_loss,seconds,grad_norm_median,grad_norm_max"
+    assert len(rows) == 41
+    medians, maxima = np.array([[float(v) for v in r.split(",")[4:]] for r in rows[1:]]).T
+    assert np.all(medians > 0) and np.all(maxima >= medians)
 
 
 def test_normalisation_comes_from_the_training_split(smoke_run, data):
@@ -881,12 +884,16 @@ def test_gradient_clipping_bounds_the_step_s_gradient(data, tmp_path):
         )
         trainer.train_step(0, 0)
         grads = [p.grad for p in trainer.policy.parameters() if p.grad is not None]
-        return torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])).item()
+        stepped = torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])).item()
+        return stepped, trainer.last_grad_norm
 
-    free = gradient_norm(0.0, tmp_path / "free")
+    free, logged = gradient_norm(0.0, tmp_path / "free")
     assert free > 1e-2
-    assert gradient_norm(1e-3, tmp_path / "clipped") == pytest.approx(1e-3, rel=1e-3)
-    assert gradient_norm(10 * free, tmp_path / "loose") == pytest.approx(free, rel=1e-5)
+    assert logged == pytest.approx(free, rel=1e-5)
+    clipped, logged = gradient_norm(1e-3, tmp_path / "clipped")
+    assert clipped == pytest.approx(1e-3, rel=1e-3)
+    assert logged == pytest.approx(free, rel=1e-5)  # the log has the norm before clipping
+    assert gradient_norm(10 * free, tmp_path / "loose")[0] == pytest.approx(free, rel=1e-5)
     with pytest.raises(ConfigError, match="grad_clip_norm"):
         replace(base.train, grad_clip_norm=-1.0).validate()
 
@@ -921,7 +928,7 @@ def test_future_head_trains_the_encoder_and_leaves_the_command_alone(data, tmp_p
     assert trainer.last_future_loss > 0
     trainer.run(epochs=1, progress=False)
     header = (tmp_path / "c" / "log.csv").read_text().splitlines()[0]
-    assert header == "epoch,train_loss,val_loss,seconds,train_future_loss"
+    assert header.endswith("seconds,grad_norm_median,grad_norm_max,train_future_loss")
     policy, _ = policy_from_checkpoint(tmp_path / "c" / "last.pt")
     assert policy.lstm.future.out_features == 2 * 24
     policy.eval()
@@ -948,3 +955,49 @@ def test_future_steps_are_checked(steps):
         replace(preset("smoke").model, future_steps=steps).validate()
     with pytest.raises(ConfigError, match="future_loss_weight"):
         replace(preset("smoke").train, future_loss_weight=-1.0).validate()
+
+
+def test_average_of_kept_checkpoints(data, tmp_path):
+    """bilateral-average --run RUN --last 2: RUN/average.pt holds the mean of the two newest
+    kept weights and loads as a policy; an existing output is
+    kept (exit 2); too few kept checkpoints, a run stopped between kept epochs, and checkpoints
+    of another model are clear errors."""
+    from learning.average import average_checkpoints, tail_checkpoints
+    from learning.average import main as average_main
+
+    base = preset("smoke")
+    run, stopped, other = tmp_path / "run", tmp_path / "stopped", tmp_path / "other"
+    for folder in (run, stopped, other):
+        folder.mkdir()
+    cfg = Config(base.model, replace(base.train, keep_every=1))
+    Trainer(cfg, data, run, torch.device("cpu")).run(epochs=3, progress=False)
+    assert average_main(["--run", str(run), "--last", "2"]) == 0
+    mean, state = policy_from_checkpoint(run / "average.pt")
+    assert [a["epoch"] for a in state["averaged_from"]] == [1, 2] and state["epoch"] == 2
+    second, _ = policy_from_checkpoint(run / "epoch_0002.pt")
+    third, _ = policy_from_checkpoint(run / "epoch_0003.pt")
+    w = [dict(m.named_parameters()) for m in (mean, second, third)]
+    for key in w[0]:
+        torch.testing.assert_close(w[0][key], (w[1][key] + w[2][key]) / 2)
+    assert any(not torch.equal(w[1][k], w[2][k]) for k in w[0])  # not a trivial mean
+
+    before = (run / "average.pt").read_bytes()
+    with pytest.raises(SystemExit) as exc:
+        average_main(["--run", str(run), "--last", "3"])
+    assert exc.value.code == 2 and (run / "average.pt").read_bytes() == before
+    with pytest.raises(SystemExit) as exc:
+        average_main(["--run", str(run), "--last", "4", "--out", str(tmp_path / "a.pt")])
+    assert exc.value.code == 2 and not (tmp_path / "a.pt").exists()
+
+    # stopped: kept at epoch 2, last.pt at epoch 3
+    cfg = Config(base.model, replace(base.train, keep_every=2))
+    Trainer(cfg, data, stopped, torch.device("cpu")).run(epochs=3, progress=False)
+    with pytest.raises(CheckpointError, match="not the run's last epoch"):
+        tail_checkpoints(stopped, 1)
+
+    # other: another model, the image at the first layer only
+    Trainer(preset("smoke", each_layer_input=False), data, other, torch.device("cpu")).run(
+        epochs=1, progress=False
+    )
+    with pytest.raises(CheckpointError, match="config differs"):
+        average_checkpoints([run / "epoch_0003.pt", other / "last.pt"])
