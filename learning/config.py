@@ -114,7 +114,9 @@ class TrainConfig:
     checkpoint_every: int = 1  # epochs between last.pt saves
     #: Also keep the weights after every N-th epoch as ``epoch_NNNN.pt`` (0 = off), so that
     #: late checkpoints can be evaluated side by side: closed-loop success moved by 9-31 points
-    #: between a run's best and last checkpoints (results/flow/analysis.md).
+    #: between a run's best and last checkpoints (results/flow/analysis.md). The final epoch
+    #: is kept as well, also when the wall budget ends the run; ``bilateral-average`` averages
+    #: the newest of them.
     keep_every: int = 0
     #: Sequences per batch drawn from one demonstration (see Trainer.epoch_order); 1 = the
     #: paper's plain shuffle. The cpu preset groups 4 so a batch encodes 4x fewer frames.

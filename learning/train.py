@@ -415,19 +415,22 @@ class Trainer:
             improved = val_loss < self.best_val
             if improved:
                 self.best_val = val_loss
+            out_of_time = (
+                max_minutes is not None and (time.perf_counter() - start_time) / 60.0 >= max_minutes
+            )
+            # The run's final epoch is kept too (also when the wall budget ends it), so the
+            # newest kept weights are always the end of a finished run (learning.average).
+            final = epoch == epochs - 1 or out_of_time
             if self.dist.main:
                 if improved:
                     self._save("best.pt", epoch, with_optimizer=False)
                 if epoch == epochs - 1 or (epoch + 1) % cfg.checkpoint_every == 0:
                     self._save("last.pt", epoch)
-                if cfg.keep_every and (epoch + 1) % cfg.keep_every == 0:
+                if cfg.keep_every and ((epoch + 1) % cfg.keep_every == 0 or final):
                     self._save(f"epoch_{epoch + 1:04d}.pt", epoch, with_optimizer=False)
                 self._log(row)
             bar.set_postfix(
                 train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", best=f"{self.best_val:.4g}"
-            )
-            out_of_time = (
-                max_minutes is not None and (time.perf_counter() - start_time) / 60.0 >= max_minutes
             )
             if out_of_time or (stop is not None and stop()):
                 if self.dist.main:

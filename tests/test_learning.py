@@ -989,9 +989,11 @@ def test_average_of_kept_checkpoints(data, tmp_path):
         average_main(["--run", str(run), "--last", "4", "--out", str(tmp_path / "a.pt")])
     assert exc.value.code == 2 and not (tmp_path / "a.pt").exists()
 
-    # stopped: kept at epoch 2, last.pt at epoch 3
+    # The final epoch is kept too; without it the newest kept weights are not the run's end.
     cfg = Config(base.model, replace(base.train, keep_every=2))
     Trainer(cfg, data, stopped, torch.device("cpu")).run(epochs=3, progress=False)
+    assert [p.name for p in tail_checkpoints(stopped, 2)] == ["epoch_0002.pt", "epoch_0003.pt"]
+    (stopped / "epoch_0003.pt").unlink()
     with pytest.raises(CheckpointError, match="not the run's last epoch"):
         tail_checkpoints(stopped, 1)
 
