@@ -359,3 +359,36 @@ def test_a_report_shows_the_questions_of_its_models():
         titles["combined"]: ("mlp-w-future",),
         titles["length"]: ("ss-w-300",),
     }
+
+
+def test_the_average_checkpoint_is_made_and_evaluated(trained, tmp_path):
+    """--checkpoint average: refused before training when no weights are kept; otherwise each
+    run's newest --average-last kept checkpoints are averaged into RUN/average.pt, which is
+    what the table, the committed model and the report name."""
+    table1, _ = trained
+    common = [*SMALL, "--data", table1 / "data", "--variants", "mlp-w", "--checkpoint", "average"]
+    refused = _tool("--out", tmp_path / "none", *common, "--stages", "train")
+    assert refused.returncode == 2 and "keeps no checkpoints" in refused.stderr
+    assert not (tmp_path / "none" / "runs").exists()
+
+    kept = tmp_path / "kept.toml"
+    kept.write_text("[train]\nkeep_every = 1\n")
+    out = tmp_path / "avg"
+    result = _tool(
+        "--out", out, *common, "--average-last", "2", "--config", kept,
+        "--stages", "train", "eval", "report", "--eval-positions", "2", "--trials", "1",
+        "--workers", "1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    import torch
+
+    run = out / "runs" / "mlp-w-s0"
+    state = torch.load(run / "average.pt", weights_only=False)
+    assert [a["epoch"] for a in state["averaged_from"]] == [1, 2]  # epochs 2 and 3 of 3
+    success = json.loads((out / "success.json").read_text())
+    assert list(success["models"]) == [str(run / "average.pt")]
+    committed = torch.load(out / "models" / "mlp-w-s0.pt", weights_only=False)
+    assert all(torch.equal(committed["model"][k], v) for k, v in state["model"].items())
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert any(c.startswith("bilateral-average --run") for c in manifest["commands"])
+    assert "newest 2 kept checkpoints" in (out / "report.md").read_text()

@@ -340,7 +340,8 @@ class Protocol:
     train_minutes: dict = field(default_factory=lambda: {"mlp": None, "spatial-softmax": 55.0})
     epochs: int | None = None  # None: the preset's
     config: str | None = None  # TOML overriding the preset for every model
-    checkpoint: str = "last"
+    checkpoint: str = "last"  # last | best | average (of the newest average_last kept)
+    average_last: int = 5
     eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
     eval_trials: int = 5
     eval_seed: int = 0
@@ -700,11 +701,34 @@ def _history(run: Path) -> list[dict]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def evaluated_checkpoint(run: Path, proto: Protocol, manifest: Manifest | None = None) -> Path:
+    """The checkpoint of ``run`` that the protocol evaluates; for ``average`` it is made
+    (``bilateral-average --run RUN --last N``) when the run does not have it yet."""
+    if proto.checkpoint != "average":
+        return run / f"{proto.checkpoint}.pt"
+    from learning.average import average_checkpoints, tail_checkpoints
+    from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint_state
+
+    path = run / "average.pt"
+    try:
+        sources = [str(p) for p in tail_checkpoints(run, proto.average_last)]
+        if path.exists():
+            made = [a["path"] for a in load_checkpoint(path).get("averaged_from", [])]
+            if [Path(p).name for p in made] == [Path(p).name for p in sources]:
+                return path
+        save_checkpoint_state(path, average_checkpoints([Path(p) for p in sources]))
+    except CheckpointError as exc:
+        raise SystemExit(f"reproduce_table1: error: --checkpoint average: {exc}") from None
+    if manifest is not None:
+        manifest.command(["bilateral-average", "--run", run, "--last", proto.average_last])
+    return path
+
+
 def stage_eval(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress: bool):
     from learning.evaluate import evaluate
     from sim import GRID_POSITIONS
 
-    policies = [run / f"{proto.checkpoint}.pt" for run in runs]
+    policies = [evaluated_checkpoint(run, proto, manifest) for run in runs]
     positions = list(proto.eval_positions or GRID_POSITIONS)
     log(
         f"eval: {len(policies)} models x {len(positions)} positions x {proto.eval_trials} "
@@ -752,7 +776,7 @@ def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Ma
     for run in runs:
         npy = adir / f"{run.name}.npy"
         if not npy.exists():
-            policy, _ = policy_from_checkpoint(run / f"{proto.checkpoint}.pt")
+            policy, _ = policy_from_checkpoint(evaluated_checkpoint(run, proto))
             rollouts = sorted((out / "rollouts" / run.name).glob("*.npz"))
             log(f"attribution: {run.name} over {len(rollouts)} rollouts")
             matrix = attribution_matrix(policy, rollouts, progress=False)
@@ -833,8 +857,13 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
             else ""
         )
         + f"); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
-        f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
-        f"{len(report['positions'])} positions x {proto.eval_trials} trials with the same "
+        + (
+            f"average of the weights of each run's newest {proto.average_last} kept "
+            "checkpoints (`bilateral-average`; the rule fixed before evaluating); "
+            if proto.checkpoint == "average"
+            else f"`{proto.checkpoint}` checkpoint of each run (fixed before evaluating); "
+        )
+        + f"{len(report['positions'])} positions x {proto.eval_trials} trials with the same "
         f"seeded perturbations for every model (evaluation seed {proto.eval_seed}). Success = "
         "the object lifted (paper, Task design).",
         "",
@@ -1136,7 +1165,7 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
         dst = models / f"{run.name}.pt"
         if dst.exists():
             continue
-        state = load_checkpoint(run / f"{proto.checkpoint}.pt")
+        state = load_checkpoint(evaluated_checkpoint(run, proto))
         state["optimizer"] = None
         tmp = dst.with_suffix(".tmp")
         torch.save(state, tmp)
@@ -1209,9 +1238,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--checkpoint",
-        choices=("last", "best"),
+        choices=("last", "best", "average"),
         default="last",
-        help="checkpoint of each run to evaluate (default last; fixed before evaluating)",
+        help="checkpoint of each run to evaluate, fixed before evaluating: last (default), "
+        "best (validation MSE) or average (the weights of the newest --average-last kept "
+        "checkpoints averaged, bilateral-average; needs [train] keep_every > 0 in --config)",
+    )
+    parser.add_argument(
+        "--average-last",
+        type=int,
+        default=5,
+        metavar="N",
+        help="with --checkpoint average: how many kept checkpoints (default 5)",
     )
     parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
     small = parser.add_argument_group(
@@ -1256,6 +1294,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.workers < 1 or args.parallel < 1 or args.threads < 1:
         parser.error("--trials, --workers, --parallel and --threads must be >= 1")
+    if args.average_last < 1:
+        parser.error("--average-last must be >= 1")
     if args.per_position is not None and args.per_position < 2:
         parser.error("--per-position must be >= 2 (one validation demonstration per position)")
     from sim.scene import PositionError, grid_to_xy
@@ -1295,6 +1335,7 @@ def main(argv: list[str] | None = None) -> int:
         epochs=args.epochs,
         config=str(args.config.resolve()) if args.config else None,
         checkpoint=args.checkpoint,
+        average_last=args.average_last,
         eval_positions=tuple(args.eval_positions) if args.eval_positions else None,
         eval_trials=args.trials,
         eval_seed=args.eval_seed,
@@ -1336,6 +1377,13 @@ def _run(args, proto: Protocol, out: Path) -> int:
     manifest = Manifest(out / "manifest.json", proto)
     budget = Budget(args.budget_minutes)
     runs = finished_runs(out, proto)
+    if proto.checkpoint == "average" and {"train", "eval"} & set(args.stages):
+        for variant in proto.variants():  # before hours of training without kept weights
+            if not expected_config(out, proto, variant, proto.seeds[0])["train"]["keep_every"]:
+                raise SystemExit(
+                    f"reproduce_table1: error: --checkpoint average: {variant.name} keeps no "
+                    "checkpoints; set [train] keep_every > 0 in --config"
+                )
     try:
         if "collect" in args.stages:
             budget.check("collect")
