@@ -97,6 +97,19 @@ def average_checkpoints(paths: list[Path]) -> dict:
     return result
 
 
+def run_average(run: Path, last: int) -> tuple[Path, bool]:
+    """``RUN/average.pt``, the mean of the run's newest ``last`` kept checkpoints, made when
+    missing or when it was made from others; returns (path, whether it was made now)."""
+    path = run / "average.pt"
+    sources = tail_checkpoints(run, last)
+    if path.exists():
+        made = [Path(a["path"]).name for a in load_checkpoint(path).get("averaged_from", [])]
+        if made == [p.name for p in sources]:
+            return path, False
+    save_checkpoint_state(path, average_checkpoints(sources))
+    return path, True
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="bilateral-average",

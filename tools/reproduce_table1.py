@@ -706,20 +706,14 @@ def evaluated_checkpoint(run: Path, proto: Protocol, manifest: Manifest | None =
     (``bilateral-average --run RUN --last N``) when the run does not have it yet."""
     if proto.checkpoint != "average":
         return run / f"{proto.checkpoint}.pt"
-    from learning.average import average_checkpoints, tail_checkpoints
-    from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint_state
+    from learning.average import run_average
+    from learning.checkpoint import CheckpointError
 
-    path = run / "average.pt"
     try:
-        sources = [str(p) for p in tail_checkpoints(run, proto.average_last)]
-        if path.exists():
-            made = [a["path"] for a in load_checkpoint(path).get("averaged_from", [])]
-            if [Path(p).name for p in made] == [Path(p).name for p in sources]:
-                return path
-        save_checkpoint_state(path, average_checkpoints([Path(p) for p in sources]))
+        path, made = run_average(run, proto.average_last)
     except CheckpointError as exc:
         raise SystemExit(f"reproduce_table1: error: --checkpoint average: {exc}") from None
-    if manifest is not None:
+    if made and manifest is not None:
         manifest.command(["bilateral-average", "--run", run, "--last", proto.average_last])
     return path
 
