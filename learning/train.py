@@ -471,13 +471,24 @@ def plot_losses(history: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     epochs = [r["epoch"] for r in history]
-    fig, ax = plt.subplots(figsize=(6, 4))
+    norms = all("grad_norm_max" in r for r in history)  # runs logged before it have none
+    fig, axes = plt.subplots(
+        2 if norms else 1, 1, figsize=(6, 6 if norms else 4), sharex=True, squeeze=False
+    )
+    ax = axes[0, 0]
     ax.semilogy(epochs, [r["train_loss"] for r in history], label="train (with input noise)")
     ax.semilogy(epochs, [r["val_loss"] for r in history], label="validation")
-    ax.set_xlabel("epoch")
     ax.set_ylabel("MSE (denormalised, joint 2 excluded)")
     ax.grid(True, alpha=0.3)
     ax.legend()
+    if norms:  # a loss spike shows here first, as the largest step's gradient
+        ax = axes[1, 0]
+        ax.semilogy(epochs, [r["grad_norm_median"] for r in history], label="median")
+        ax.semilogy(epochs, [r["grad_norm_max"] for r in history], label="largest", alpha=0.7)
+        ax.set_ylabel("gradient norm per step")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    axes[-1, 0].set_xlabel("epoch")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
