@@ -43,6 +43,11 @@ def test_each_kept_checkpoint_the_average_and_best_are_evaluated(runs, tmp_path)
     out = tmp_path / "study"
     args = ["--out", out, "--last", "2", "--positions", "2", "--trials", "1", "--workers", "1"]
     names = [f"demo-s{s}={runs / f'mlp-w-s{s}'}" for s in (0, 1)]
+    first = _tool(*args, "--eval-seed", "3", "--run", *names, "--kinds", "average")
+    assert first.returncode == 0, first.stderr
+    assert len(json.loads((out / "success.json").read_text())["models"]) == 2
+    average = sorted((out / "rollouts" / "demo-s0-average").glob("*.json"))
+    average_stamps = [p.stat().st_mtime_ns for p in average]
     done = _tool(*args, "--eval-seed", "3", "--run", *names)
     assert done.returncode == 0, done.stderr
     success = json.loads((out / "success.json").read_text())
@@ -60,6 +65,7 @@ def test_each_kept_checkpoint_the_average_and_best_are_evaluated(runs, tmp_path)
     assert (out / "models" / "demo-s0-average.pt").exists()
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["eval_seed"] == 3 and len(manifest["checkpoints"]) == 8
+    assert [p.stat().st_mtime_ns for p in average] == average_stamps  # read back, not rerun
     # Run again: every rollout is read back, not rerun.
     cached = sorted((out / "rollouts").rglob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in cached]

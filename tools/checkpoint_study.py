@@ -56,16 +56,21 @@ def group_of(name: str) -> str:
     return re.sub(r"-s\d+$", "", name)
 
 
-def checkpoints_of(run: Path, last: int) -> list[tuple[str, Path]]:
+KINDS = ("kept", "average", "best")
+
+
+def checkpoints_of(run: Path, last: int, kinds=KINDS) -> list[tuple[str, Path]]:
     """(kind, path) for a run: the newest ``last`` kept checkpoints, their average (made when
-    missing) and the best-validation checkpoint."""
+    missing) and the best-validation checkpoint, those of ``kinds``."""
     from learning.average import run_average, tail_checkpoints
 
     average, _ = run_average(run, last)
-    kinds = [(p.stem, p) for p in tail_checkpoints(run, last)] + [("average", average)]
-    if (run / "best.pt").exists():
-        kinds.append(("best", run / "best.pt"))
-    return kinds
+    found = [(p.stem, p) for p in tail_checkpoints(run, last)] if "kept" in kinds else []
+    if "average" in kinds:
+        found.append(("average", average))
+    if "best" in kinds and (run / "best.pt").exists():
+        found.append(("best", run / "best.pt"))
+    return found
 
 
 def _commit() -> str:
@@ -209,6 +214,15 @@ def main(argv: list[str] | None = None) -> int:
         "--last", type=int, default=5, help="newest kept checkpoints per run (default 5)"
     )
     parser.add_argument(
+        "--kinds",
+        nargs="+",
+        choices=KINDS,
+        default=list(KINDS),
+        help="which checkpoints (default all): kept (each of the newest --last), average "
+        "(their weight average), best (best.pt); e.g. --kinds average first, the rest later "
+        "into the same --out (finished rollouts are reused)",
+    )
+    parser.add_argument(
         "--positions",
         type=float,
         nargs="+",
@@ -239,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, run in runs:
             if not run.is_dir():
                 raise CheckpointError(f"{run}: no such run directory")
-            for kind, path in checkpoints_of(run, args.last):
+            for kind, path in checkpoints_of(run, args.last, args.kinds):
                 rows.append({"run": name, "kind": kind, "path": path})
     except CheckpointError as exc:
         parser.exit(2, f"checkpoint_study: error: {exc}\n")
