@@ -868,6 +868,12 @@ def test_keep_every_keeps_the_weights_of_those_epochs(data, tmp_path):
     weights = [dict(m.named_parameters()) for m in (last, fourth, second)]
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
     assert any(not torch.equal(weights[0][k], weights[2][k]) for k in weights[0])
+    # A wall budget that ends the run keeps its final epoch too (epoch 1 of 10, keep_every 4).
+    budget = tmp_path / "budget"
+    budget.mkdir()
+    cfg = Config(base.model, replace(base.train, keep_every=4, max_minutes=0.0))
+    Trainer(cfg, data, budget, torch.device("cpu")).run(epochs=10, progress=False)
+    assert [p.name for p in budget.glob("epoch_*.pt")] == ["epoch_0001.pt"]
     with pytest.raises(ConfigError, match="keep_every"):
         replace(base.train, keep_every=-1).validate()
 
