@@ -136,13 +136,14 @@ def plan_collection(positions, per_position: int, val_per_position: int) -> list
     return jobs
 
 
-def add_flow_through_argument(parser, help_text: str) -> None:
+def add_flow_through_argument(parser, help_text: str, default: tuple[str, ...] = ()) -> None:
     """The ``--flow-through SEGMENT...`` option of the commands that collect demonstrations
-    (bilateral-collect, tools/reproduce_table1.py); ``help_text`` says what it does there."""
+    (bilateral-collect, tools/reproduce_table1.py, tools/demo.py); ``help_text`` says what it
+    does there. With a ``default``, a bare ``--flow-through`` (no segment) means none."""
     parser.add_argument(
         "--flow-through",
-        nargs="+",
-        default=[],
+        nargs="*" if default else "+",
+        default=list(default),
         choices=SEGMENTS[:-1],
         metavar="SEGMENT",
         help=f"{help_text}. Segments: {' '.join(SEGMENTS[:-1])}",

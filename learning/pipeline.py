@@ -28,8 +28,14 @@ class PipelineConfig:
     video_position: float = 2.0
     seed: int = 0
     #: Evaluated checkpoint, "best" or "last" (results/table1 evaluates "last": there the
-    #: best-validation criterion favours the model class that ignores the image).
+    #: best-validation criterion favours the model class that ignores the image). The tail
+    #: average of results/tail_average needs 300 epochs; eight minutes give about 110.
     checkpoint: str = "best"
+    #: Segments the simulated operator passes without stopping (bilateral-collect
+    #: --flow-through). "approach": no rest above the object before the descent, which took the
+    #: every-layer CNN+MLP from 63.6 / 45.5 % to 90.9 / 81.8 % at Table I's scale under a
+    #: checkpoint rule fixed beforehand (results/tail_average); () = the default operator.
+    flow_through: tuple[str, ...] = ("approach",)
 
 
 def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
@@ -53,7 +59,12 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     t0 = time.perf_counter()
     log(f"[1/5] collecting {len(cfg.positions) * cfg.per_position} demonstrations ...")
     summary = collect(
-        out / "data", list(cfg.positions), cfg.per_position, cfg.val_per_position, cfg.seed
+        out / "data",
+        list(cfg.positions),
+        cfg.per_position,
+        cfg.val_per_position,
+        cfg.seed,
+        flow_through=tuple(cfg.flow_through),
     )
     times["collect"] = time.perf_counter() - t0
 
@@ -115,7 +126,12 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         f"{summary['total']['episodes']} teleoperated demonstrations (4-channel bilateral "
         f"control, simulated operator) at positions {', '.join(f'{p:g}' for p in cfg.positions)}"
         f": {summary['total']['lifted']} lifted, {summary['total']['placed']} placed. "
-        f"Files: `data/episodes/`, `data/summary.json`.",
+        + (
+            f"The operator passes the end of {', '.join(cfg.flow_through)} without stopping. "
+            if cfg.flow_through
+            else ""
+        )
+        + "Files: `data/episodes/`, `data/summary.json`.",
         "",
         "## 2. Training",
         "",

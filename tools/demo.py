@@ -41,6 +41,7 @@ def model_summary() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from bilateral.collect import add_flow_through_argument
     from learning.pipeline import PipelineConfig, run_pipeline
     from sim.render import RenderError
 
@@ -57,9 +58,17 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="tiny dataset, 1 min of training, 3 positions (a smoke run)",
     )
+    add_flow_through_argument(
+        parser,
+        "the simulated operator passes the end of these segments without stopping (default "
+        f"{' '.join(PipelineConfig.flow_through)}; a bare --flow-through: the default operator, "
+        "every segment ending at rest)",
+        default=PipelineConfig.flow_through,
+    )
     args = parser.parse_args(argv)
     out = args.out / time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime())
-    cfg = PipelineConfig(train_minutes=args.train_minutes)
+    flow = tuple(args.flow_through)
+    cfg = PipelineConfig(train_minutes=args.train_minutes, flow_through=flow)
     if args.quick:
         cfg = PipelineConfig(
             positions=(0.0, 2.0, 4.0),
@@ -67,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             train_minutes=1.0,
             eval_positions=(0.0, 2.0, 4.0),
             eval_trials=1,
+            flow_through=flow,
         )
     print(model_summary())
     print(f"run directory: {out}")
