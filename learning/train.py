@@ -385,7 +385,12 @@ class Trainer:
         cfg = self.config.train
         epochs = cfg.epochs if epochs is None else epochs
         max_minutes = cfg.max_minutes if max_minutes is None else max_minutes
-        start_time = time.perf_counter()
+        # The wall budget covers the whole run: a resumed run has already spent its epochs'
+        # time, so a killed and resumed training stops where an unbroken one would.
+        spent_before = sum(r["seconds"] for r in self.history)
+        start_time = time.perf_counter() - spent_before
+        if max_minutes is not None and self.history and spent_before / 60.0 >= max_minutes:
+            return self.history
         bar = tqdm(
             range(self.start_epoch, epochs),
             initial=self.start_epoch,
@@ -536,7 +541,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, required=True, help="run directory")
     parser.add_argument("--epochs", type=int, help="total epochs (default: the preset's)")
-    parser.add_argument("--max-minutes", type=float, help="stop and save after this long")
+    parser.add_argument(
+        "--max-minutes",
+        type=float,
+        help="stop and save once the run has trained this long [min], counting the epochs "
+        "before a --resume",
+    )
     parser.add_argument("--seed", type=int, help="training seed (default: the preset's)")
     parser.add_argument("--resume", action="store_true", help="continue RUN/last.pt exactly")
     parser.add_argument(

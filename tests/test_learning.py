@@ -1009,3 +1009,17 @@ def test_average_of_kept_checkpoints(data, tmp_path):
     )
     with pytest.raises(CheckpointError, match="config differs"):
         average_checkpoints([run / "epoch_0003.pt", other / "last.pt"])
+
+
+def test_the_wall_budget_counts_the_epochs_before_a_resume(data, tmp_path):
+    """max_minutes bounds the whole run: resumed with a budget its first epochs already spent,
+    a run trains no further; with budget left it goes on."""
+    base = preset("smoke")
+    Trainer(base, data, tmp_path, torch.device("cpu")).run(epochs=2, progress=False)
+    spent = sum(r["seconds"] for r in Trainer(base, data, tmp_path, "cpu", resume=True).history)
+    tight = Config(base.model, replace(base.train, max_minutes=0.9 * spent / 60))
+    resumed = Trainer(tight, data, tmp_path, torch.device("cpu"), resume=True)
+    assert len(resumed.run(epochs=4, progress=False)) == 2
+    loose = Config(base.model, replace(base.train, max_minutes=60.0))
+    resumed = Trainer(loose, data, tmp_path, torch.device("cpu"), resume=True)
+    assert len(resumed.run(epochs=4, progress=False)) == 4
