@@ -28,7 +28,6 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import re  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -71,15 +70,6 @@ def checkpoints_of(run: Path, last: int, kinds=KINDS) -> list[tuple[str, Path]]:
     if "best" in kinds and (run / "best.pt").exists():
         found.append(("best", run / "best.pt"))
     return found
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def write_tables(out: Path, report: dict, rows: list[dict]) -> str:
@@ -247,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--run: names repeat ({' '.join(names)})")
     from learning.checkpoint import CheckpointError
     from learning.evaluate import Interrupted, evaluate
+    from tools.reproduce_table1 import git_commit
 
     rows = []
     try:
@@ -282,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     text = write_tables(args.out, report, rows)
     _copy_averages(args.out, rows)
     manifest = {
-        "commit": _commit(),
+        "commit": git_commit(),
         "argv": [sys.argv[0], *(argv if argv is not None else sys.argv[1:])],
         "runs": {n: str(p) for n, p in runs},
         "checkpoints": [{**r, "path": str(r["path"])} for r in rows],
