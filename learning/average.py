@@ -97,10 +97,46 @@ def average_checkpoints(paths: list[Path]) -> dict:
     return result
 
 
+def final_logged_epoch(run: Path) -> int | None:
+    """The last epoch (0-based) in ``RUN/log.csv``, None without a log."""
+    import csv
+
+    path = run / "log.csv"
+    if not path.exists():
+        return None
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    return int(float(rows[-1]["epoch"])) if rows else None
+
+
+def pruned_run_average(run: Path, last: int) -> Path:
+    """``RUN/average.pt`` of a run whose kept checkpoints were removed after averaging (a
+    results folder keeps the averaged model, its log and config, not 5 x the weights). It is
+    accepted when it records ``last`` sources and the newest is the final epoch of
+    ``RUN/log.csv``; anything else is a CheckpointError."""
+    path = run / "average.pt"
+    sources = load_checkpoint(path).get("averaged_from") or []
+    final = final_logged_epoch(run)
+    if len(sources) != last:
+        raise CheckpointError(
+            f"{path}: averages {len(sources)} checkpoint(s), {last} asked for, and the run has "
+            "no kept epoch_NNNN.pt to average again"
+        )
+    if final is None or max(int(s["epoch"]) for s in sources) != final:
+        raise CheckpointError(
+            f"{path}: its newest source is not the final epoch of {run / 'log.csv'} "
+            f"({final}); the kept checkpoints are gone, so it cannot be checked or remade"
+        )
+    return path
+
+
 def run_average(run: Path, last: int) -> tuple[Path, bool]:
     """``RUN/average.pt``, the mean of the run's newest ``last`` kept checkpoints, made when
-    missing or when it was made from others; returns (path, whether it was made now)."""
+    missing or when it was made from others; returns (path, whether it was made now). A run
+    with no kept checkpoints left but an ``average.pt`` is checked by ``pruned_run_average``."""
     path = run / "average.pt"
+    if path.exists() and not kept_checkpoints(run):
+        return pruned_run_average(run, last), False
     sources = tail_checkpoints(run, last)
     if path.exists():
         made = [Path(a["path"]).name for a in load_checkpoint(path).get("averaged_from", [])]

@@ -995,6 +995,24 @@ def test_average_of_kept_checkpoints(data, tmp_path):
         average_main(["--run", str(run), "--last", "4", "--out", str(tmp_path / "a.pt")])
     assert exc.value.code == 2 and not (tmp_path / "a.pt").exists()
 
+    # A results folder that keeps only average.pt, config and log: accepted as it is when it
+    # averages --last checkpoints ending at the logged final epoch, else a clear error.
+    import shutil
+
+    from learning.average import run_average
+
+    pruned = tmp_path / "pruned"
+    shutil.copytree(run, pruned, ignore=shutil.ignore_patterns("epoch_*.pt"))
+    made_before = (pruned / "average.pt").read_bytes()
+    assert run_average(pruned, 2) == (pruned / "average.pt", False)
+    assert (pruned / "average.pt").read_bytes() == made_before
+    with pytest.raises(CheckpointError, match="averages 2 checkpoint"):
+        run_average(pruned, 3)
+    log_lines = (pruned / "log.csv").read_text().splitlines()
+    (pruned / "log.csv").write_text("\n".join(log_lines + [log_lines[-1].replace("2,", "3,", 1)]))
+    with pytest.raises(CheckpointError, match="not the final epoch"):
+        run_average(pruned, 2)
+
     # The final epoch is kept too; without it the newest kept weights are not the run's end.
     cfg = Config(base.model, replace(base.train, keep_every=2))
     Trainer(cfg, data, stopped, torch.device("cpu")).run(epochs=3, progress=False)

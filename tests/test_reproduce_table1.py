@@ -45,6 +45,13 @@ def test_collect_and_train_all_four_models(trained):
     assert len([c for c in manifest["commands"] if "learning.train" in c]) == 4
     assert manifest["stages"]["collect"]["seconds"] > 0
     assert manifest["invocations"][0]["commit"]
+    # The releases that change the numbers (a MuJoCo release moves re-collected data).
+    import mujoco
+    import torch
+
+    packages = manifest["invocations"][0]["packages"]
+    assert packages["mujoco"] == mujoco.__version__
+    assert packages["torch"] == torch.__version__
 
 
 def test_resume_skips_finished_work_and_resumes_a_killed_training(trained):

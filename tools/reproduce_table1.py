@@ -385,6 +385,24 @@ def git_commit() -> str:
         return "unknown"
 
 
+#: The packages whose release changes the numbers: the physics (a new MuJoCo release moved
+#: re-collected demonstrations' tracking error by up to 0.1 %), the dynamics and the training.
+RESULT_PACKAGES = ("mujoco", "pin", "torch", "numpy", "h5py")
+
+
+def package_versions() -> dict[str, str | None]:
+    """The installed release of each of RESULT_PACKAGES (None where it is not installed)."""
+    from importlib import metadata
+
+    versions: dict[str, str | None] = {}
+    for name in RESULT_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 class Manifest:
     """``OUT/manifest.json``, rewritten after every stage (atomically)."""
 
@@ -395,7 +413,12 @@ class Manifest:
         self.data.setdefault("commands", [])
         self.data["protocol"] = asdict(protocol)
         self.data.setdefault("invocations", []).append(
-            {"argv": sys.argv, "commit": git_commit(), "started": time.strftime("%FT%TZ")}
+            {
+                "argv": sys.argv,
+                "commit": git_commit(),
+                "started": time.strftime("%FT%TZ"),
+                "packages": package_versions(),
+            }
         )
         self.data["machine"] = {
             "platform": platform.platform(),
