@@ -30,10 +30,11 @@ stamp="$VENV/.installed"
 if [ ! -x "$VENV/bin/python" ]; then
     "$PY" -m venv "$VENV"
 fi
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ constraints.txt -nt "$stamp" ]; then
     "$VENV/bin/python" -m pip install -q --upgrade pip
     # torch first, pinned, so that no other requirement can pull a multi-GB CUDA build.
     "$VENV/bin/python" -m pip install -q "torch==2.13.0"
-    "$VENV/bin/python" -m pip install -q -e ".[dev]"
+    # constraints.txt pins the releases that set the results (physics, dynamics, numerics).
+    "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev]"
     touch "$stamp"
 fi
