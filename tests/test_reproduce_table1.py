@@ -52,6 +52,8 @@ def test_collect_and_train_all_four_models(trained):
     packages = manifest["invocations"][0]["packages"]
     assert packages["mujoco"] == mujoco.__version__
     assert packages["torch"] == torch.__version__
+    if Path("/proc/cpuinfo").exists():
+        assert manifest["machine"]["cpu_model"] in Path("/proc/cpuinfo").read_text()
 
 
 def test_resume_skips_finished_work_and_resumes_a_killed_training(trained):

@@ -403,6 +403,18 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def cpu_model() -> str | None:
+    """The CPU's model name (Linux ``/proc/cpuinfo``): training speed differs by about 2x
+    between the machines this project runs on (an AMX Xeon, an AMD EPYC), so timings name it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
 class Manifest:
     """``OUT/manifest.json``, rewritten after every stage (atomically)."""
 
@@ -423,6 +435,7 @@ class Manifest:
         self.data["machine"] = {
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
+            "cpu_model": cpu_model(),
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
         }
