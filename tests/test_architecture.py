@@ -75,15 +75,17 @@ def test_the_graph_sees_function_level_imports():
     assert "bilateral.session" in graph["bilateral.link_cli"]
 
 
-@pytest.mark.parametrize("rollout", ["p+1.0_t1", "p+0.0_t0", "p+3.5_t1"])
+# Rollouts of results/table1_flow, made under the releases pinned in constraints.txt (MuJoCo
+# 4.1.0): two lifted with command-guard interventions, one failed (extrapolation, 4.5). Results
+# made before 2026-12-16 (MuJoCo 4.0.1) differ under 4.1.0 in their guard-event counts.
+@pytest.mark.parametrize("rollout", ["p+1.0_t1", "p+0.5_t1", "p+4.5_t4"])
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
     from learning.checkpoint import policy_from_checkpoint
 
-    committed = json.loads(
-        (ROOT / "results" / "table1" / "rollouts" / "mlp-w-s0" / f"{rollout}.json").read_text()
-    )
-    policy, state = policy_from_checkpoint(ROOT / "results" / "table1" / "models" / "mlp-w-s0.pt")
+    results = ROOT / "results" / "table1_flow"
+    committed = json.loads((results / "rollouts" / "mlp-w-s0" / f"{rollout}.json").read_text())
+    policy, state = policy_from_checkpoint(results / "models" / "mlp-w-s0.pt")
     result = run_policy(policy, state, committed["position"], committed["seed"])
     assert result.lifted == committed["lifted"]
     assert result.report["guard_events"] == committed["guard_events"]
