@@ -59,12 +59,14 @@ def run_policy(
     params: ControllerParams | None = None,
     stop=None,
     watchdog: tuple[int, int | None, int] | None = None,
+    image_lowpass_hz: float = 0.0,
 ) -> RunResult:
     """One autonomous rollout of ``policy`` (see module docstring).
 
     ``prediction_hook(step, prediction) -> prediction`` can alter the policy's output (tests
     inject NaN with it); ``link`` (a :mod:`bilateral.link` link) carries the command from the
-    policy to the follower, with the watchdog ``(timeout_ticks, rearm_after, max_age_ticks)``.
+    policy to the follower, with the watchdog ``(timeout_ticks, rearm_after, max_age_ticks)``;
+    ``image_lowpass_hz`` > 0 low-passes the image features (:class:`PolicyRunner`).
     """
     from sim.render import Camera
     from sim.scene import Scene
@@ -85,7 +87,7 @@ def run_policy(
     guard = CommandGuard(
         spec.LOWER_LIMIT, spec.UPPER_LIMIT, params.velocity_limit, params.torque_clip
     )
-    runner = PolicyRunner(policy, state)
+    runner = PolicyRunner(policy, state, image_lowpass_hz=image_lowpass_hz)
     runner.reset()
     steps = runner.steps
     n_ticks = steps * TICKS_PER_FRAME

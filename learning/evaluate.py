@@ -23,7 +23,7 @@ from robot_model import seeds
 _POLICIES: dict = {}
 #: Run options of a rollout: held commands, the in-process link (what bilateral-run does by
 #: default). Rollouts cached without options were run with these.
-_DEFAULT_OPTIONS = {"interpolate": False, "link": None}
+_DEFAULT_OPTIONS = {"interpolate": False, "link": None, "image_lowpass_hz": 0.0}
 
 
 class Interrupted(RuntimeError):
@@ -66,7 +66,7 @@ def _rollout(job: tuple) -> dict:
     cached = Path(rollout_dir) / f"{Path(name).stem}.json"
     if digest is not None and cached.exists() and (Path(rollout_dir) / name).exists():
         done = json.loads(cached.read_text())
-        same_options = done.get("options", _DEFAULT_OPTIONS) == options
+        same_options = {**_DEFAULT_OPTIONS, **done.get("options", {})} == options
         if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
             return done  # resumed evaluation: this rollout of this checkpoint finished before
     if policy_path not in _POLICIES:
@@ -86,6 +86,7 @@ def _rollout(job: tuple) -> dict:
             interpolate=options["interpolate"],
             link=link,
             watchdog=watchdog,
+            image_lowpass_hz=options["image_lowpass_hz"],
         )
     finally:
         if link is not None:
@@ -121,6 +122,7 @@ def evaluate(
     interpolate: bool = False,
     link: dict | None = None,
     stop=None,
+    image_lowpass_hz: float = 0.0,
 ) -> dict:
     """Every policy at every position x trial; writes success.{json,csv,md,png} into ``out``.
 
@@ -128,7 +130,8 @@ def evaluate(
     bytes, same seed) is read back instead of run again, so a killed evaluation continues.
     ``rollout_names`` names each policy's folder under ``out/rollouts/`` (default ``model<m>``).
     ``interpolate`` and ``link`` (:func:`bilateral.link_cli.link_spec`) are bilateral-run's run
-    options. ``stop()`` true ends it early with :class:`Interrupted`."""
+    options, ``image_lowpass_hz`` its run-time image-feature filter (0 = off). ``stop()`` true
+    ends it early with :class:`Interrupted`."""
     import hashlib
 
     from tqdm import tqdm
@@ -153,7 +156,11 @@ def evaluate(
                         seeds.rollout_seed(seed, t, p),
                         str(rollout_dir),
                         digest,
-                        {"interpolate": bool(interpolate), "link": link},
+                        {
+                            "interpolate": bool(interpolate),
+                            "link": link,
+                            "image_lowpass_hz": float(image_lowpass_hz),
+                        },
                     )
                 )
     results: dict[str, list] = {str(p): [] for p in policies}
@@ -317,6 +324,13 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="ramp theta between policy steps instead of holding it (as bilateral-run)",
     )
+    parser.add_argument(
+        "--image-lowpass-hz",
+        type=float,
+        default=0.0,
+        help="low-pass the image features at run time at this cutoff [Hz], 1st order at 50 Hz "
+        "(default 0 = off, as in training; a diagnostic for flickering keypoints)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_spec
 
@@ -329,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--positions: {exc}")
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be >= 1")
+    if not (args.image_lowpass_hz == 0 or 0 < args.image_lowpass_hz < 25):
+        parser.error("--image-lowpass-hz must be 0 (off) or in (0, 25) Hz")
     if (args.out / "success.json").exists() and not (args.force or args.resume):
         parser.exit(
             2,
@@ -352,6 +368,7 @@ def main(argv: list[str] | None = None) -> int:
                 interpolate=args.interpolate,
                 link=link,
                 stop=stop,
+                image_lowpass_hz=args.image_lowpass_hz,
             )
     except CheckpointError as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)

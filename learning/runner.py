@@ -26,8 +26,20 @@ from learning.dataset import N_FEATURES, joint_features
 class PolicyRunner:
     """A trained policy stepping at 50 Hz on features observed at 500 Hz."""
 
-    def __init__(self, policy, state: dict) -> None:
+    def __init__(self, policy, state: dict, image_lowpass_hz: float = 0.0) -> None:
+        """``image_lowpass_hz`` > 0 low-passes the image features at run time (1st-order
+        Butterworth at 50 Hz, primed at the first frame; 0 = off, as in training): a run-time
+        guard against a spatial-softmax keypoint that flips between frames
+        (results/table1_flow/analysis.md). The policy was trained on unfiltered features."""
         builder = state.get("builder", {})
+        if image_lowpass_hz < 0 or image_lowpass_hz >= 25.0:
+            raise ValueError(
+                f"image_lowpass_hz must be 0 (off) or in (0, 25) Hz, got {image_lowpass_hz}"
+            )
+        self.image_lowpass_hz = float(image_lowpass_hz)
+        self._image_lowpass: SignalLowPass | None = None
+        #: The filtered image features of the last step (only with ``image_lowpass_hz`` > 0).
+        self.image_features: np.ndarray | None = None
         self.policy, self.state = policy, state
         #: Filter settings the training data was built with (defaults: the builder's).
         self.lowpass_hz = float(builder.get("lowpass_hz", 10.0))
@@ -52,6 +64,7 @@ class PolicyRunner:
         self._primed = False
         self._lstm = self.policy.initial_state(1)
         self._held_features = None
+        self._image_lowpass = None  # primed by the episode's first frame
 
     def observe(self, theta: np.ndarray, omega: np.ndarray, tau_res: np.ndarray) -> np.ndarray:
         """One 500 Hz sample of the follower's response -> the filtered features (24,)."""
@@ -73,6 +86,14 @@ class PolicyRunner:
                 with torch.no_grad():
                     self._held_features = self.policy.encode(image)
             image, held = None, self._held_features
+        elif self.image_lowpass_hz > 0:
+            with torch.no_grad():
+                z = self.policy.encode(image)[0].numpy().astype(float)
+            if self._image_lowpass is None:
+                self._image_lowpass = SignalLowPass(z.size, self.image_lowpass_hz, 1, 50.0)
+                self._image_lowpass.reset(z)
+            z = self.image_features = self._image_lowpass.step(z)
+            image, held = None, torch.as_tensor(z, dtype=torch.float32)[None]
         with torch.no_grad():
             pred, self._lstm = self.policy.step(
                 torch.as_tensor(self.features, dtype=torch.float32)[None],

@@ -1,6 +1,7 @@
 """The eight commands share one vocabulary: the same flag means the same thing, one overwrite rule
 (refuse unless --force; collect appends), and a clean stop with exit 130 on SIGTERM."""
 
+import json
 import signal
 import subprocess
 import sys
@@ -100,6 +101,28 @@ def test_eval_and_attribution_refuse_to_overwrite(checkpoint, tmp_path):
     assert refused.returncode == 2 and "--force" in refused.stderr
     assert (tmp_path / "attr" / "attribution.npy").read_bytes() == before
     assert subprocess.run(attr + ["--force"], capture_output=True).returncode == 0
+
+
+def test_eval_resume_keeps_older_rollouts_and_reruns_changed_options(checkpoint, tmp_path):
+    """A rollout cached before ``image_lowpass_hz`` existed resumes as its default (off); one
+    run with another --image-lowpass-hz is run again and records it; a bad cutoff exits 2."""
+    out = tmp_path / "eval"
+    args = [sys.executable, "-m", "learning.evaluate", "--policy", str(checkpoint),
+            "--positions", "2", "--trials", "1", "--out", str(out), "--no-progress"]  # fmt: skip
+    # --resume from the start: rollouts record the checkpoint's digest, which resuming checks.
+    assert subprocess.run(args + ["--resume"], capture_output=True).returncode == 0
+    (cached,) = (out / "rollouts").rglob("*.json")
+    row = json.loads(cached.read_text())
+    assert row["options"]["image_lowpass_hz"] == 0.0
+    del row["options"]["image_lowpass_hz"]  # as written before the option existed
+    cached.write_text(json.dumps(row) + "\n")
+    assert subprocess.run(args + ["--resume"], capture_output=True).returncode == 0
+    assert "image_lowpass_hz" not in json.loads(cached.read_text())["options"]  # reused
+    filtered = args + ["--resume", "--image-lowpass-hz", "5"]
+    assert subprocess.run(filtered, capture_output=True).returncode == 0
+    assert json.loads(cached.read_text())["options"]["image_lowpass_hz"] == 5.0  # run again
+    bad = subprocess.run(args + ["--force", "--image-lowpass-hz", "40"], capture_output=True)
+    assert bad.returncode == 2 and b"--image-lowpass-hz" in bad.stderr
 
 
 def test_train_force_starts_over_and_refuses_without_it(checkpoint, small_dataset):

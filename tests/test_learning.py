@@ -766,6 +766,43 @@ def test_first_frame_runner_and_attribution_hold_the_first_image():
     assert np.abs(image_cols).max() == 0.0 and np.abs(joint_cols).max() > 0.0
 
 
+def test_the_run_time_image_lowpass_smooths_a_jump_of_the_image_features():
+    """image_lowpass_hz > 0: on a still image the features equal the encoder's (primed at the
+    first frame); when the image changes they move part of the way, as a 1st-order low-pass
+    at 50 Hz does; off (the default), the runner's steps equal the unfiltered forward pass."""
+    from scipy import signal
+
+    from learning.runner import PolicyRunner
+
+    policy = Policy(preset("smoke", encoder="spatial-softmax").model).eval()
+    a = torch.full((64, 64, 3), 60, dtype=torch.uint8)
+    b = a.clone()
+    b[10:30, 34:60] = 255
+    with torch.no_grad():
+        za, zb = (policy.encode(x[None])[0].numpy() for x in (a, b))
+    assert np.abs(zb - za).max() > 1e-3
+    runner = PolicyRunner(policy, {"seq_len": 6}, image_lowpass_hz=5.0)
+    runner.reset()
+    for _ in range(3):
+        runner.act(a.numpy())
+        np.testing.assert_allclose(runner.image_features, za, atol=1e-6)
+    runner.act(b.numpy())
+    num, den = signal.butter(1, 5.0, fs=50.0)
+    expected = za + (zb - za) * num[0]  # first step of a 1st-order filter's step response
+    np.testing.assert_allclose(runner.image_features, expected, atol=1e-5)
+    assert 0.0 < num[0] < 0.5
+    off = PolicyRunner(policy, {"seq_len": 6})
+    off.reset()
+    joints = torch.zeros(1, 2, 24)
+    with torch.no_grad():
+        full = policy(joints, torch.stack([a, b])[None])[0].numpy()
+    steps = [off.act(x.numpy()) for x in (a, b)]
+    np.testing.assert_allclose(np.array(steps), full, atol=1e-5)
+    assert off.image_features is None
+    with pytest.raises(ValueError, match="image_lowpass_hz"):
+        PolicyRunner(policy, {"seq_len": 6}, image_lowpass_hz=30.0)
+
+
 def test_image_frames_is_checked_and_old_checkpoints_resume(data, tmp_path):
     """A bad value is a ConfigError naming the field; a checkpoint written before the field
     existed resumes as "live" (its default), and one trained "live" does not resume "first"."""
