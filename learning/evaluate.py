@@ -343,8 +343,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--positions: {exc}")
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be >= 1")
-    if not (args.image_lowpass_hz == 0 or 0 < args.image_lowpass_hz < 25):
-        parser.error("--image-lowpass-hz must be 0 (off) or in (0, 25) Hz")
+    from learning.runner import check_image_lowpass_hz
+
+    try:
+        check_image_lowpass_hz(args.image_lowpass_hz)
+    except ValueError as exc:
+        parser.error(f"--image-lowpass-hz: {exc}")
     if (args.out / "success.json").exists() and not (args.force or args.resume):
         parser.exit(
             2,

@@ -21,6 +21,16 @@ import torch
 
 from controllers.filters import SignalLowPass
 from learning.dataset import N_FEATURES, joint_features
+from robot_model.timing import CAMERA_RATE_HZ
+
+
+def check_image_lowpass_hz(hz: float) -> float:
+    """The run-time image-feature cutoff [Hz]: 0 (off) or below the policy's Nyquist rate."""
+    if not (hz == 0 or 0 < hz < CAMERA_RATE_HZ / 2):
+        raise ValueError(
+            f"image_lowpass_hz must be 0 (off) or in (0, {CAMERA_RATE_HZ / 2:g}) Hz, got {hz}"
+        )
+    return float(hz)
 
 
 class PolicyRunner:
@@ -32,11 +42,7 @@ class PolicyRunner:
         guard against a spatial-softmax keypoint that flips between frames
         (results/table1_flow/analysis.md). The policy was trained on unfiltered features."""
         builder = state.get("builder", {})
-        if image_lowpass_hz < 0 or image_lowpass_hz >= 25.0:
-            raise ValueError(
-                f"image_lowpass_hz must be 0 (off) or in (0, 25) Hz, got {image_lowpass_hz}"
-            )
-        self.image_lowpass_hz = float(image_lowpass_hz)
+        self.image_lowpass_hz = check_image_lowpass_hz(image_lowpass_hz)
         self._image_lowpass: SignalLowPass | None = None
         #: The filtered image features of the last step (only with ``image_lowpass_hz`` > 0).
         self.image_features: np.ndarray | None = None
@@ -90,7 +96,9 @@ class PolicyRunner:
             with torch.no_grad():
                 z = self.policy.encode(image)[0].numpy().astype(float)
             if self._image_lowpass is None:
-                self._image_lowpass = SignalLowPass(z.size, self.image_lowpass_hz, 1, 50.0)
+                self._image_lowpass = SignalLowPass(
+                    z.size, self.image_lowpass_hz, 1, CAMERA_RATE_HZ
+                )
                 self._image_lowpass.reset(z)
             z = self.image_features = self._image_lowpass.step(z)
             image, held = None, torch.as_tensor(z, dtype=torch.float32)[None]
