@@ -144,6 +144,14 @@ class TrainConfig:
     #: (edge pixels replicated), the same shift for every frame of a sequence; the sequences of
     #: one demonstration in a batch share it, so each frame is still encoded once.
     image_shift_px: int = 0
+    #: Variance of Gaussian noise added to every image's pixel intensities (scaled to [0, 1],
+    #: the encoder's input) at each training step (0 = off, every committed run before
+    #: results/image_noise). The paper adds noise of variance 0.01 "to the input" before
+    #: normalisation (Training) without saying whether the image is part of that input; the
+    #: joint noise (``input_noise_var``) is one reading, this is the other half of it. Each
+    #: frame's noise is drawn from (seed, epoch, step, frame), so the phase offsets that share
+    #: a frame in a batch share its noise and N ranks equal one process.
+    image_noise_var: float = 0.0
     #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
     #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a
     #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
@@ -178,6 +186,8 @@ class TrainConfig:
             raise ConfigError(f"grad_clip_norm must be >= 0 (0 = off), got {self.grad_clip_norm}")
         if not self.future_loss_weight >= 0:
             raise ConfigError(f"future_loss_weight must be >= 0, got {self.future_loss_weight}")
+        if not self.image_noise_var >= 0:
+            raise ConfigError(f"image_noise_var must be >= 0 (0 = off), got {self.image_noise_var}")
         if not (self.lr > 0 and self.input_noise_var >= 0):
             raise ConfigError("lr must be > 0 and input_noise_var >= 0")
 

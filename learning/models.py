@@ -247,42 +247,58 @@ class Policy(nn.Module):
             torch.compile(self.encoder.forward, dynamic=False) if compile else None
         )
 
-    def _encode_frames(self, frames: torch.Tensor, bf16: bool) -> torch.Tensor:
+    def _encode_frames(
+        self, frames: torch.Tensor, bf16: bool, noise: torch.Tensor | None = None
+    ) -> torch.Tensor:
         # The permuted view of NHWC frames is channels-last in memory, the layout oneDNN's
         # convolutions prefer on a CPU.
         x = frames.permute(0, 3, 1, 2).float() / 255.0
+        if noise is not None:  # training-time pixel noise, intensities in [0, 1]
+            x = x + noise.permute(0, 3, 1, 2)
         with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
             z = (self._compiled_encoder or self.encoder)(x)
         return z.float()
 
-    def encode(self, images: torch.Tensor, bf16: bool = False) -> torch.Tensor:
+    def encode(
+        self, images: torch.Tensor, bf16: bool = False, noise: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """(..., 64, 64, 3) uint8 -> (..., 32) float32 features. ``bf16`` runs the encoder under
         bfloat16 autocast (training option ``encoder_bf16``; inference stays float32); see
-        :meth:`set_training_encoder` for the chunked, recomputed training path."""
+        :meth:`set_training_encoder` for the chunked, recomputed training path. ``noise``
+        (float, the images' shape) is added to the pixel intensities, scaled to [0, 1], before
+        the encoder (training option ``image_noise_var``)."""
         lead = images.shape[:-3]
         flat = images.reshape(-1, *images.shape[-3:])
+        flat_noise = None if noise is None else noise.reshape(flat.shape)
         n, chunk = flat.shape[0], self._chunk_frames
         if chunk <= 0:
-            z = self._encode_frames(flat, bf16)
+            z = self._encode_frames(flat, bf16, flat_noise)
         else:
             pad = (-n) % chunk
             if pad:
                 flat = torch.cat([flat, flat[:1].expand(pad, *flat.shape[1:])])
+                if flat_noise is not None:
+                    flat_noise = torch.cat(
+                        [flat_noise, flat_noise[:1].expand(pad, *flat_noise.shape[1:])]
+                    )
             parts = []
             for start in range(0, n + pad, chunk):
                 part = flat[start : start + chunk]
+                part_noise = None if flat_noise is None else flat_noise[start : start + chunk]
                 if torch.is_grad_enabled():
                     parts.append(
                         checkpoint(
                             self._encode_frames,
                             part,
                             bf16,
+                            part_noise,
                             use_reentrant=False,
-                            preserve_rng_state=False,  # the encoders draw no random numbers
+                            # The encoders draw no random numbers (the noise comes in drawn).
+                            preserve_rng_state=False,
                         )
                     )
                 else:
-                    parts.append(self._encode_frames(part, bf16))
+                    parts.append(self._encode_frames(part, bf16, part_noise))
             z = torch.cat(parts)[:n]
         return z.reshape(*lead, IMAGE_FEATURES)
 
@@ -296,6 +312,7 @@ class Policy(nn.Module):
         bf16: bool = False,
         image_shift: torch.Tensor | None = None,
         with_future: bool = False,
+        frame_noise=None,
     ):
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
@@ -305,6 +322,9 @@ class Policy(nn.Module):
         ``image_shift`` (B, 2) integer (dy, dx) moves every frame of sequence b (training-time
         augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once.
         With ``image_frames = "first"`` every step sees the sequence's first image.
+        ``frame_noise`` (training, with a frame store): a function from the (N,) frame indices
+        about to be encoded to (N, 64, 64, 3) float pixel noise (intensities in [0, 1]), so each
+        frame's noise depends on the frame, not on where in the batch it sits.
 
         ``with_future`` (training, with ``future_steps``) also returns the future head's
         denormalised predictions (B, T, H, 24): the leader's features ``future_steps[j]`` steps
@@ -319,10 +339,11 @@ class Policy(nn.Module):
         if features is not None:
             z = features
         elif frames is not None and image_shift is not None:
-            z = self._encode_shifted(frames, image_index, image_shift, bf16)
+            z = self._encode_shifted(frames, image_index, image_shift, bf16, frame_noise)
         elif frames is not None:
             unique, inverse = torch.unique(image_index, return_inverse=True)
-            z = self.encode(frames[unique], bf16)[inverse]
+            noise = None if frame_noise is None else frame_noise(unique)
+            z = self.encode(frames[unique], bf16, noise)[inverse]
         else:
             z = self.encode(images, bf16)
         x = (joints_raw - self.in_mean) / self.in_std
@@ -336,19 +357,23 @@ class Policy(nn.Module):
         future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
         return y, future * self.out_std + self.out_mean
 
-    def _encode_shifted(self, frames, image_index, image_shift, bf16: bool) -> torch.Tensor:
+    def _encode_shifted(
+        self, frames, image_index, image_shift, bf16: bool, frame_noise=None
+    ) -> torch.Tensor:
         span = 129  # shift codes for |dy|, |dx| <= 64
         code = (image_shift[:, 0] + 64) * span + (image_shift[:, 1] + 64)
         key = image_index * span * span + code.to(image_index.device)[:, None]
         unique, inverse = torch.unique(key, return_inverse=True)
-        images = frames[unique // (span * span)]
+        frame_ids = unique // (span * span)
+        images = frames[frame_ids]
         shift = unique % (span * span)
         dy, dx = shift // span - 64, shift % span - 64
         shifted = torch.empty_like(images)
         for a, b in torch.unique(torch.stack([dy, dx], 1), dim=0).tolist():
             sel = (dy == a) & (dx == b)
             shifted[sel] = shift_images(images[sel], a, b)
-        return self.encode(shifted, bf16)[inverse]
+        noise = None if frame_noise is None else frame_noise(frame_ids)
+        return self.encode(shifted, bf16, noise)[inverse]
 
     # ----------------------------------------------------------------------- inference path
     def fuse(self) -> None:

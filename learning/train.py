@@ -232,7 +232,13 @@ class Trainer:
         return x, self.image_index[rows_t], self.targets[rows_t]
 
     def _predict(
-        self, model, x: torch.Tensor, image_index: torch.Tensor, shift=None, with_future=False
+        self,
+        model,
+        x: torch.Tensor,
+        image_index: torch.Tensor,
+        shift=None,
+        with_future=False,
+        frame_noise=None,
     ):
         return model(
             x,
@@ -241,7 +247,32 @@ class Trainer:
             bf16=self.config.train.encoder_bf16,
             image_shift=shift,
             with_future=with_future,
+            frame_noise=frame_noise,
         )
+
+    def frame_noise(self, epoch: int, step: int):
+        """The step's pixel-noise function for Policy.forward (None when image noise is off):
+        frame indices (N,) -> (N, 64, 64, 3) noise of variance ``image_noise_var``, each frame's
+        drawn from its own generator seeded by (seed, epoch, step, frame), so it does not depend
+        on the batch's order or the rank that encodes it."""
+        var = self.config.train.image_noise_var
+        if var <= 0:
+            return None
+        base = seeds.noise_seed(self.config.train.seed, epoch, step)
+        std = math.sqrt(var)
+        shape = tuple(self.frames.shape[1:])
+
+        def noise(frame_ids: torch.Tensor) -> torch.Tensor:
+            gen = torch.Generator()
+            draws = []
+            for f in frame_ids.tolist():
+                gen.manual_seed(seeds.frame_noise_seed(base, f))
+                draws.append(torch.randn(shape, generator=gen))
+            if not draws:
+                return torch.zeros((0, *shape), device=self.device)
+            return (torch.stack(draws) * std).to(self.device)
+
+        return noise
 
     def augmentation(self, epoch: int, step: int, rows: np.ndarray):
         """The step's random windows ``(starts (B,), length)`` and image shifts ``(B, 2)`` for
@@ -312,7 +343,14 @@ class Trainer:
             )
             y_future = rest[0] if rest else None
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
-        pred = self._predict(self.model, x, image_index, shift, with_future=bool(steps))
+        pred = self._predict(
+            self.model,
+            x,
+            image_index,
+            shift,
+            with_future=bool(steps),
+            frame_noise=self.frame_noise(epoch, step),
+        )
         if steps:
             pred, pred_future = pred
             future_loss = masked_mse(pred_future, y_future)

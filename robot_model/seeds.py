@@ -10,6 +10,8 @@ operator check (tool)      ``operator_trial_seed(...)``       tools/operator_suc
 training batch order       ``stream(seed, epoch)``            (the run's config: seed)
 training windows / shifts  ``stream(seed, epoch, step, 7)``
 training input noise       ``noise_seed(seed, epoch, step)``  (a torch generator's seed)
+training pixel noise       ``frame_noise_seed(noise_seed,
+                           frame)``
 plant mismatch             ``stream(seed)``, torque noise
                            ``mismatch_noise_seed(seed)``
 =========================  =================================  ===================================
@@ -52,6 +54,12 @@ def operator_trial_seed(seed: int, trial: int, position: float) -> int:
 def noise_seed(seed: int, epoch: int, step: int) -> int:
     """The seed of the training input noise of ``(epoch, step)`` (a torch generator)."""
     return int(seed) * _PRIME + int(epoch) * 10_007 + int(step)
+
+
+def frame_noise_seed(step_seed: int, frame: int) -> int:
+    """The seed of training pixel noise on frame ``frame`` at the step whose
+    :func:`noise_seed` is ``step_seed`` (a torch generator; below 2**63)."""
+    return (int(step_seed) * 1_000_003 + int(frame) + 1) % (2**63 - 1)
 
 
 def mismatch_noise_seed(seed: int) -> int:

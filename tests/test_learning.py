@@ -1078,3 +1078,47 @@ def test_the_wall_budget_counts_the_epochs_before_a_resume(data, tmp_path):
     loose = Config(base.model, replace(base.train, max_minutes=60.0))
     resumed = Trainer(loose, data, tmp_path, torch.device("cpu"), resume=True)
     assert len(resumed.run(epochs=4, progress=False)) == 4
+
+
+def test_image_noise_is_added_to_the_pixels_per_frame(data, tmp_path):
+    """``image_noise_var``: each frame's pixel noise (intensities in [0, 1]) has the set
+    variance, depends on (seed, epoch, step, frame) only, not on the frame's place in the
+    batch, and reaches the encoder through every path (whole batch, chunks, shifts)."""
+    cfg = preset("smoke", "spatial-softmax")
+    cfg = Config(cfg.model, replace(cfg.train, image_noise_var=0.01))
+    trainer = Trainer(cfg, data, tmp_path, torch.device("cpu"))
+    noise = trainer.frame_noise(0, 0)
+    a = noise(torch.tensor([3, 7, 11]))
+    b = noise(torch.tensor([11, 3]))
+    assert a.shape == (3, 64, 64, 3)
+    assert torch.equal(a[0], b[1]) and torch.equal(a[2], b[0])  # keyed by the frame
+    assert not torch.equal(a[0], a[1])
+    assert abs(float(a.var()) - 0.01) < 0.001
+    assert not torch.equal(trainer.frame_noise(0, 1)(torch.tensor([3]))[0], a[0])
+    off = Trainer(preset("smoke", "spatial-softmax"), data, tmp_path / "off", torch.device("cpu"))
+    assert off.frame_noise(0, 0) is None
+
+    policy = trainer.policy.eval()
+    frames = torch.as_tensor(data.frames[:40])
+    n = noise(torch.arange(40))
+    with torch.no_grad():
+        x = frames.permute(0, 3, 1, 2).float() / 255.0 + n.permute(0, 3, 1, 2)
+        expected = policy.encoder(x)
+        torch.testing.assert_close(policy.encode(frames, noise=n), expected)
+        assert not torch.allclose(policy.encode(frames), expected, atol=1e-3)
+        index = torch.arange(40).reshape(2, 20)
+        joints = torch.randn(2, 20, 24)
+        via_store = policy(joints, frames=frames, image_index=index, frame_noise=noise)
+        via_features = policy(joints, features=expected.reshape(2, 20, -1))
+        torch.testing.assert_close(via_store, via_features, atol=1e-5, rtol=1e-5)
+        zero_shift = torch.zeros(2, 2, dtype=torch.int64)
+        shifted = policy(
+            joints, frames=frames, image_index=index, image_shift=zero_shift, frame_noise=noise
+        )
+        torch.testing.assert_close(shifted, via_features, atol=1e-5, rtol=1e-5)
+    policy.set_training_encoder(12)  # 40 frames: 3 chunks and a padded fourth
+    chunked = policy.encode(frames, noise=n)
+    policy.set_training_encoder(0)
+    torch.testing.assert_close(chunked.detach(), expected, atol=2e-6, rtol=1e-5)
+    with pytest.raises(ConfigError, match="image_noise_var"):
+        Config(cfg.model, replace(cfg.train, image_noise_var=-0.1)).train.validate()
