@@ -152,6 +152,12 @@ class TrainConfig:
     #: frame's noise is drawn from (seed, epoch, step, frame), so the phase offsets that share
     #: a frame in a batch share its noise and N ranks equal one process.
     image_noise_var: float = 0.0
+    #: Variance of Gaussian noise added to the 32 image features (the LSTM's image input, not
+    #: normalised; spatial-softmax keypoints lie in [-1, 1]) at each time step of each
+    #: training sequence (0 = off). The third reading of the paper's input noise: the LSTM's
+    #: input has 56 dimensions, 24 joint + 32 image (Method). Drawn after the joint noise from
+    #: the same (seed, epoch, step) generator, so the joint noise is unchanged.
+    image_feature_noise_var: float = 0.0
     #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
     #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a
     #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
@@ -186,6 +192,11 @@ class TrainConfig:
             raise ConfigError(f"grad_clip_norm must be >= 0 (0 = off), got {self.grad_clip_norm}")
         if not self.future_loss_weight >= 0:
             raise ConfigError(f"future_loss_weight must be >= 0, got {self.future_loss_weight}")
+        if not self.image_feature_noise_var >= 0:
+            raise ConfigError(
+                f"image_feature_noise_var must be >= 0 (0 = off), got "
+                f"{self.image_feature_noise_var}"
+            )
         if not self.image_noise_var >= 0:
             raise ConfigError(f"image_noise_var must be >= 0 (0 = off), got {self.image_noise_var}")
         if not (self.lr > 0 and self.input_noise_var >= 0):

@@ -313,6 +313,7 @@ class Policy(nn.Module):
         image_shift: torch.Tensor | None = None,
         with_future: bool = False,
         frame_noise=None,
+        feature_noise: torch.Tensor | None = None,
     ):
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
@@ -325,6 +326,7 @@ class Policy(nn.Module):
         ``frame_noise`` (training, with a frame store): a function from the (N,) frame indices
         about to be encoded to (N, 64, 64, 3) float pixel noise (intensities in [0, 1]), so each
         frame's noise depends on the frame, not on where in the batch it sits.
+        ``feature_noise`` (B, T, 32), training: added to the image features before the LSTM.
 
         ``with_future`` (training, with ``future_steps``) also returns the future head's
         denormalised predictions (B, T, H, 24): the leader's features ``future_steps[j]`` steps
@@ -346,6 +348,8 @@ class Policy(nn.Module):
             z = self.encode(frames[unique], bf16, noise)[inverse]
         else:
             z = self.encode(images, bf16)
+        if feature_noise is not None:
+            z = z + feature_noise
         x = (joints_raw - self.in_mean) / self.in_std
         if not with_future:
             y, _ = self.lstm(x, z)

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from learning.config import SPEED_ONLY_TRAIN_FIELDS, Config, ConfigError
+from learning.config import IMAGE_FEATURES, SPEED_ONLY_TRAIN_FIELDS, Config, ConfigError
 from learning.dataset import TrainingSet, build_training_set
 from learning.models import Policy
 from robot_model import seeds
@@ -239,6 +239,7 @@ class Trainer:
         shift=None,
         with_future=False,
         frame_noise=None,
+        feature_noise=None,
     ):
         return model(
             x,
@@ -248,6 +249,7 @@ class Trainer:
             image_shift=shift,
             with_future=with_future,
             frame_noise=frame_noise,
+            feature_noise=feature_noise,
         )
 
     def frame_noise(self, epoch: int, step: int):
@@ -331,7 +333,15 @@ class Trainer:
         if cfg.input_noise_space == "normalised":  # the variance holds after normalisation
             noise = noise * self.policy.in_std.cpu()
         noise = noise.to(self.device)
+        feature_noise = None
+        if cfg.image_feature_noise_var > 0:  # drawn after the joint noise: that stays the same
+            feature_noise = torch.randn(
+                (len(rows), self.data.seq_len, IMAGE_FEATURES), generator=noise_gen
+            )
+            feature_noise = feature_noise * math.sqrt(cfg.image_feature_noise_var)
         mine = slice(self.dist.rank * per_rank, (self.dist.rank + 1) * per_rank)
+        if feature_noise is not None:
+            feature_noise = feature_noise[mine].to(self.device)
         self.model.train()
         x, image_index, y = self._batch(rows[mine], noise[mine])
         steps = self.config.model.future_steps
@@ -342,6 +352,11 @@ class Trainer:
                 x, image_index, y, windows[0][mine], windows[1], y_future
             )
             y_future = rest[0] if rest else None
+            if feature_noise is not None:
+                t = torch.as_tensor(windows[0][mine], device=self.device)[:, None]
+                t = t + torch.arange(windows[1], device=self.device)
+                batch = torch.arange(t.shape[0], device=self.device)[:, None]
+                feature_noise = feature_noise[batch, t]
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
         pred = self._predict(
             self.model,
@@ -350,6 +365,7 @@ class Trainer:
             shift,
             with_future=bool(steps),
             frame_noise=self.frame_noise(epoch, step),
+            feature_noise=feature_noise,
         )
         if steps:
             pred, pred_future = pred

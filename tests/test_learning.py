@@ -580,8 +580,8 @@ def test_shifted_training_encodes_the_shifted_frames(data, tmp_path):
 
 
 def test_augmentation_off_is_todays_training(data, tmp_path):
-    """With both options at 0, a step is bit-identical to the default configuration's; with
-    the shift on it is not."""
+    """With the augmentations at 0 (clipping, shift, pixel and feature noise), a step is
+    bit-identical to the default configuration's; with each one on it is not."""
     base = preset("smoke")
 
     def weights_after_step(train_cfg, out):
@@ -595,13 +595,27 @@ def test_augmentation_off_is_todays_training(data, tmp_path):
     torch.use_deterministic_algorithms(True, warn_only=True)
     try:
         default = weights_after_step(base.train, tmp_path / "a")
-        off = replace(base.train, clip_min_steps=0, image_shift_px=0)
+        off = replace(
+            base.train,
+            clip_min_steps=0,
+            image_shift_px=0,
+            image_noise_var=0.0,
+            image_feature_noise_var=0.0,
+        )
         off = weights_after_step(off, tmp_path / "b")
-        shifted = weights_after_step(replace(base.train, image_shift_px=4), tmp_path / "c")
+        changed = [
+            weights_after_step(replace(base.train, **{name: value}), tmp_path / name)
+            for name, value in (
+                ("image_shift_px", 4),
+                ("image_noise_var", 0.01),
+                ("image_feature_noise_var", 0.01),
+            )
+        ]
     finally:
         torch.use_deterministic_algorithms(False)
     assert all(torch.equal(p, q) for p, q in zip(default, off, strict=True))
-    assert not all(torch.equal(p, q) for p, q in zip(default, shifted, strict=True))
+    for weights in changed:
+        assert not all(torch.equal(p, q) for p, q in zip(default, weights, strict=True))
 
 
 def _encode_with_grads(policy, frames, weights, chunk, compiled):
@@ -1122,3 +1136,45 @@ def test_image_noise_is_added_to_the_pixels_per_frame(data, tmp_path):
     torch.testing.assert_close(chunked.detach(), expected, atol=2e-6, rtol=1e-5)
     with pytest.raises(ConfigError, match="image_noise_var"):
         Config(cfg.model, replace(cfg.train, image_noise_var=-0.1)).train.validate()
+
+
+def test_image_feature_noise_reaches_the_lstm_and_leaves_the_joint_noise(data, tmp_path):
+    """``image_feature_noise_var``: noise of that variance on the 32 image features of every
+    step, cut with the same windows as the sequences, drawn after the joint noise (the noisy
+    joint inputs are those of the same step without feature noise)."""
+    base = preset("smoke", "spatial-softmax")
+    clipped = replace(base.train, clip_min_steps=5)
+
+    def first_step_inputs(train_cfg, out):
+        trainer = Trainer(Config(base.model, train_cfg), data, out, torch.device("cpu"))
+        seen = {}
+        forward = trainer.policy.forward
+
+        def spy(joints, *args, **kwargs):
+            seen["joints"], seen["noise"] = joints, kwargs.get("feature_noise")
+            return forward(joints, *args, **kwargs)
+
+        trainer.model.forward = spy
+        trainer.train_step(0, 0)
+        return trainer, seen
+
+    trainer, noisy = first_step_inputs(replace(clipped, image_feature_noise_var=0.04), tmp_path)
+    _, plain = first_step_inputs(clipped, tmp_path / "plain")
+    (_, length), _ = trainer.augmentation(0, 0, trainer.epoch_order(0)[:16])
+    noise = noisy["noise"]
+    assert noise.shape == (*noisy["joints"].shape[:2], IMAGE_FEATURES)
+    assert noise.shape[1] == length
+    assert abs(float(noise.var()) - 0.04) < 0.01
+    assert plain["noise"] is None
+    assert torch.equal(noisy["joints"], plain["joints"])
+    policy = trainer.policy.eval()
+    frames = torch.as_tensor(data.frames[:20])
+    joints = torch.randn(1, 20, 24)
+    z = torch.randn(1, 20, IMAGE_FEATURES)
+    with torch.no_grad():
+        z_frames = policy.encode(frames)[None]
+        a = policy(joints, frames=frames, image_index=torch.arange(20)[None], feature_noise=z)
+        b = policy(joints, features=z_frames + z)
+    torch.testing.assert_close(a, b)
+    with pytest.raises(ConfigError, match="image_feature_noise_var"):
+        replace(base.train, image_feature_noise_var=-1.0).validate()
