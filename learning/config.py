@@ -64,6 +64,14 @@ class ModelConfig:
     #: leader 0.2-2 s ahead depends on it. The policy's command stays the next-step output.
     #: () = off (the paper).
     future_steps: tuple[int, ...] = ()
+    #: Side of a downsampled image (pixels, dividing 64) that a linear decoder reconstructs from
+    #: the 32 image features in training, its MSE joining the loss with
+    #: TrainConfig.reconstruction_loss_weight: the spatial autoencoder of Finn et al. 2016,
+    #: which the paper cites for spatial softmax. Not in the paper's training (it states the
+    #: next-step MSE only): with the next-step loss alone, spatial-softmax keypoints can settle
+    #: on the arm and none on the object (tools/keypoints.py; results/image_noise), and a
+    #: reconstruction needs the object's place. 0 = off (the paper). Not used at run time.
+    reconstruction_size: int = 0
 
     def mask(self) -> tuple[bool, ...]:
         if self.feature_mask is not None:
@@ -92,6 +100,13 @@ class ModelConfig:
             raise ConfigError(
                 "future_steps: distinct whole numbers of 50 Hz steps, each >= 2 (1 is the "
                 f"next-step output itself), got {list(self.future_steps)}"
+            )
+        if self.reconstruction_size < 0 or (
+            self.reconstruction_size and 64 % self.reconstruction_size
+        ):
+            raise ConfigError(
+                "reconstruction_size: 0 (off) or a divisor of the 64-pixel image side, got "
+                f"{self.reconstruction_size}"
             )
         if len(self.mlp_channels) != 3:
             raise ConfigError("mlp_channels: the CNN+MLP encoder has exactly 3 convolutions")
@@ -158,6 +173,11 @@ class TrainConfig:
     #: input has 56 dimensions, 24 joint + 32 image (Method). Drawn after the joint noise from
     #: the same (seed, epoch, step) generator, so the joint noise is unchanged.
     image_feature_noise_var: float = 0.0
+    #: Weight of the reconstruction MSE (ModelConfig.reconstruction_size) against the next-step
+    #: MSE. 1: the mean image of the Table I frames already reconstructs them to an MSE of
+    #: 0.006 (32 x 32; 0.004 at 16 x 16), the order of the next-step MSE late in training
+    #: (0.002-0.005), so neither term drowns the other.
+    reconstruction_loss_weight: float = 1.0
     #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
     #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a
     #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
@@ -192,6 +212,10 @@ class TrainConfig:
             raise ConfigError(f"grad_clip_norm must be >= 0 (0 = off), got {self.grad_clip_norm}")
         if not self.future_loss_weight >= 0:
             raise ConfigError(f"future_loss_weight must be >= 0, got {self.future_loss_weight}")
+        if not self.reconstruction_loss_weight >= 0:
+            raise ConfigError(
+                f"reconstruction_loss_weight must be >= 0, got {self.reconstruction_loss_weight}"
+            )
         if not self.image_feature_noise_var >= 0:
             raise ConfigError(
                 f"image_feature_noise_var must be >= 0 (0 = off), got "

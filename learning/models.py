@@ -219,6 +219,11 @@ class Policy(nn.Module):
         self.lstm = EachLayerLSTM(
             cfg.lstm_layers, cfg.lstm_hidden, cfg.mask(), len(cfg.future_steps)
         )
+        # Training only, as the spatial autoencoder of Finn et al. 2016 (the paper's spatial
+        # softmax reference): a linear map from the 32 features to a downsampled image. Absent
+        # when off, so older checkpoints load unchanged.
+        size = cfg.reconstruction_size
+        self.decoder = nn.Linear(IMAGE_FEATURES, 3 * size * size) if size else None
         self.set_training_encoder()
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             self.register_buffer(
@@ -314,6 +319,7 @@ class Policy(nn.Module):
         with_future: bool = False,
         frame_noise=None,
         feature_noise: torch.Tensor | None = None,
+        with_reconstruction: bool = False,
     ):
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
@@ -327,6 +333,9 @@ class Policy(nn.Module):
         about to be encoded to (N, 64, 64, 3) float pixel noise (intensities in [0, 1]), so each
         frame's noise depends on the frame, not on where in the batch it sits.
         ``feature_noise`` (B, T, 32), training: added to the image features before the LSTM.
+        ``with_reconstruction`` (training, with ``reconstruction_size`` and a frame store) also
+        returns the decoder's reconstruction MSE of the distinct frames encoded:
+        ``(output, mse)``.
 
         ``with_future`` (training, with ``future_steps``) also returns the future head's
         denormalised predictions (B, T, H, 24): the leader's features ``future_steps[j]`` steps
@@ -338,32 +347,54 @@ class Policy(nn.Module):
                 image_index = image_index[:, :1].expand_as(image_index)
             else:
                 images = images[:, :1].expand_as(images)
+        reconstruction = None
         if features is not None:
             z = features
-        elif frames is not None and image_shift is not None:
-            z = self._encode_shifted(frames, image_index, image_shift, bf16, frame_noise)
         elif frames is not None:
-            unique, inverse = torch.unique(image_index, return_inverse=True)
-            noise = None if frame_noise is None else frame_noise(unique)
-            z = self.encode(frames[unique], bf16, noise)[inverse]
+            if image_shift is not None:
+                images, frame_ids, inverse = self._shifted_frames(frames, image_index, image_shift)
+            else:
+                frame_ids, inverse = torch.unique(image_index, return_inverse=True)
+                images = frames[frame_ids]
+            noise = None if frame_noise is None else frame_noise(frame_ids)
+            z_unique = self.encode(images, bf16, noise)
+            z = z_unique[inverse]
+            if with_reconstruction:
+                reconstruction = self.reconstruction_mse(z_unique, images)
         else:
             z = self.encode(images, bf16)
+        if with_reconstruction and reconstruction is None:
+            raise ValueError("with_reconstruction needs the frame store (frames, image_index)")
         if feature_noise is not None:
             z = z + feature_noise
         x = (joints_raw - self.in_mean) / self.in_std
         if not with_future:
             y, _ = self.lstm(x, z)
-            return y * self.out_std + self.out_mean
-        if self.lstm.future is None:
-            raise ValueError("with_future needs a model with future_steps")
-        y, _, out_in = self.lstm(x, z, return_top=True)
-        y = y * self.out_std + self.out_mean
-        future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
-        return y, future * self.out_std + self.out_mean
+            out = y * self.out_std + self.out_mean
+        else:
+            if self.lstm.future is None:
+                raise ValueError("with_future needs a model with future_steps")
+            y, _, out_in = self.lstm(x, z, return_top=True)
+            y = y * self.out_std + self.out_mean
+            future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
+            out = (y, future * self.out_std + self.out_mean)
+        return (out, reconstruction) if with_reconstruction else out
 
-    def _encode_shifted(
-        self, frames, image_index, image_shift, bf16: bool, frame_noise=None
-    ) -> torch.Tensor:
+    def reconstruction_mse(self, z: torch.Tensor, images: torch.Tensor) -> torch.Tensor:
+        """MSE of the decoder's image from the features z (N, 32) against the (N, 64, 64, 3)
+        uint8 images, average-pooled to ``reconstruction_size`` squared, intensities in [0, 1]
+        (the clean image: pixel noise is not reconstructed)."""
+        if self.decoder is None:
+            raise ValueError("with_reconstruction needs a model with reconstruction_size > 0")
+        size = self.cfg.reconstruction_size
+        target = images.permute(0, 3, 1, 2).float() / 255.0
+        target = nn.functional.adaptive_avg_pool2d(target, size)
+        pred = self.decoder(z.float()).reshape(-1, 3, size, size)
+        return torch.mean((pred - target) ** 2)
+
+    def _shifted_frames(self, frames, image_index, image_shift):
+        """The distinct (frame, shift) pairs of a batch: their shifted images (N, 64, 64, 3),
+        frame indices (N,) and the (B, T) index of each step's pair."""
         span = 129  # shift codes for |dy|, |dx| <= 64
         code = (image_shift[:, 0] + 64) * span + (image_shift[:, 1] + 64)
         key = image_index * span * span + code.to(image_index.device)[:, None]
@@ -376,8 +407,7 @@ class Policy(nn.Module):
         for a, b in torch.unique(torch.stack([dy, dx], 1), dim=0).tolist():
             sel = (dy == a) & (dx == b)
             shifted[sel] = shift_images(images[sel], a, b)
-        noise = None if frame_noise is None else frame_noise(frame_ids)
-        return self.encode(shifted, bf16, noise)[inverse]
+        return shifted, frame_ids, inverse
 
     # ----------------------------------------------------------------------- inference path
     def fuse(self) -> None:

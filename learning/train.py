@@ -149,6 +149,7 @@ class Trainer:
         self.policy = Policy(config.model).to(device)
         self.start_epoch, self.best_val, self.history = 0, math.inf, []
         self.last_future_loss = self.epoch_future_loss = 0.0
+        self.last_reconstruction_loss = self.epoch_reconstruction_loss = 0.0
         self.last_grad_norm = 0.0
         self.epoch_grad_norms: list[float] = []
         self.norm = normalisation(data, config.train.std_floor)
@@ -240,6 +241,7 @@ class Trainer:
         with_future=False,
         frame_noise=None,
         feature_noise=None,
+        with_reconstruction=False,
     ):
         return model(
             x,
@@ -250,6 +252,7 @@ class Trainer:
             with_future=with_future,
             frame_noise=frame_noise,
             feature_noise=feature_noise,
+            with_reconstruction=with_reconstruction,
         )
 
     def frame_noise(self, epoch: int, step: int):
@@ -358,6 +361,7 @@ class Trainer:
                 batch = torch.arange(t.shape[0], device=self.device)[:, None]
                 feature_noise = feature_noise[batch, t]
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
+        reconstructing = self.config.model.reconstruction_size > 0
         pred = self._predict(
             self.model,
             x,
@@ -366,12 +370,17 @@ class Trainer:
             with_future=bool(steps),
             frame_noise=self.frame_noise(epoch, step),
             feature_noise=feature_noise,
+            with_reconstruction=reconstructing,
         )
+        if reconstructing:
+            pred, reconstruction_loss = pred
         if steps:
             pred, pred_future = pred
             future_loss = masked_mse(pred_future, y_future)
         loss = masked_mse(pred, y)
         total = loss + cfg.future_loss_weight * future_loss if steps else loss
+        if reconstructing:
+            total = total + cfg.reconstruction_loss_weight * reconstruction_loss
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         # After DDP's all-reduce, so every rank measures (and clips) the same gradient; with
@@ -381,19 +390,23 @@ class Trainer:
         self.optimizer.step()
         if steps:
             self.last_future_loss = self._mean_across_ranks(future_loss.detach())
+        if reconstructing:
+            self.last_reconstruction_loss = self._mean_across_ranks(reconstruction_loss.detach())
         return self._mean_across_ranks(loss.detach())
 
     def train_epoch(self, epoch: int) -> float:
         """The epoch's mean next-step loss (the future head's in ``epoch_future_loss``)."""
         order = self.epoch_order(epoch)
         steps = self.steps_per_epoch()
-        total = future = 0.0
+        total = future = reconstruction = 0.0
         norms = []
         for s in range(steps):
             total += self.train_step(epoch, s, order)
             future += self.last_future_loss
+            reconstruction += self.last_reconstruction_loss
             norms.append(self.last_grad_norm)
         self.epoch_future_loss = future / steps
+        self.epoch_reconstruction_loss = reconstruction / steps
         self.epoch_grad_norms = norms
         return total / steps
 
@@ -470,6 +483,8 @@ class Trainer:
             }
             if self.config.model.future_steps:
                 row["train_future_loss"] = self.epoch_future_loss
+            if self.config.model.reconstruction_size:
+                row["train_reconstruction_loss"] = self.epoch_reconstruction_loss
             self.history.append(row)
             improved = val_loss < self.best_val
             if improved:
