@@ -1178,3 +1178,37 @@ def test_image_feature_noise_reaches_the_lstm_and_leaves_the_joint_noise(data, t
     torch.testing.assert_close(a, b)
     with pytest.raises(ConfigError, match="image_feature_noise_var"):
         replace(base.train, image_feature_noise_var=-1.0).validate()
+
+
+def test_the_reconstruction_loss_is_the_decoders_mse_and_reaches_the_encoder(data, tmp_path):
+    """``reconstruction_size``: a linear decoder from the 32 features to the frame pooled to
+    size x size; its MSE is returned beside an unchanged output, its gradient reaches the
+    convolutions, it is logged, and without it the model has no decoder (old checkpoints)."""
+    base = preset("smoke", "spatial-softmax")
+    assert not any(k.startswith("decoder") for k in Policy(base.model).state_dict())
+    model = replace(base.model, reconstruction_size=16)
+    torch.manual_seed(0)
+    policy = Policy(model)
+    frames = torch.as_tensor(data.frames[:30])
+    index = torch.arange(30).reshape(2, 15)
+    joints = torch.randn(2, 15, 24)
+    out, mse = policy(joints, frames=frames, image_index=index, with_reconstruction=True)
+    torch.testing.assert_close(out, policy(joints, frames=frames, image_index=index))
+    z = policy.encode(frames)
+    target = torch.nn.functional.avg_pool2d(frames.permute(0, 3, 1, 2).float() / 255.0, 4)
+    pred = policy.decoder(z).reshape(30, 3, 16, 16)
+    torch.testing.assert_close(mse, torch.mean((pred - target) ** 2))
+    policy.zero_grad()
+    mse.backward()
+    assert float(policy.encoder.conv[0].weight.grad.norm()) > 0
+    assert all(p.grad is None for p in policy.lstm.parameters())
+    with pytest.raises(ValueError, match="reconstruction_size"):
+        Policy(base.model)(joints, frames=frames, image_index=index, with_reconstruction=True)
+    with pytest.raises(ConfigError, match="reconstruction_size"):
+        replace(base.model, reconstruction_size=5).validate()
+    cfg = Config(model, base.train)
+    trainer = Trainer(cfg, data, tmp_path, torch.device("cpu"))
+    trainer.run(epochs=1, progress=False)
+    log = (tmp_path / "log.csv").read_text().splitlines()
+    assert "train_reconstruction_loss" in log[0].split(",")
+    assert float(log[1].split(",")[-1]) > 0
