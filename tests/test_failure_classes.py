@@ -13,6 +13,8 @@ TOOL = Path(__file__).resolve().parents[1] / "tools" / "failure_classes.py"
 #: Shoulder and elbow [rad] with the tool point 0.70 m (upright) and 0.006 m above the table.
 HIGH = {}
 LOW = {1: -0.9, 3: -1.5}
+#: The shoulder tilted by 0.3 rad: the tool point ~20 cm from upright, still far above the table.
+LEANING = {1: -0.3}
 
 
 def _posture(joints: dict) -> np.ndarray:
@@ -22,9 +24,13 @@ def _posture(joints: dict) -> np.ndarray:
     return features
 
 
-def _rollout(folder: Path, name: str, follower: dict, command: dict, lifted=False):
+def _rollout(
+    folder: Path, name: str, follower: dict, command: dict, lifted=False, start: dict | None = None
+):
     steps = 20
     features = np.tile(_posture(follower), (steps, 1))
+    if start is not None:  # the follower starts there and moves to ``follower`` halfway
+        features[: steps // 2, :8] = _posture(start)[:8]
     features[steps // 2 :, 7] = 0.5  # the hand closes halfway
     predictions = np.tile(_posture(command), (steps, 1))
     np.savez(folder / f"{name}.npz", features=features, predictions=predictions)
@@ -38,6 +44,7 @@ def test_classes_and_stalled_commands(tmp_path):
     _rollout(runs, "not-followed", HIGH, LOW)
     _rollout(runs, "closed-beside", LOW, LOW)
     _rollout(runs, "lifted", LOW, LOW, lifted=True)
+    _rollout(runs, "leaned-and-stopped", LEANING, LEANING, start=HIGH)
     out = tmp_path / "counts.json"
     done = subprocess.run(
         [sys.executable, TOOL, runs, "--json", out], capture_output=True, text=True
@@ -45,8 +52,9 @@ def test_classes_and_stalled_commands(tmp_path):
     assert done.returncode == 0, done.stderr
     counts = json.loads(out.read_text())["run-s0"]
     assert counts == {
-        "no descent": 2,
-        "no descent: command too": 1,
+        "no descent": 3,
+        "no descent: command too": 2,
+        "no descent: never left the start": 2,
         "descends and closes, not lifted": 1,
     }
 

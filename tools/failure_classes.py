@@ -6,7 +6,10 @@ below 8 cm above the table (Pinocchio forward kinematics of the rollout's 50 Hz 
 5th step), ``descends, hand never closes`` when the gripper angle moves by less than 0.2 rad,
 and ``descends and closes, not lifted`` otherwise. For the ``no descent`` failures it also
 counts those whose *command* (the policy's predicted leader angles) never gets below 8 cm
-either (``no descent: command too``): the policy stalled, not the follower's tracking.
+either (``no descent: command too``): the policy stalled, not the follower's tracking; and
+those whose tool point never moves more than 5 cm from where it started (``no descent: never
+left the start``): the policy did not begin the reach at all (the demonstrations' begins within
+about 0.6 s).
 
     python tools/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
 """
@@ -26,11 +29,19 @@ from robot_model.spec import GRIPPER
 NO_DESCENT_Z_M = 0.08
 GRIPPER_MOVE_RAD = 0.2
 STALLED = "no descent: command too"
+NEVER_LEFT_M = 0.05
+NEVER_LEFT = "no descent: never left the start"
 
 
 def _lowest_tool_point(theta: np.ndarray, dyn: ArmDynamics) -> float:
     """The tool point's lowest height above the table [m] over 50 Hz joint angles [rad]."""
     return min(dyn.tcp_pose(q).translation[2] for q in theta[::5])
+
+
+def _tool_travel(theta: np.ndarray, dyn: ArmDynamics) -> float:
+    """How far [m] the tool point gets from its first position over 50 Hz joint angles."""
+    start = np.array(dyn.tcp_pose(theta[0]).translation)  # a copy: the pose is reused
+    return max(float(np.linalg.norm(dyn.tcp_pose(q).translation - start)) for q in theta[::5])
 
 
 def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
@@ -47,6 +58,8 @@ def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
             command = arrays["predictions"][:, :8]
             if _lowest_tool_point(command, dyn) > NO_DESCENT_Z_M:
                 counts[STALLED] = counts.get(STALLED, 0) + 1
+            if _tool_travel(theta, dyn) < NEVER_LEFT_M:
+                counts[NEVER_LEFT] = counts.get(NEVER_LEFT, 0) + 1
         elif np.ptp(grip) < GRIPPER_MOVE_RAD:
             kind = "descends, hand never closes"
         else:
