@@ -26,6 +26,11 @@ def test_derived_seeds_do_not_collide_within_a_run():
     assert len(rollout) == 5 * len(positions)
     episodes = {seeds.episode_seed(s, i) for s in range(3) for i in range(1000)}
     assert len(episodes) == 3000
+    # Pixel noise: one generator per (step, frame); a run's frames number a few thousand.
+    steps = [seeds.noise_seed(0, e, k) for e in range(3) for k in range(12)]
+    frames = {seeds.frame_noise_seed(s, f) for s in steps for f in range(0, 5000, 7)}
+    assert len(frames) == len(steps) * len(range(0, 5000, 7))
+    assert all(0 <= f < 2**63 - 1 for f in frames)
 
 
 def test_streams_are_reproducible_and_distinct():
