@@ -75,3 +75,18 @@ def test_an_existing_json_is_not_overwritten(tmp_path):
     )
     assert done.returncode == 2 and str(kept) in done.stderr
     assert kept.read_text() == "earlier counts"
+
+
+def test_runs_of_one_name_from_two_folders_are_kept_apart(tmp_path):
+    first, second = tmp_path / "a" / "ss-w-s0", tmp_path / "b" / "ss-w-s0"
+    for folder, follower in ((first, HIGH), (second, LOW)):
+        folder.mkdir(parents=True)
+        _rollout(folder, "r", follower, follower)
+    out = tmp_path / "counts.json"
+    done = subprocess.run(
+        [sys.executable, TOOL, first, second, "--json", out], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    counts = json.loads(out.read_text())
+    assert counts[str(first)]["no descent"] == 1
+    assert counts[str(second)] == {"descends and closes, not lifted": 1}

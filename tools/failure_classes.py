@@ -77,11 +77,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"failure_classes: error: --json {args.json} exists; name a new file\n")
     dyn = ArmDynamics()
     out = {}
+    names = [d.name for d in args.rollouts]
     for d in args.rollouts:
         if not list(d.glob("*.json")):
             parser.exit(2, f"failure_classes: error: {d}: no rollout *.json files\n")
-        out[d.name] = classify(d, dyn)
-        print(f"{d.name}: {out[d.name]}")
+        # Runs of one name from different experiments (ss-w-s0 of two folders) keep apart.
+        key = d.name if names.count(d.name) == 1 else str(d)
+        out[key] = classify(d, dyn)
+        print(f"{key}: {out[key]}")
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=1) + "\n")
     return 0
