@@ -175,8 +175,9 @@ class TrainConfig:
     image_feature_noise_var: float = 0.0
     #: Weight of the reconstruction MSE (ModelConfig.reconstruction_size) against the next-step
     #: MSE. 1: the mean image of the Table I frames already reconstructs them to an MSE of
-    #: 0.006 (32 x 32; 0.004 at 16 x 16), the order of the next-step MSE late in training
-    #: (0.002-0.005), so neither term drowns the other.
+    #: 0.006 (32 x 32; 0.004 at 16 x 16; results/image_noise/scripts/mean_image_mse.py), the
+    #: order of the next-step MSE late in training (0.002-0.005), so neither term drowns the
+    #: other.
     reconstruction_loss_weight: float = 1.0
     #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
     #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a

@@ -104,17 +104,16 @@ def dataset_fingerprint(ts: TrainingSet) -> str:
     return h.hexdigest()[:16]
 
 
-def clip_windows(x, image_index, y, starts: np.ndarray, length: int, future=None):
+def clip_windows(x, image_index, y, starts: np.ndarray, length: int, *per_step):
     """Each sequence b cut to its window [starts[b], starts[b] + length) (random temporal
-    clipping): inputs (B, T, 24), image indices (B, T), targets (B, T, 24), and the future
-    targets (B, T, H, 24) when given (cut after they were taken from the whole sequence)."""
+    clipping): inputs (B, T, 24), image indices (B, T), targets (B, T, 24), and any further
+    per-step tensors (B, T, ...) given, e.g. the future targets (cut after they were taken from
+    the whole sequence) or the image-feature noise; a None among them stays None."""
     t = torch.as_tensor(starts, device=x.device)[:, None] + torch.arange(length, device=x.device)
     features = t[..., None].expand(-1, -1, x.shape[-1])
     clipped = (x.gather(1, features), image_index.gather(1, t), y.gather(1, features))
-    if future is None:
-        return clipped
-    rows = torch.arange(future.shape[0], device=x.device)[:, None]
-    return (*clipped, future[rows, t])
+    rows = torch.arange(x.shape[0], device=x.device)[:, None]
+    return (*clipped, *(None if e is None else e[rows, t] for e in per_step))
 
 
 def future_targets(targets: torch.Tensor, steps: tuple[int, ...]) -> torch.Tensor:
@@ -273,8 +272,6 @@ class Trainer:
             for f in frame_ids.tolist():
                 gen.manual_seed(seeds.frame_noise_seed(base, f))
                 draws.append(torch.randn(shape, generator=gen))
-            if not draws:
-                return torch.zeros((0, *shape), device=self.device)
             return (torch.stack(draws) * std).to(self.device)
 
         return noise
@@ -351,15 +348,9 @@ class Trainer:
         y_future = future_targets(y, steps) if steps else None
         windows, shifts = self.augmentation(epoch, step, rows)
         if windows is not None:
-            x, image_index, y, *rest = clip_windows(
-                x, image_index, y, windows[0][mine], windows[1], y_future
+            x, image_index, y, y_future, feature_noise = clip_windows(
+                x, image_index, y, windows[0][mine], windows[1], y_future, feature_noise
             )
-            y_future = rest[0] if rest else None
-            if feature_noise is not None:
-                t = torch.as_tensor(windows[0][mine], device=self.device)[:, None]
-                t = t + torch.arange(windows[1], device=self.device)
-                batch = torch.arange(t.shape[0], device=self.device)[:, None]
-                feature_noise = feature_noise[batch, t]
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
         reconstructing = self.config.model.reconstruction_size > 0
         pred = self._predict(

@@ -133,7 +133,8 @@ def plot_keypoints(
     plt.close(fig)
 
 
-def _demonstrations(data: Path) -> list[tuple[str, float, np.ndarray]]:
+def demonstrations(data: Path) -> list[tuple[str, float, np.ndarray]]:
+    """(label, object position [grid units], frames) of each readable episode of ``data``."""
     from bilateral.storage import EpisodeError, list_episodes, read_episode
 
     files = list_episodes(data / "episodes") if (data / "episodes").is_dir() else []
@@ -188,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{args.policy}: encoder {policy.cfg.encoder!r}, expected 'spatial-softmax' "
                 "(CNN+MLP features are not image coordinates)"
             )
-        episodes = _demonstrations(args.data) if args.data else _rollouts(args.rollouts)
+        episodes = demonstrations(args.data) if args.data else _rollouts(args.rollouts)
     except (FileNotFoundError, CheckpointError, KeyError, ValueError) as exc:
         parser.exit(2, f"keypoints: error: {exc}\n")
     tracks = [encode_keypoints(policy, frames) for _, _, frames in episodes]
