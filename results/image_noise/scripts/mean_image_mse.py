@@ -21,4 +21,6 @@ x = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255.0
 for size in (16, 32):
     pooled = torch.nn.functional.adaptive_avg_pool2d(x, size)
     mse = float(((pooled - pooled.mean(0)) ** 2).mean())
-    print(f"{size} x {size}: mean-image MSE {mse:.4f} over {len(frames)} frames of {len(files)} demos")
+    print(
+        f"{size} x {size}: mean-image MSE {mse:.4f} over {len(frames)} frames of {len(files)} demos"
+    )
