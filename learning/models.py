@@ -13,6 +13,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 from torch.utils.checkpoint import checkpoint
@@ -208,6 +211,39 @@ class EachLayerLSTM(nn.Module):
         return (out, new_state, out_in) if return_top else (out, new_state)
 
 
+@dataclass(frozen=True)
+class TrainingInputs:
+    """The training-time inputs of one batch over a frame store (``Policy.forward(training=)``).
+
+    - ``image_shift`` (B, 2) integer (dy, dx): moves every frame of sequence b
+      (augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once.
+    - ``frame_noise``: a function from the (N,) frame indices about to be encoded to
+      (N, 64, 64, 3) float pixel noise (intensities in [0, 1]), so each frame's noise depends
+      on the frame, not on where in the batch it sits.
+    - ``feature_noise`` (B, T, 32): added to the image features before the LSTM.
+    """
+
+    image_shift: torch.Tensor | None = None
+    frame_noise: Callable[[torch.Tensor], torch.Tensor] | None = None
+    feature_noise: torch.Tensor | None = None
+
+
+@dataclass(frozen=True)
+class TrainingOutput:
+    """What ``Policy.forward(training=)`` returns; every prediction denormalised (raw units).
+
+    - ``next_step`` (B, T, 24): the leader's next features, as ``forward`` without training.
+    - ``future`` (B, T, H, 24) or None (no ``future_steps``): the leader's features
+      ``future_steps[j]`` steps after step t, at [:, t, j].
+    - ``reconstruction_mse`` (scalar) or None (no ``reconstruction_size``): the decoder's MSE
+      over the distinct frames encoded (:meth:`Policy.reconstruction_mse`).
+    """
+
+    next_step: torch.Tensor
+    future: torch.Tensor | None = None
+    reconstruction_mse: torch.Tensor | None = None
+
+
 class Policy(nn.Module):
     """Encoder + each-layer-input LSTM, with input/output normalisation stored as buffers."""
 
@@ -315,31 +351,20 @@ class Policy(nn.Module):
         frames: torch.Tensor | None = None,
         image_index: torch.Tensor | None = None,
         bf16: bool = False,
-        image_shift: torch.Tensor | None = None,
-        with_future: bool = False,
-        frame_noise=None,
-        feature_noise: torch.Tensor | None = None,
-        with_reconstruction: bool = False,
-    ):
+        training: TrainingInputs | None = None,
+    ) -> torch.Tensor | TrainingOutput:
         """Raw follower features (B, T, 24) and the images -> denormalised prediction of the
         leader's next features (B, T, 24). The images come as frames (B, T, 64, 64, 3), as
         precomputed features (B, T, 32), or as a frame store ``frames`` (F, 64, 64, 3) with
         ``image_index`` (B, T): then each distinct frame is encoded once, however many
         sequences show it (the 10 phase offsets of a demonstration share their frames).
-        ``image_shift`` (B, 2) integer (dy, dx) moves every frame of sequence b (training-time
-        augmentation, :func:`shift_images`); each distinct (frame, shift) is encoded once.
         With ``image_frames = "first"`` every step sees the sequence's first image.
-        ``frame_noise`` (training, with a frame store): a function from the (N,) frame indices
-        about to be encoded to (N, 64, 64, 3) float pixel noise (intensities in [0, 1]), so each
-        frame's noise depends on the frame, not on where in the batch it sits.
-        ``feature_noise`` (B, T, 32), training: added to the image features before the LSTM.
-        ``with_reconstruction`` (training, with ``reconstruction_size`` and a frame store) also
-        returns the decoder's reconstruction MSE of the distinct frames encoded:
-        ``(output, mse)``.
 
-        ``with_future`` (training, with ``future_steps``) also returns the future head's
-        denormalised predictions (B, T, H, 24): the leader's features ``future_steps[j]`` steps
-        after step t, at [:, t, j]."""
+        ``training`` (a frame store only) applies the batch's training-time inputs
+        (:class:`TrainingInputs`) and returns a :class:`TrainingOutput`: the next-step
+        prediction, plus the future head's predictions when the model has ``future_steps`` and
+        the decoder's reconstruction MSE when it has ``reconstruction_size``. It is an argument
+        of ``forward``, not a method of its own, so that DistributedDataParallel sees the call."""
         if self.cfg.image_frames == "first":
             if features is not None:
                 features = features[:, :1].expand_as(features)
@@ -347,45 +372,48 @@ class Policy(nn.Module):
                 image_index = image_index[:, :1].expand_as(image_index)
             else:
                 images = images[:, :1].expand_as(images)
+        if training is not None and frames is None:
+            raise ValueError("training inputs need the frame store (frames, image_index)")
+        extras = training or TrainingInputs()
         reconstruction = None
         if features is not None:
             z = features
         elif frames is not None:
-            if image_shift is not None:
-                images, frame_ids, inverse = self._shifted_frames(frames, image_index, image_shift)
+            if extras.image_shift is not None:
+                images, frame_ids, inverse = self._shifted_frames(
+                    frames, image_index, extras.image_shift
+                )
             else:
                 frame_ids, inverse = torch.unique(image_index, return_inverse=True)
                 images = frames[frame_ids]
-            noise = None if frame_noise is None else frame_noise(frame_ids)
+            noise = None if extras.frame_noise is None else extras.frame_noise(frame_ids)
             z_unique = self.encode(images, bf16, noise)
             z = z_unique[inverse]
-            if with_reconstruction:
+            if training is not None and self.decoder is not None:
                 reconstruction = self.reconstruction_mse(z_unique, images)
         else:
             z = self.encode(images, bf16)
-        if with_reconstruction and reconstruction is None:
-            raise ValueError("with_reconstruction needs the frame store (frames, image_index)")
-        if feature_noise is not None:
-            z = z + feature_noise
+        if extras.feature_noise is not None:
+            z = z + extras.feature_noise
         x = (joints_raw - self.in_mean) / self.in_std
-        if not with_future:
+        if training is None or self.lstm.future is None:
             y, _ = self.lstm(x, z)
             out = y * self.out_std + self.out_mean
-        else:
-            if self.lstm.future is None:
-                raise ValueError("with_future needs a model with future_steps")
-            y, _, out_in = self.lstm(x, z, return_top=True)
-            y = y * self.out_std + self.out_mean
-            future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
-            out = (y, future * self.out_std + self.out_mean)
-        return (out, reconstruction) if with_reconstruction else out
+            return out if training is None else TrainingOutput(out, None, reconstruction)
+        y, _, out_in = self.lstm(x, z, return_top=True)
+        future = self.lstm.future(out_in).unflatten(-1, (-1, JOINT_FEATURES))
+        return TrainingOutput(
+            y * self.out_std + self.out_mean,
+            future * self.out_std + self.out_mean,
+            reconstruction,
+        )
 
     def reconstruction_mse(self, z: torch.Tensor, images: torch.Tensor) -> torch.Tensor:
         """MSE of the decoder's image from the features z (N, 32) against the (N, 64, 64, 3)
         uint8 images, average-pooled to ``reconstruction_size`` squared, intensities in [0, 1]
         (the clean image: pixel noise is not reconstructed)."""
         if self.decoder is None:
-            raise ValueError("with_reconstruction needs a model with reconstruction_size > 0")
+            raise ValueError("reconstruction_mse needs a model with reconstruction_size > 0")
         size = self.cfg.reconstruction_size
         target = images.permute(0, 3, 1, 2).float() / 255.0
         target = nn.functional.adaptive_avg_pool2d(target, size)

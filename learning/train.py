@@ -25,7 +25,7 @@ import torch
 from learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from learning.config import IMAGE_FEATURES, SPEED_ONLY_TRAIN_FIELDS, Config, ConfigError
 from learning.dataset import TrainingSet, build_training_set
-from learning.models import Policy
+from learning.models import Policy, TrainingInputs
 from robot_model import seeds
 
 __all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
@@ -231,27 +231,13 @@ class Trainer:
             x = x + noise
         return x, self.image_index[rows_t], self.targets[rows_t]
 
-    def _predict(
-        self,
-        model,
-        x: torch.Tensor,
-        image_index: torch.Tensor,
-        shift=None,
-        with_future=False,
-        frame_noise=None,
-        feature_noise=None,
-        with_reconstruction=False,
-    ):
+    def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor, training=None):
         return model(
             x,
             frames=self.frames,
             image_index=image_index,
             bf16=self.config.train.encoder_bf16,
-            image_shift=shift,
-            with_future=with_future,
-            frame_noise=frame_noise,
-            feature_noise=feature_noise,
-            with_reconstruction=with_reconstruction,
+            training=training,
         )
 
     def frame_noise(self, epoch: int, step: int):
@@ -352,26 +338,15 @@ class Trainer:
                 x, image_index, y, windows[0][mine], windows[1], y_future, feature_noise
             )
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
-        reconstructing = self.config.model.reconstruction_size > 0
-        pred = self._predict(
-            self.model,
-            x,
-            image_index,
-            shift,
-            with_future=bool(steps),
-            frame_noise=self.frame_noise(epoch, step),
-            feature_noise=feature_noise,
-            with_reconstruction=reconstructing,
-        )
-        if reconstructing:
-            pred, reconstruction_loss = pred
-        if steps:
-            pred, pred_future = pred
-            future_loss = masked_mse(pred_future, y_future)
-        loss = masked_mse(pred, y)
-        total = loss + cfg.future_loss_weight * future_loss if steps else loss
-        if reconstructing:
-            total = total + cfg.reconstruction_loss_weight * reconstruction_loss
+        inputs = TrainingInputs(shift, self.frame_noise(epoch, step), feature_noise)
+        out = self._predict(self.model, x, image_index, inputs)
+        loss = masked_mse(out.next_step, y)
+        total = loss
+        if out.future is not None:
+            future_loss = masked_mse(out.future, y_future)
+            total = total + cfg.future_loss_weight * future_loss
+        if out.reconstruction_mse is not None:
+            total = total + cfg.reconstruction_loss_weight * out.reconstruction_mse
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         # After DDP's all-reduce, so every rank measures (and clips) the same gradient; with
@@ -379,10 +354,10 @@ class Trainer:
         limit = cfg.grad_clip_norm if cfg.grad_clip_norm > 0 else math.inf
         self.last_grad_norm = float(torch.nn.utils.clip_grad_norm_(self.model.parameters(), limit))
         self.optimizer.step()
-        if steps:
+        if out.future is not None:
             self.last_future_loss = self._mean_across_ranks(future_loss.detach())
-        if reconstructing:
-            self.last_reconstruction_loss = self._mean_across_ranks(reconstruction_loss.detach())
+        if out.reconstruction_mse is not None:
+            self.last_reconstruction_loss = self._mean_across_ranks(out.reconstruction_mse.detach())
         return self._mean_across_ranks(loss.detach())
 
     def train_epoch(self, epoch: int) -> float:

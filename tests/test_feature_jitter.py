@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from learning.config import preset
 from learning.models import Policy
@@ -11,6 +12,7 @@ from tools.feature_jitter import main, step_jumps
 
 
 def test_a_still_image_gives_no_jump_and_a_moving_spot_does():
+    torch.manual_seed(0)  # an untrained encoder: unseeded, its softmax can be too flat to move
     policy = Policy(preset("smoke", encoder="spatial-softmax").model).eval()
     still = np.full((5, 64, 64, 3), 90, np.uint8)
     assert step_jumps(policy, still).shape == (4,)

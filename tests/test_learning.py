@@ -13,7 +13,7 @@ import torch
 from learning.checkpoint import CheckpointError, policy_from_checkpoint, save_checkpoint
 from learning.config import IMAGE_FEATURES, Config, ConfigError, preset
 from learning.dataset import build_training_set
-from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder
+from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder, TrainingInputs
 from learning.train import Trainer, masked_mse
 
 
@@ -572,7 +572,8 @@ def test_shifted_training_encodes_the_shifted_frames(data, tmp_path):
 
     explicit = torch.stack([shift_images(frames[index[b]], *shift[b].tolist()) for b in range(2)])
     with torch.no_grad():
-        a = policy(joints, frames=frames, image_index=index, image_shift=shift)
+        shifted = TrainingInputs(image_shift=shift)
+        a = policy(joints, frames=frames, image_index=index, training=shifted).next_step
         b = policy(joints, images=explicit)
         c = policy(joints, frames=frames, image_index=index)
     np.testing.assert_allclose(a.numpy(), b.numpy(), atol=1e-6)
@@ -993,12 +994,18 @@ def test_future_head_trains_the_encoder_and_leaves_the_command_alone(data, tmp_p
     images = torch.randint(0, 255, (1, 6, 64, 64, 3), dtype=torch.uint8)
     with torch.no_grad():
         full = policy(joints, images=images)
-        both = policy(joints, images=images, with_future=True)
-    assert torch.equal(both[0], full) and both[1].shape == (1, 6, 2, 24)
+        store = images.reshape(6, 64, 64, 3)
+        both = policy(
+            joints, frames=store, image_index=torch.arange(6)[None], training=TrainingInputs()
+        )
+    torch.testing.assert_close(both.next_step, full)
+    assert both.future.shape == (1, 6, 2, 24) and both.reconstruction_mse is None
     with torch.no_grad():  # a head that predicts 0 in network units gives the mean in raw ones
         policy.lstm.future.weight.zero_()
         policy.lstm.future.bias.zero_()
-        _, zero = policy(joints, images=images, with_future=True)
+        zero = policy(
+            joints, frames=store, image_index=torch.arange(6)[None], training=TrainingInputs()
+        ).future
     torch.testing.assert_close(zero, policy.out_mean.expand_as(zero))
     state = policy.initial_state()
     for t in range(6):
@@ -1122,13 +1129,14 @@ def test_image_noise_is_added_to_the_pixels_per_frame(data, tmp_path):
         assert not torch.allclose(policy.encode(frames), expected, atol=1e-3)
         index = torch.arange(40).reshape(2, 20)
         joints = torch.randn(2, 20, 24)
-        via_store = policy(joints, frames=frames, image_index=index, frame_noise=noise)
+        noisy = TrainingInputs(frame_noise=noise)
+        via_store = policy(joints, frames=frames, image_index=index, training=noisy).next_step
         via_features = policy(joints, features=expected.reshape(2, 20, -1))
         torch.testing.assert_close(via_store, via_features, atol=1e-5, rtol=1e-5)
         zero_shift = torch.zeros(2, 2, dtype=torch.int64)
         shifted = policy(
-            joints, frames=frames, image_index=index, image_shift=zero_shift, frame_noise=noise
-        )
+            joints, frames=frames, image_index=index, training=TrainingInputs(zero_shift, noise)
+        ).next_step
         torch.testing.assert_close(shifted, via_features, atol=1e-5, rtol=1e-5)
     policy.set_training_encoder(12)  # 40 frames: 3 chunks and a padded fourth
     chunked = policy.encode(frames, noise=n)
@@ -1151,7 +1159,8 @@ def test_image_feature_noise_reaches_the_lstm_and_leaves_the_joint_noise(data, t
         forward = trainer.policy.forward
 
         def spy(joints, *args, **kwargs):
-            seen["joints"], seen["noise"] = joints, kwargs.get("feature_noise")
+            if kwargs.get("training") is not None:
+                seen["joints"], seen["noise"] = joints, kwargs["training"].feature_noise
             return forward(joints, *args, **kwargs)
 
         trainer.model.forward = spy
@@ -1173,7 +1182,9 @@ def test_image_feature_noise_reaches_the_lstm_and_leaves_the_joint_noise(data, t
     z = torch.randn(1, 20, IMAGE_FEATURES)
     with torch.no_grad():
         z_frames = policy.encode(frames)[None]
-        a = policy(joints, frames=frames, image_index=torch.arange(20)[None], feature_noise=z)
+        noisy = TrainingInputs(feature_noise=z)
+        a = policy(joints, frames=frames, image_index=torch.arange(20)[None], training=noisy)
+        a = a.next_step
         b = policy(joints, features=z_frames + z)
     torch.testing.assert_close(a, b)
     with pytest.raises(ConfigError, match="image_feature_noise_var"):
@@ -1192,8 +1203,9 @@ def test_the_reconstruction_loss_is_the_decoders_mse_and_reaches_the_encoder(dat
     frames = torch.as_tensor(data.frames[:30])
     index = torch.arange(30).reshape(2, 15)
     joints = torch.randn(2, 15, 24)
-    out, mse = policy(joints, frames=frames, image_index=index, with_reconstruction=True)
-    torch.testing.assert_close(out, policy(joints, frames=frames, image_index=index))
+    out = policy(joints, frames=frames, image_index=index, training=TrainingInputs())
+    mse = out.reconstruction_mse
+    torch.testing.assert_close(out.next_step, policy(joints, frames=frames, image_index=index))
     z = policy.encode(frames)
     target = torch.nn.functional.avg_pool2d(frames.permute(0, 3, 1, 2).float() / 255.0, 4)
     pred = policy.decoder(z).reshape(30, 3, 16, 16)
@@ -1202,8 +1214,18 @@ def test_the_reconstruction_loss_is_the_decoders_mse_and_reaches_the_encoder(dat
     mse.backward()
     assert float(policy.encoder.conv[0].weight.grad.norm()) > 0
     assert all(p.grad is None for p in policy.lstm.parameters())
+    plain = Policy(base.model)
+    assert plain(joints, frames=frames, image_index=index, training=TrainingInputs()).future is None
+    assert (
+        plain(
+            joints, frames=frames, image_index=index, training=TrainingInputs()
+        ).reconstruction_mse
+        is None
+    )
     with pytest.raises(ValueError, match="reconstruction_size"):
-        Policy(base.model)(joints, frames=frames, image_index=index, with_reconstruction=True)
+        plain.reconstruction_mse(z, frames)
+    with pytest.raises(ValueError, match="frame store"):
+        policy(joints, images=frames.reshape(2, 15, 64, 64, 3), training=TrainingInputs())
     with pytest.raises(ConfigError, match="reconstruction_size"):
         replace(base.model, reconstruction_size=5).validate()
     cfg = Config(model, base.train)
