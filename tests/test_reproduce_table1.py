@@ -80,8 +80,28 @@ def test_spent_budget_finishes_a_begun_seed_but_begins_no_new_one(trained):
     assert (
         "start ss-wo-s0 (resumed)" in result.stdout and "start ss-w-s0 (resumed)" in result.stdout
     )
-    assert "not started: ['mlp-wo-s1', 'mlp-w-s1', 'ss-wo-s1', 'ss-w-s1']" in result.stdout
+    assert "not started: ['ss-wo-s1', 'ss-w-s1', 'mlp-wo-s1', 'mlp-w-s1']" in result.stdout
     assert not (out / "runs" / "mlp-wo-s1").exists()
+
+
+def test_trainings_begin_seed_major_and_spatial_softmax_first_within_a_group():
+    """The long spatial-softmax trainings begin first within each seed and budget group, so
+    with two lanes the CNN+MLP ones fill the other; seeds and groups keep their order."""
+    from tools import reproduce_table1 as tool
+
+    t1 = tool.Protocol(study="table1", seeds=(0, 1))
+    names = [t1.run_name(v, s) for v, s in tool.training_jobs(t1)]
+    assert names == [f"{v}-s{s}" for s in (0, 1) for v in ("ss-wo", "ss-w", "mlp-wo", "mlp-w")]
+    oq = tool.Protocol(study="open-questions", seeds=(0, 1))
+    jobs = tool.training_jobs(oq)
+    assert sorted(jobs, key=lambda j: j[1]) == jobs  # seed-major
+    seed0 = [v for v, s in jobs if s == 0]
+    assert sorted(seed0, key=lambda v: v.name) == sorted(oq.variants(), key=lambda v: v.name)
+    groups = list(dict.fromkeys(v.group for v in oq.variants()))
+    assert [groups.index(v.group) for v in seed0] == sorted(groups.index(v.group) for v in seed0)
+    for group in groups:
+        encoders = [v.encoder for v in seed0 if v.group == group]
+        assert encoders == sorted(encoders, key=lambda e: e != "spatial-softmax"), group
 
 
 def test_eval_attribution_and_report(trained):

@@ -649,12 +649,27 @@ def reuse_runs(out: Path, proto: Protocol, jobs: list, manifest: Manifest) -> No
         log(f"train: {name} reused from {src}")
 
 
+def training_jobs(proto: Protocol) -> list[tuple[Variant, int]]:
+    """The (variant, seed) trainings in the order they are begun: seed-major (all models of
+    the first seed first), then by budget group, and within a group the spatial-softmax models
+    first. They take about 2.5x as long per epoch as CNN+MLP at the CPU presets, so with
+    ``--parallel 2`` the CNN+MLP trainings fill the other lane instead of a spatial-softmax
+    training starting alone at the end (Table I under reconstruction: 137 minutes of training
+    in table order against about 110 longest-first, results/table1_recon)."""
+    variants = proto.variants()
+    groups = list(dict.fromkeys(v.group for v in variants))
+    ordered = sorted(
+        variants, key=lambda v: (groups.index(v.group), v.encoder != "spatial-softmax")
+    )
+    return [(v, s) for s in proto.seeds for v in ordered]
+
+
 def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
-    """Train every (variant, seed), seed-major (all models of the first seed first), and
+    """Train every (variant, seed) in :func:`training_jobs`'s order, and
     return the finished runs. Once ``budget`` is spent no new (group, seed) is begun (the
     models of one already begun still are); those left are reported and run when the tool is
     started again."""
-    jobs = [(v, s) for s in proto.seeds for v in proto.variants()]
+    jobs = training_jobs(proto)
     if proto.reuse:
         reuse_runs(out, proto, jobs, manifest)
     todo = [j for j in jobs if not (_r(out, proto, j) / "done.json").exists()]
