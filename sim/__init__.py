@@ -35,6 +35,7 @@ from sim.scene import (  # noqa: E402
     Scene,
     SceneConfig,
     grid_to_xy,
+    object_xy,
 )
 
-__all__ = ["GRID_POSITIONS", "GL_HELP", "Scene", "SceneConfig", "grid_to_xy"]
+__all__ = ["GRID_POSITIONS", "GL_HELP", "Scene", "SceneConfig", "grid_to_xy", "object_xy"]

@@ -65,6 +65,25 @@ def grid_to_xy(position: float) -> tuple[float, float]:
     return GRID_X, (p - GRID_CENTER) * GRID_SPACING
 
 
+def placement_offset(perturbation_seed: int | None, perturbation_mm: float = 3.0) -> np.ndarray:
+    """The seeded (dx, dy) [m] that :meth:`Scene.reset` adds to the object's grid place, each
+    uniform within +-``perturbation_mm``; zeros without a seed."""
+    if perturbation_seed is None:
+        return np.zeros(2)
+    rng = np.random.default_rng(perturbation_seed)
+    return rng.uniform(-1.0, 1.0, size=2) * perturbation_mm * 1e-3
+
+
+def object_xy(
+    position: float, perturbation_seed: int | None = None, perturbation_mm: float = 3.0
+) -> tuple[float, float]:
+    """World (x, y) [m] where :meth:`Scene.reset` puts the object's centre: grid ``position``
+    plus :func:`placement_offset`. An evaluation rollout's seed is its perturbation seed."""
+    x, y = grid_to_xy(position)
+    offset = placement_offset(perturbation_seed, perturbation_mm)
+    return float(x + offset[0]), float(y + offset[1])
+
+
 @dataclass
 class PlantMismatch:
     """How the simulated arms differ from the controller's nominal model (both arms alike).
@@ -328,10 +347,7 @@ class Scene:
         """Start a new episode: arms at rest at the given angles (default SRDF ``home``), object
         at grid ``position`` with an optional seeded perturbation of up to ``perturbation_mm``."""
         x, y = grid_to_xy(position)
-        offset = np.zeros(2)
-        if perturbation_seed is not None:
-            rng = np.random.default_rng(perturbation_seed)
-            offset = rng.uniform(-1.0, 1.0, size=2) * self.config.perturbation_mm * 1e-3
+        offset = placement_offset(perturbation_seed, self.config.perturbation_mm)
         mujoco.mj_resetData(self.model, self.data)
         if self._delay is not None:
             for queued in self._delay:
