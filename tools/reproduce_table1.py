@@ -654,8 +654,9 @@ def training_jobs(proto: Protocol) -> list[tuple[Variant, int]]:
     the first seed first), then by budget group, and within a group the spatial-softmax models
     first. They take about 2.5x as long per epoch as CNN+MLP at the CPU presets, so with
     ``--parallel 2`` the CNN+MLP trainings fill the other lane instead of a spatial-softmax
-    training starting alone at the end (Table I under reconstruction: 137 minutes of training
-    in table order against about 110 longest-first, results/table1_recon)."""
+    training starting alone at the end (results/table1_recon, in the old table order: the
+    second seed's spatial-softmax training would have begun alone after four CNN+MLP ones,
+    about 25 minutes later than longest-first; it was re-scheduled by hand)."""
     variants = proto.variants()
     groups = list(dict.fromkeys(v.group for v in variants))
     ordered = sorted(
