@@ -49,9 +49,12 @@ def test_the_object_is_where_the_scene_puts_it():
     assert np.allclose(object_xy(2.5, 7), object_xy(2.5), atol=3e-3 + 1e-12)  # by <= 3 mm
 
 
-def test_the_closing_step_is_the_first_close_after_the_hand_opened():
+def test_the_closing_step_is_the_grasp_after_the_hand_opened():
     grip = np.r_[np.full(5, 0.3), np.full(10, OPEN), np.full(10, SHUT), np.full(5, OPEN)]
     assert closing_step(grip) == 15
+    twitch = grip.copy()
+    twitch[8:10] = OPEN - 0.3  # a brief close in the air before the grasp
+    assert closing_step(twitch) == 15
     assert closing_step(np.full(20, 0.3)) is None  # never opened
     assert closing_step(np.r_[np.full(5, 0.3), np.full(10, OPEN)]) is None  # never closed
     assert closing_step(np.r_[np.full(5, OPEN), np.full(5, SHUT)]) is None  # started open

@@ -2,14 +2,14 @@
 of evaluated rollouts (a diagnostic for the reports' "descends and closes, not lifted").
 
 For each rollout, the reach point: the tool point (Pinocchio forward kinematics of the 50 Hz
-follower angles) when the gripper first closes (it has opened by 0.2 rad and falls 0.2 rad from
-its widest), or at its lowest if it never closes; and the object's centre where the scene put
-it: the grid position plus the
-placement perturbation of the rollout's seed (``sim.scene.object_xy``, the evaluation's
-default +-3 mm). The lateral error is the tool point's y minus the object's y [cm]; the reached
-position is the reach point's y in grid units (3 cm per unit), so a hand that goes exactly to
-the object reaches the object's position. Rollouts whose tool point never gets below 8 cm above
-the table (no descent) have no reach and are only counted.
+follower angles) when the gripper closes for the grasp (the start of its longest stretch 0.2
+rad below its widest, after opening by 0.2 rad), or at its lowest if it never closes. And the
+object's centre where the scene put it: the grid position plus the placement perturbation of
+the rollout's seed (``sim.scene.object_xy``, the evaluation's default +-3 mm). The lateral
+error is the reach point's y minus the object's y [cm]; the reached position is the reach
+point's y in grid units (3 cm per unit), so a hand that goes exactly to the object reaches the
+object's position. Rollouts whose tool point never gets below 8 cm above the table (no
+descent) have no reach and are only counted.
 
 Per run and position: the mean and spread of the lateral error, and how many lifted. Per run:
 the least-squares slope of reached against object position (1 = the hand follows the object,
@@ -37,17 +37,22 @@ GRIPPER_MOVE_RAD = 0.2
 
 
 def closing_step(grip: np.ndarray) -> int | None:
-    """The first 50 Hz step at which the gripper [rad] closes: it has opened by more than
-    GRIPPER_MOVE_RAD from its start and is now that far below the widest it has been; None if
-    it never does."""
+    """The 50 Hz step at which the gripper [rad] closes for the grasp: the start of its longest
+    closed stretch, closed meaning it has opened by more than GRIPPER_MOVE_RAD from its start
+    and is now that far below the widest it has been (a brief twitch in the air is not the
+    grasp; the grasp stays closed until the release). None if it never closes."""
     widest = np.maximum.accumulate(grip)
-    closing = (widest - grip[0] > GRIPPER_MOVE_RAD) & (widest - grip > GRIPPER_MOVE_RAD)
-    return int(np.argmax(closing)) if closing.any() else None
+    closed = (widest - grip[0] > GRIPPER_MOVE_RAD) & (widest - grip > GRIPPER_MOVE_RAD)
+    if not closed.any():
+        return None
+    edges = np.diff(np.r_[0, closed.astype(int), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int(starts[np.argmax(ends - starts)])
 
 
 def reach_point(theta: np.ndarray, dyn: ArmDynamics) -> tuple[np.ndarray, bool]:
-    """Where the hand tried to grasp: the tool point (x, y, z) [m, base frame = world] when the
-    gripper first closes, else at its lowest; and whether the gripper closed."""
+    """Where the hand tried to grasp: the tool point (x, y, z) [m, base frame = world] at
+    :func:`closing_step`, else at its lowest; and whether the gripper closed."""
     points = np.array([np.array(dyn.tcp_pose(q).translation) for q in theta])
     step = closing_step(theta[:, GRIPPER])
     if step is None:
@@ -102,6 +107,7 @@ def summarise(reaches: list[dict]) -> dict:
             "no_descent": len(here) - len(errors),
             "error_cm_mean": float(np.mean(errors)) if errors else None,
             "error_cm_sd": float(np.std(errors)) if errors else None,
+            "height_cm_mean": float(np.mean([r["height_cm"] for r in here])),
         }
     down = [r for r in reaches if r["reached"] is not None]
     slope = None
