@@ -31,9 +31,7 @@ import numpy as np
 from robot_model.dynamics import ArmDynamics
 from robot_model.spec import GRIPPER
 from sim.scene import GRID_CENTER, GRID_SPACING, object_xy
-
-NO_DESCENT_Z_M = 0.08  # as tools/failure_classes.py
-GRIPPER_MOVE_RAD = 0.2
+from tools.failure_classes import GRIPPER_MOVE_RAD, NO_DESCENT_Z_M
 
 
 def closing_step(grip: np.ndarray) -> int | None:
@@ -50,10 +48,14 @@ def closing_step(grip: np.ndarray) -> int | None:
     return int(starts[np.argmax(ends - starts)])
 
 
-def reach_point(theta: np.ndarray, dyn: ArmDynamics) -> tuple[np.ndarray, bool]:
-    """Where the hand tried to grasp: the tool point (x, y, z) [m, base frame = world] at
+def tool_points(theta: np.ndarray, dyn: ArmDynamics) -> np.ndarray:
+    """The tool point (x, y, z) [m, base frame = world] at each 50 Hz step of angles [rad]."""
+    return np.array([np.array(dyn.tcp_pose(q).translation) for q in theta])  # copies: reused
+
+
+def reach_point(theta: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Where the hand tried to grasp: the tool point (of :func:`tool_points`) at
     :func:`closing_step`, else at its lowest; and whether the gripper closed."""
-    points = np.array([np.array(dyn.tcp_pose(q).translation) for q in theta])
     step = closing_step(theta[:, GRIPPER])
     if step is None:
         return points[int(np.argmin(points[:, 2]))], False
@@ -63,10 +65,10 @@ def reach_point(theta: np.ndarray, dyn: ArmDynamics) -> tuple[np.ndarray, bool]:
 def rollout_reach(meta: dict, theta: np.ndarray, dyn: ArmDynamics) -> dict:
     """One rollout's reach: object and reached grid positions, lateral error [cm] and height
     [cm] of the reach point (no reach when the tool point never gets below 8 cm), lifted."""
-    point, closed = reach_point(theta, dyn)
+    points = tool_points(theta, dyn)
+    point, closed = reach_point(theta, points)
     _, object_y = object_xy(meta["position"], meta.get("seed"))
-    lowest = min(float(dyn.tcp_pose(q).translation[2]) for q in theta)
-    descended = lowest < NO_DESCENT_Z_M
+    descended = points[:, 2].min() < NO_DESCENT_Z_M
     return {
         "position": float(meta["position"]),
         "reached": float(point[1] / GRID_SPACING + GRID_CENTER) if descended else None,
