@@ -4,6 +4,9 @@ it, and a hand that follows the object has slope 1 and no error."""
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +121,10 @@ def test_slope_one_for_a_hand_that_follows_the_object_zero_for_one_motion(tmp_pa
         main([str(follows), "--out", str(tmp_path / "other")])
     assert exc.value.code == 2 and "p0.0.npz are missing" in capsys.readouterr().err
     assert not (tmp_path / "other.md").exists()
+
+
+def test_the_tool_runs_as_a_script_from_a_checkout():
+    tool = Path(__file__).resolve().parents[1] / "tools" / "reach_error.py"
+    result = subprocess.run([sys.executable, str(tool), "--help"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "--out" in result.stdout

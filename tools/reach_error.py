@@ -28,10 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from robot_model.dynamics import ArmDynamics
-from robot_model.spec import GRIPPER
-from sim.scene import GRID_CENTER, GRID_SPACING, object_xy
-from tools.failure_classes import GRIPPER_MOVE_RAD, NO_DESCENT_Z_M
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+from robot_model.dynamics import ArmDynamics  # noqa: E402
+from robot_model.spec import GRIPPER  # noqa: E402
+from sim.scene import GRID_CENTER, GRID_SPACING, object_xy  # noqa: E402
+from tools.failure_classes import GRIPPER_MOVE_RAD, NO_DESCENT_Z_M  # noqa: E402
 
 
 def closing_step(grip: np.ndarray) -> int | None:
