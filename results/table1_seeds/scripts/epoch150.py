@@ -1,0 +1,50 @@
+"""results/table1_seeds, question 5: the 150-epoch schedule of every reconstruction-recipe run.
+
+The tail average of a run's kept checkpoints of epochs 110-150 (what a 150-epoch training
+evaluates: the trainer has no schedule that depends on the total), evaluated at 11 x 5, eval
+seed 0, into results/table1_seeds/epoch150/. Run from the repository root after scripts/eval.sh.
+"""
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path.cwd()))
+
+from learning.average import average_checkpoints  # noqa: E402
+from learning.checkpoint import save_checkpoint_state  # noqa: E402
+from learning.evaluate import evaluate  # noqa: E402
+from sim import GRID_POSITIONS  # noqa: E402
+
+OUT = Path("results/table1_seeds/epoch150")
+RUNS = [
+    Path("runs/table1_recon/runs") / f"{m}-s{s}"
+    for m in ("mlp-wo", "mlp-w", "ss-wo", "ss-w")
+    for s in (0, 1)
+]
+RUNS += [Path("runs/table1_seeds/runs") / f"{m}-s{s}" for m in ("mlp-w", "ss-w") for s in (2, 3)]
+
+policies = []
+for run in RUNS:
+    kept = [run / f"epoch_{e:04d}.pt" for e in (110, 120, 130, 140, 150)]
+    missing = [str(p) for p in kept if not p.exists()]
+    if missing:
+        sys.exit(f"epoch150: missing kept checkpoints {missing}")
+    target = OUT / "runs" / run.name / "average.pt"
+    if not target.exists():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        save_checkpoint_state(target, average_checkpoints(kept))
+    policies.append(target)
+t0 = time.perf_counter()
+evaluate(
+    policies,
+    list(GRID_POSITIONS),
+    5,
+    OUT,
+    workers=2,
+    seed=0,
+    progress=False,
+    resume=True,
+    rollout_names=[r.name for r in RUNS],
+)
+print(f"epoch150: {len(policies)} models evaluated in {time.perf_counter() - t0:.0f} s")
