@@ -5,6 +5,8 @@ evaluates: the trainer has no schedule that depends on the total), evaluated at 
 seed 0, into results/table1_seeds/epoch150/. Run from the repository root after scripts/eval.sh.
 """
 
+import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -23,6 +25,20 @@ RUNS = [
     for s in (0, 1)
 ]
 RUNS += [Path("runs/table1_seeds/runs") / f"{m}-s{s}" for m in ("mlp-w", "ss-w") for s in (2, 3)]
+
+parser = argparse.ArgumentParser(description=__doc__)
+parser.add_argument(
+    "--skip-missing-runs",
+    action="store_true",
+    help="evaluate only the runs whose directory exists (listed in OUT/runs_missing.json)",
+)
+args = parser.parse_args()
+if args.skip_missing_runs:
+    missing_runs = [str(r) for r in RUNS if not r.is_dir()]
+    RUNS = [r for r in RUNS if r.is_dir()]
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "runs_missing.json").write_text(json.dumps(missing_runs, indent=1) + "\n")
+    print(f"epoch150: {len(missing_runs)} runs missing, skipped: {missing_runs}")
 
 policies = []
 for run in RUNS:

@@ -9,7 +9,7 @@ done; done
 echo "[$(date -u +%T)] all four trained"
 python tools/reproduce_table1.py --out results/table1_seeds --data runs/table1_flow/data \
   --config results/image_noise/train_reconstruction.toml --checkpoint average --seeds 2 3 \
-  --variants mlp-w ss-w --train-minutes 0 70 --reuse runs/table1_seeds --eval-seed 0 \
+  --variants mlp-w ss-w --train-minutes 0 0 --reuse runs/table1_seeds --eval-seed 0 \
   --stages train eval attribution report --no-progress --workers 2
 echo "[$(date -u +%T)] seed 0 evaluated"
 R=results/table1_seeds; P=results/table1_recon
