@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # results/table1_seeds: once the three trainings are done (README.md, deviations), evaluate them
 # at Table I's seed 0 (with attribution and the report), then the failure classes and the reach
-# error of the w/ models of every seed (seeds 0 and 1 from results/table1_recon, unchanged).
+# error of the new seeds (results/table1_recon commits no rollout arrays).
 cd /work/main && source .venv/bin/activate && export MUJOCO_GL=egl
 for r in mlp-w-s2 mlp-w-s3 ss-w-s2; do
   while [ ! -f runs/table1_seeds/runs/$r/done.json ]; do sleep 20; done
@@ -18,9 +18,9 @@ $T --seeds 2 3 --variants mlp-w ss-w --stages eval attribution report
 echo "[$(date -u +%T)] seed 0 evaluated"
 R=results/table1_seeds; P=results/table1_recon
 python tools/failure_classes.py $R/rollouts/* --json $R/failure_classes.json
-python tools/reach_error.py $P/rollouts/mlp-w-s0 $P/rollouts/mlp-w-s1 $R/rollouts/mlp-w-s2 \
-  $R/rollouts/mlp-w-s3 $P/rollouts/ss-w-s0 $P/rollouts/ss-w-s1 $R/rollouts/ss-w-s2 \
-  --out $R/reach_error/all_seeds
+python tools/reach_error.py $R/rollouts/mlp-w-s2 \
+  $R/rollouts/mlp-w-s3 $R/rollouts/ss-w-s2 \
+  --out $R/reach_error/new_seeds
 mkdir -p $R/training
 for r in mlp-w-s2 mlp-w-s3 ss-w-s2; do
   d=$R/training/$r; mkdir -p $d
