@@ -75,9 +75,23 @@ def test_the_graph_sees_function_level_imports():
     assert "bilateral.session" in graph["bilateral.link_cli"]
 
 
+def _cpu_model() -> str | None:
+    """The CPU's model name as the results' manifests record it (None off Linux)."""
+    cpuinfo = Path("/proc/cpuinfo")
+    lines = cpuinfo.read_text().splitlines() if cpuinfo.exists() else []
+    return next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), None)
+
+
 # Rollouts of results/table1_flow, made under the releases pinned in constraints.txt (MuJoCo
-# 4.1.0): two lifted with command-guard interventions, one failed (extrapolation, 4.5). Results
-# made before 2026-12-16 (MuJoCo 4.0.1) differ under 4.1.0 in their guard-event counts.
+# 4.1.0) on the CPU its manifest names (an AMD EPYC): two lifted with command-guard
+# interventions, one failed (extrapolation, 4.5). Results made before 2026-12-16 (MuJoCo 4.0.1)
+# differ under 4.1.0 in their guard-event counts. On that CPU the rollout is reproduced exactly.
+# Another CPU takes other float32 kernels in torch (another vector width), and the closed loop
+# amplifies the last-bit differences: on an Intel Xeon (2026-12-17) the outcomes were the same,
+# the guard-event counts 3 / 5 / 1 against 4 / 5 / 1 and the peak torque ratio 1-8 % apart. There
+# the test asserts the outcome and the closed loop's size only; that still fails when the
+# command is interpolated or the image low-pass filtered (both measured there: the 4.5 rollout
+# loses its guard event).
 @pytest.mark.parametrize("rollout", ["p+1.0_t1", "p+0.5_t1", "p+4.5_t4"])
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
@@ -88,7 +102,18 @@ def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     policy, state = policy_from_checkpoint(results / "models" / "mlp-w-s0.pt")
     result = run_policy(policy, state, committed["position"], committed["seed"])
     assert result.lifted == committed["lifted"]
-    assert result.report["guard_events"] == committed["guard_events"]
-    assert result.report["max_torque_over_clip"] == pytest.approx(
-        committed["max_torque_over_clip"], rel=1e-9
-    )
+    assert result.placed == committed["placed"]
+    made_on = json.loads((results / "manifest.json").read_text())["machine"]["cpu_model"]
+    if _cpu_model() == made_on:
+        assert result.report["guard_events"] == committed["guard_events"]
+        assert result.report["max_torque_over_clip"] == pytest.approx(
+            committed["max_torque_over_clip"], rel=1e-9
+        )
+    else:
+        events, expected = result.report["guard_events"], committed["guard_events"]
+        assert set(events) == set(expected), (events, expected)
+        for kind, count in expected.items():
+            assert abs(events[kind] - count) <= 2, (kind, events[kind], count)
+        assert result.report["max_torque_over_clip"] == pytest.approx(
+            committed["max_torque_over_clip"], rel=0.2
+        )
