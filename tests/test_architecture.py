@@ -75,13 +75,6 @@ def test_the_graph_sees_function_level_imports():
     assert "bilateral.session" in graph["bilateral.link_cli"]
 
 
-def _cpu_model() -> str | None:
-    """The CPU's model name as the results' manifests record it (None off Linux)."""
-    cpuinfo = Path("/proc/cpuinfo")
-    lines = cpuinfo.read_text().splitlines() if cpuinfo.exists() else []
-    return next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), None)
-
-
 # Rollouts of results/table1_flow, made under the releases pinned in constraints.txt (MuJoCo
 # 4.1.0) on the CPU its manifest names (an AMD EPYC): two lifted with command-guard
 # interventions, one failed (extrapolation, 4.5). Results made before 2026-12-16 (MuJoCo 4.0.1)
@@ -96,6 +89,7 @@ def _cpu_model() -> str | None:
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
     from learning.checkpoint import policy_from_checkpoint
+    from tools.reproduce_table1 import cpu_model
 
     results = ROOT / "results" / "table1_flow"
     committed = json.loads((results / "rollouts" / "mlp-w-s0" / f"{rollout}.json").read_text())
@@ -104,7 +98,7 @@ def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     assert result.lifted == committed["lifted"]
     assert result.placed == committed["placed"]
     made_on = json.loads((results / "manifest.json").read_text())["machine"]["cpu_model"]
-    if _cpu_model() == made_on:
+    if cpu_model() == made_on:
         assert result.report["guard_events"] == committed["guard_events"]
         assert result.report["max_torque_over_clip"] == pytest.approx(
             committed["max_torque_over_clip"], rel=1e-9

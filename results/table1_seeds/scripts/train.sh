@@ -11,5 +11,5 @@ $T --out runs/table1_seeds --seeds 2 --variants mlp-w ss-w --parallel 2 &
 while [ ! -f runs/table1_seeds/runs/mlp-w-s2/done.json ]; do sleep 15; done
 $T --out runs/table1_seeds_b --seeds 3 --variants mlp-w --parallel 1
 wait
-cp -r runs/table1_seeds_b/runs/mlp-w-s3 runs/table1_seeds/runs/
+[ -d runs/table1_seeds/runs/mlp-w-s3 ] || cp -r runs/table1_seeds_b/runs/mlp-w-s3 runs/table1_seeds/runs/
 echo "[$(date -u +%T)] all three trained"
