@@ -25,7 +25,15 @@ from bilateral.storage import (
     next_index,
     write_episode,
 )
-from bilateral.task import DEMO_VARIATION, SEGMENTS, START_POSE, Variation, plan_demonstration
+from bilateral.task import (
+    DEMO_VARIATION,
+    NO_DETOUR,
+    SEGMENTS,
+    START_POSE,
+    Detour,
+    Variation,
+    plan_demonstration,
+)
 from robot_model import seeds, spec
 from robot_model.timing import CONTROL_RATE_HZ, ticks
 
@@ -74,12 +82,14 @@ def run_demonstration(
     video=None,
     stop=None,
     flow_through: tuple[str, ...] = (),
+    detour: Detour = NO_DETOUR,
 ) -> DemoResult | None:
     """One teleoperated demonstration at grid ``position``; None if ``stop()`` became true.
 
     ``camera`` (:class:`sim.render.AsyncCamera`) renders the 50 Hz frames into the recorder;
     None records black frames (for operator-only measurements). ``flow_through``: segments whose
-    end the operator's hand passes without stopping (bilateral.task.plan_demonstration)."""
+    end the operator's hand passes without stopping, ``detour``: corrective approaches
+    (bilateral.task.plan_demonstration)."""
     scene = session.scene
     session.reset(position, START_POSE, START_POSE, perturbation_seed=seed)
     plan = plan_demonstration(
@@ -89,6 +99,7 @@ def run_demonstration(
         np.random.default_rng(seed),
         variation,
         flow_through=flow_through,
+        detour=detour,
     )
     operator = JointImpedanceOperator(plan)
     n = ticks(plan.duration + TAIL_S)
@@ -115,6 +126,8 @@ def run_demonstration(
         "object_perturbation_m": scene.object_offset.tolist(),
         "seed": int(seed),
         "flow_through": " ".join(flow_through),
+        "detour_probability": float(detour.probability),
+        "detour_m": float(plan.detour_m),
         "controller_params": session.params.to_toml(),
         "safety": {
             "counts": dict(session.controller.safety.counts),
@@ -150,42 +163,69 @@ def add_flow_through_argument(parser, help_text: str, default: tuple[str, ...] =
     )
 
 
-def check_flow_through(out: Path, flow_through: tuple[str, ...]) -> None:
-    """ValueError if ``out`` already holds demonstrations of another ``flow_through``: one
-    dataset, one way of moving."""
+def add_detour_argument(parser) -> None:
+    """The ``--detour-probability P`` option of the commands that collect demonstrations."""
+    parser.add_argument(
+        "--detour-probability",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="fraction of demonstrations whose approach first goes above a decoy 3-6 cm beside "
+        "the object, then across to it (corrective demonstrations; bilateral.task.Detour; "
+        "default 0: straight to the object, the paper's operator)",
+    )
+
+
+def check_flow_through(
+    out: Path, flow_through: tuple[str, ...], detour_probability: float = 0.0
+) -> None:
+    """ValueError if ``out`` already holds demonstrations of another ``flow_through`` or
+    detour probability: one dataset, one way of moving."""
     episode_dir = out / "episodes"
     if not episode_dir.is_dir():
         return
     wanted = " ".join(flow_through)
-    other = {_flow_through(p) for p in list_episodes(episode_dir)} - {wanted}
+    kinds = {_operator_kind(p) for p in list_episodes(episode_dir)}
+    other = {flow for flow, _ in kinds} - {wanted}
     if other:
         raise ValueError(
             f"{episode_dir} holds demonstrations collected with flow_through "
             f"{sorted(other)} ('' = none), not {wanted!r}; collect into another directory"
         )
+    detours = {p for _, p in kinds} - {float(detour_probability)}
+    if detours:
+        raise ValueError(
+            f"{episode_dir} holds demonstrations collected with detour probability "
+            f"{sorted(detours)}, not {float(detour_probability)}; collect into another directory"
+        )
 
 
-def _flow_through(path: Path) -> str:
-    """The episode's ``flow_through`` attribute ("" for none, and for older episodes)."""
+def _operator_kind(path: Path) -> tuple[str, float]:
+    """The episode's ``flow_through`` ("" for none, and for older episodes) and detour
+    probability (0 for older episodes)."""
     import h5py
 
     with h5py.File(path, "r") as f:
-        return str(f.attrs.get("flow_through", ""))
+        return str(f.attrs.get("flow_through", "")), float(f.attrs.get("detour_probability", 0.0))
 
 
 def summarise(directory: Path) -> dict:
     """summary.json content from every finished episode in ``directory/episodes``."""
     import h5py
 
-    episodes, flows = [], set()
+    episodes, flows, detours = [], set(), set()
     for path in list_episodes(directory / "episodes"):
         with h5py.File(path, "r") as f:
             row = {"file": f"episodes/{path.name}"}
             for key in SUMMARY_FIELDS:
                 value = f.attrs.get("object_position" if key == "position" else key)
                 row[key] = value.item() if isinstance(value, np.generic) else value
-            episodes.append(row)
             flows.add(str(f.attrs.get("flow_through", "")))
+            probability = float(f.attrs.get("detour_probability", 0.0))
+            if probability > 0.0:
+                detours.add(probability)
+                row["detour_m"] = float(f.attrs["detour_m"])
+            episodes.append(row)
     by_position = {}
     for row in episodes:
         stats = by_position.setdefault(
@@ -197,8 +237,12 @@ def summarise(directory: Path) -> dict:
     for stats in by_position.values():
         stats["lift_rate"] = stats["lifted"] / stats["episodes"]
         stats["place_rate"] = stats["placed"] / stats["episodes"]
-    # Only datasets of the flowing operator name it: older summaries stay as they were.
-    operator = {"operator": {"flow_through": sorted(flows)}} if flows - {""} else {}
+    # Only datasets of the flowing or detouring operator name it: older summaries stay as they
+    # were.
+    operator = {"operator": {"flow_through": sorted(flows)}} if flows - {""} or detours else {}
+    if detours:
+        operator["operator"]["detour_probability"] = sorted(detours)
+        operator["operator"]["detoured"] = sum(1 for r in episodes if r.get("detour_m", 0.0))
     return {
         **operator,
         "episodes": episodes,
@@ -234,14 +278,17 @@ def collect(
     stop=None,
     session=None,
     flow_through: tuple[str, ...] = (),
+    detour: Detour = NO_DETOUR,
 ) -> dict:
     """Append ``per_position`` demonstrations at each of ``positions`` to ``out``; refuses (a
-    ValueError, nothing written) to mix demonstrations of another ``flow_through``."""
+    ValueError, nothing written) to mix demonstrations of another ``flow_through`` or detour
+    probability."""
     from tqdm import tqdm
 
     from sim.render import AsyncCamera
 
-    check_flow_through(out, flow_through)
+    detour.validate()
+    check_flow_through(out, flow_through, detour.probability)
     episode_dir = out / "episodes"
     episode_dir.mkdir(parents=True, exist_ok=True)
     session = session or BilateralSession()
@@ -269,6 +316,7 @@ def collect(
             video=writer,
             stop=stop,
             flow_through=flow_through,
+            detour=detour,
         )
         if result is None:  # stopped: the unfinished episode is dropped, finished ones stay
             camera.wait()
@@ -354,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
         "segments whose end the operator's hand passes without stopping (default none: every "
         "segment ends at rest); 'approach' goes on from above the object into the descent",
     )
+    add_detour_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_from_args
 
@@ -370,10 +419,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--val-per-position must be between 0 and --per-position")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} exists and is not a directory")
+    detour = Detour(probability=args.detour_probability)
     try:
-        check_flow_through(args.out, tuple(args.flow_through))
+        detour.validate()
     except ValueError as exc:
-        parser.error(f"--flow-through: {exc}")
+        parser.error(f"--detour-probability: {exc}")
+    try:
+        check_flow_through(args.out, tuple(args.flow_through), detour.probability)
+    except ValueError as exc:
+        parser.error(f"--flow-through / --detour-probability: {exc}")
 
     from bilateral.signals import graceful_stop
 
@@ -392,6 +446,7 @@ def main(argv: list[str] | None = None) -> int:
                 stop=stop,
                 session=session,
                 flow_through=tuple(args.flow_through),
+                detour=detour,
             )
     finally:
         if link is not None:

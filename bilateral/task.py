@@ -7,6 +7,10 @@ model, joined by minimum-jerk segments, with seeded per-demonstration variation 
 person's demonstrations differ: segment timing (+-15 %), waypoints (a few mm), grasp timing and
 squeeze. The reference is what the hand aims at; the leader (and through bilateral control the
 follower) moves because the hand's impedance pulls it there.
+
+A :class:`Detour` (off by default, not the paper's) makes some approaches go first above a decoy
+beside the object and then across to it: corrective demonstrations, in which where the arm is
+heading no longer tells where the object is.
 """
 
 from __future__ import annotations
@@ -42,6 +46,38 @@ DEMO_VARIATION = Variation()
 
 
 @dataclass(frozen=True)
+class Detour:
+    """Corrective approaches: with ``probability``, a demonstration's hand first goes above a
+    decoy point beside the object (lateral offset ``offset_m`` drawn uniformly, either side at
+    random) and from there across to above the object in ``duration_s``.
+
+    Not the paper's (its operator goes straight to the object). Why: a next-step policy trained
+    with teacher forcing can read where a reach is going from the joint history alone, so the
+    image matters only for the first steps; in closed loop a reach that starts toward the
+    middle of the row then continues there ("lateral misses", results/table1_seeds). In a
+    detoured demonstration the history points at the decoy and only the image says where to
+    turn: the data-side cure for compounding error of DART (Laskey et al. 2017), here through
+    the planner instead of injected noise. Drawn after every other variation of the plan, so
+    a demonstration that does not detour is the same as with no Detour."""
+
+    probability: float = 0.0
+    offset_m: tuple[float, float] = (0.03, 0.06)  # 1-2 grid units (3 cm each)
+    duration_s: float = 0.8
+
+    def validate(self) -> None:
+        if not 0.0 <= self.probability <= 1.0:
+            raise ValueError(f"detour probability must be in [0, 1], got {self.probability}")
+        low, high = self.offset_m
+        if not 0.0 <= low <= high:
+            raise ValueError(f"detour offset_m must be 0 <= low <= high [m], got {self.offset_m}")
+        if not self.duration_s > 0.0:
+            raise ValueError(f"detour duration_s must be > 0 [s], got {self.duration_s}")
+
+
+NO_DETOUR = Detour()
+
+
+@dataclass(frozen=True)
 class TaskTiming:
     """Nominal segment durations [s]."""
 
@@ -65,6 +101,8 @@ class JointTrajectory:
     times: np.ndarray  # (K,) knot times, strictly increasing, times[0] = 0
     knots: np.ndarray  # (K, 8) joint angles [rad]
     velocities: np.ndarray | None = None  # (K, 8) knot velocities [rad/s]; None: all zero
+    #: Signed lateral (y) offset [m] of the decoy the approach passed (Detour); 0 = none.
+    detour_m: float = 0.0
 
     def __post_init__(self) -> None:
         self.times = np.asarray(self.times, float)
@@ -151,6 +189,7 @@ def plan_demonstration(
     timing: TaskTiming = TaskTiming(),
     geometry: TaskGeometry = TaskGeometry(),
     flow_through: tuple[str, ...] = (),
+    detour: Detour = NO_DETOUR,
 ) -> JointTrajectory:
     """Joint reference for pick-and-place of the object at ``object_xyz`` (world = follower base
     frame) [m]. ``rng`` draws the variation; ``None`` with NO_VARIATION gives the nominal plan.
@@ -158,7 +197,10 @@ def plan_demonstration(
     The hand comes to rest at the end of every segment (minimum jerk), except the segments named
     in ``flow_through`` (of SEGMENTS but the last), whose end it passes moving on into the next
     (:func:`via_velocities`): ``("approach",)`` goes on from above the object into the descent
-    without the stop a next-step policy can settle in. Default: every segment ends at rest."""
+    without the stop a next-step policy can settle in. Default: every segment ends at rest.
+    ``detour``: see :class:`Detour`; the hand passes above the decoy without stopping (where a
+    joint turns back it stops, :func:`via_velocities`)."""
+    detour.validate()
     unknown = [name for name in flow_through if name not in SEGMENTS[:-1]]
     if unknown:
         raise ValueError(
@@ -208,9 +250,19 @@ def plan_demonstration(
         ("rest", retreat, scaled(timing.rest)),
     ]
     assert tuple(name for name, _, _ in segments) == SEGMENTS
-    times = np.concatenate([[0.0], np.cumsum([d for _, _, d in segments])])
-    knots = np.stack([start] + [q for _, q, _ in segments])
-    if not flow_through:
-        return JointTrajectory(times, knots)
+    durations = [d for _, _, d in segments]
+    poses = [start] + [q for _, q, _ in segments]
     through = [SEGMENTS.index(name) + 1 for name in flow_through]  # the segment's end knot
-    return JointTrajectory(times, knots, via_velocities(times, knots, through))
+    detour_m = 0.0
+    if detour.probability > 0.0 and rng.uniform() < detour.probability:
+        # Drawn last, so the rest of the plan is the one without a detour.
+        detour_m = float(rng.choice([-1.0, 1.0]) * rng.uniform(*detour.offset_m))
+        decoy = ik(jitter(obj + [0, detour_m, geometry.hover]), READY_POSE, opened)
+        poses.insert(1, decoy)
+        durations.insert(1, detour.duration_s)  # the approach reaches the decoy, then crosses
+        through = [1] + [k + 1 for k in through]
+    times = np.concatenate([[0.0], np.cumsum(durations)])
+    knots = np.stack(poses)
+    if not through:
+        return JointTrajectory(times, knots, detour_m=detour_m)
+    return JointTrajectory(times, knots, via_velocities(times, knots, through), detour_m)

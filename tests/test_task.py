@@ -13,6 +13,7 @@ from bilateral.session import BilateralSession
 from bilateral.storage import list_episodes, read_episode
 from bilateral.task import (
     DEMO_VARIATION,
+    Detour,
     JointTrajectory,
     plan_demonstration,
     via_velocities,
@@ -120,3 +121,71 @@ def _slowest_before_descent(episode) -> float:
     speed = np.linalg.norm(episode.omega[:, 0, :7], axis=1)
     window = (episode.time > 0.8) & (episode.time < 2.0)
     return float(speed[window].min())
+
+
+def test_a_detour_passes_above_a_decoy_beside_the_object_and_leaves_the_rest_of_the_plan():
+    """probability 1: one knot more, the TCP there at the hover height beside the object by the
+    drawn offset (within 1-2 grid units), then above the object; every other knot and duration
+    is the plan without a detour for the same seed. probability 0 is that plan itself."""
+    dyn = ArmDynamics()
+    obj = np.array([*grid_to_xy(1.0), 0.025])
+
+    def plan(detour):
+        return plan_demonstration(
+            dyn,
+            obj,
+            0.025,
+            np.random.default_rng(7),
+            DEMO_VARIATION,
+            flow_through=("approach",),
+            detour=detour,
+        )
+
+    straight, off = plan(Detour()), plan(Detour(probability=0.0))
+    np.testing.assert_array_equal(straight.knots, off.knots)
+    assert straight.detour_m == 0.0
+    detoured = plan(Detour(probability=1.0))
+    assert 0.03 <= abs(detoured.detour_m) <= 0.06
+    assert detoured.knots.shape[0] == straight.knots.shape[0] + 1
+    np.testing.assert_array_equal(detoured.knots[2:], straight.knots[1:])
+    np.testing.assert_allclose(np.diff(detoured.times)[2:], np.diff(straight.times)[1:])
+    assert np.diff(detoured.times)[1] == pytest.approx(Detour().duration_s)
+    decoy = dyn.tcp_pose(detoured.knots[1]).translation.copy()  # a view of pin data
+    above = dyn.tcp_pose(detoured.knots[2]).translation
+    # Waypoint jitter is +-3 mm per axis.
+    assert abs(decoy[1] - obj[1] - detoured.detour_m) < 0.004
+    assert abs(decoy[0] - obj[0]) < 0.004 and abs(above[1] - obj[1]) < 0.004
+    assert abs(decoy[2] - above[2]) < 0.008  # both at the hover height
+    # The approach still flows into the descent (moving at the hover point above the object).
+    assert np.linalg.norm(detoured(detoured.times[2])[1][:7]) > 0.05
+    with pytest.raises(ValueError, match="probability must be in"):
+        plan(Detour(probability=1.5))
+
+
+def test_a_detoured_demonstration_lifts_and_a_dataset_keeps_one_detour_probability(tmp_path):
+    """Collected through bilateral control (MuJoCo): the follower's hand really goes beside
+    the object first (its lateral TCP position passes the decoy's side) and the object is
+    still lifted; appending with another probability is refused (exit 2), nothing written."""
+    out = tmp_path / "detour"
+    summary = collect(out, [2.0], 1, 0, seed=4, progress=False, session=BilateralSession(),
+                      flow_through=("approach",), detour=Detour(probability=1.0))  # fmt: skip
+    assert summary["total"]["lifted"] == 1
+    assert summary["operator"]["detour_probability"] == [1.0]
+    assert summary["operator"]["detoured"] == 1
+    episode = read_episode(list_episodes(out / "episodes")[0])
+    offset = float(episode.attrs["detour_m"])
+    assert 0.03 <= abs(offset) <= 0.06
+    dyn = ArmDynamics()
+    object_y = episode.object_pose[0, 1]
+    lateral = np.array([float(dyn.tcp_pose(q).translation[1]) for q in episode.theta[::50, 1]])
+    beside = (lateral - object_y) * np.sign(offset)
+    assert beside.max() > 0.7 * abs(offset)  # the follower went most of the way to the decoy
+    done = subprocess.run(
+        [sys.executable, "-m", "bilateral.collect", "--out", str(out), "--positions", "2",
+         "--per-position", "1", "--val-per-position", "0", "--flow-through", "approach",
+         "--no-progress"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "detour probability [1.0]" in done.stderr and str(out) in done.stderr
+    assert len(list_episodes(out / "episodes")) == 1

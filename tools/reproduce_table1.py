@@ -334,6 +334,9 @@ class Protocol:
     #: Segments whose end the simulated operator passes without stopping (bilateral-collect
     #: --flow-through); () = the default operator, every segment ending at rest.
     flow_through: tuple[str, ...] = ()
+    #: Fraction of demonstrations with a corrective approach (bilateral-collect
+    #: --detour-probability, bilateral.task.Detour); 0 = the paper's straight approach.
+    detour_probability: float = 0.0
     seeds: tuple[int, ...] = (0, 1)
     #: Wall-time budget per training [min] by encoder (None: train the preset's epochs).
     #: The committed results/table1 run: CNN+MLP its 300 epochs, spatial softmax 55 minutes.
@@ -479,6 +482,7 @@ class BudgetSpent(RuntimeError):
 # -------------------------------------------------------------------------------- stages
 def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool) -> dict:
     from bilateral.collect import collect
+    from bilateral.task import Detour
 
     data = proto.data_dir(out)
     expected = len(proto.positions) * proto.per_position
@@ -491,6 +495,13 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
                 f"reproduce_table1: error: {data}: its demonstrations were collected with "
                 f"flow_through {flows} ('' = none), the protocol's is "
                 f"{' '.join(proto.flow_through)!r}; use --flow-through to match or another --out"
+            )
+        detours = summary.get("operator", {}).get("detour_probability", [0.0])
+        if detours != [proto.detour_probability]:
+            raise SystemExit(
+                f"reproduce_table1: error: {data}: its demonstrations were collected with "
+                f"detour probability {detours}, the protocol's is {proto.detour_probability}; "
+                "use --detour-probability to match or another --out"
             )
         if summary.get("total", {}).get("episodes") == expected:
             log(f"collect: {data} already holds {expected} demonstrations")
@@ -512,6 +523,7 @@ def stage_collect(out: Path, proto: Protocol, manifest: Manifest, progress: bool
         proto.collect_seed,
         progress=progress,
         flow_through=proto.flow_through,
+        detour=Detour(probability=proto.detour_probability),
     )
     manifest.stage("collect", time.perf_counter() - t0, total=summary["total"])
     return summary
@@ -902,6 +914,12 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
             if proto.flow_through
             else ""
         )
+        + (
+            f"; {summary.get('operator', {}).get('detoured', 0)} of them approach past a decoy "
+            f"beside the object first (detour probability {proto.detour_probability:g})"
+            if proto.detour_probability
+            else ""
+        )
         + f"); preset `{proto.preset}`; training seeds {list(proto.seeds)}; the "
         + (
             f"average of the weights of each run's newest {proto.average_last} kept "
@@ -1224,7 +1242,7 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
 
 # --------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
-    from bilateral.collect import add_flow_through_argument
+    from bilateral.collect import add_detour_argument, add_flow_through_argument
     from learning.config import PRESETS
 
     parser = argparse.ArgumentParser(
@@ -1319,6 +1337,7 @@ def main(argv: list[str] | None = None) -> int:
         "stopping (bilateral-collect --flow-through; default none, the paper-protocol runs; "
         "'approach': no rest above the object before the descent); --data must match",
     )
+    add_detour_argument(parser)
     parser.add_argument("--workers", type=int, default=2, help="evaluation processes")
     parser.add_argument("--parallel", type=int, default=2, help="trainings at a time")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per training")
@@ -1386,6 +1405,7 @@ def main(argv: list[str] | None = None) -> int:
         eval_trials=args.trials,
         eval_seed=args.eval_seed,
         flow_through=tuple(args.flow_through),
+        detour_probability=args.detour_probability,
         workers=args.workers,
         parallel=args.parallel,
         threads=args.threads,
