@@ -5,7 +5,7 @@
 cd /work/main && source .venv/bin/activate && export MUJOCO_GL=egl
 mkdir -p runs/table1_detour/runs
 for r in "$@"; do
-  for lane in a b c; do
+  for lane in a b c d; do
     src=runs/table1_detour_$lane/runs/$r
     [ -f $src/done.json ] && [ ! -d runs/table1_detour/runs/$r ] && cp -r $src runs/table1_detour/runs/
   done
@@ -29,7 +29,7 @@ for r in "$@"; do
   d=$R/training/$r; mkdir -p $d
   cp runs/table1_detour/runs/$r/{config.json,done.json,log.csv,train.log,loss.png} $d/ 2>/dev/null
 done
-for lane in a b c; do
+for lane in a b c d; do
   [ -f runs/table1_detour_$lane/manifest.json ] && cp runs/table1_detour_$lane/manifest.json $R/training/manifest_train_$lane.json
 done
 echo "[$(date -u +%T)] evaluated: $*"
