@@ -168,12 +168,24 @@ def test_demonstrations_of_another_operator_are_refused(trained, tmp_path):
     flowing = tmp_path / "flowing"
     result = _tool(
         "--out", flowing, "--positions", "1", "--per-position", "2", "--flow-through",
-        "approach", "--stages", "collect",
+        "approach", "--detour-probability", "1", "--stages", "collect",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr + result.stdout
     summary = json.loads((flowing / "data" / "summary.json").read_text())
-    assert summary["operator"] == {"flow_through": ["approach"]}
+    assert summary["operator"] == {
+        "flow_through": ["approach"],
+        "detour_probability": [1.0],
+        "detoured": 2,
+    }
     assert summary["total"]["lifted"] == 2
+    # The same data under a protocol without detours, or a probability out of range: exit 2.
+    result = _tool(
+        "--out", tmp_path / "straight", "--data", flowing / "data", "--positions", "1",
+        "--per-position", "2", "--flow-through", "approach", "--stages", "collect",
+    )  # fmt: skip
+    assert result.returncode == 2 and "detour probability [1.0]" in result.stderr
+    result = _tool("--out", tmp_path / "y", "--detour-probability", "1.5", "--stages", "collect")
+    assert result.returncode == 2 and "--detour-probability" in result.stderr
 
 
 def test_open_questions_reuse_table1_runs_and_train_the_variants(trained, tmp_path):

@@ -1361,6 +1361,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--trials, --workers, --parallel and --threads must be >= 1")
     if args.average_last < 1:
         parser.error("--average-last must be >= 1")
+    if not 0.0 <= args.detour_probability <= 1.0:
+        parser.error(f"--detour-probability must be in [0, 1], got {args.detour_probability}")
     if args.per_position is not None and args.per_position < 2:
         parser.error("--per-position must be >= 2 (one validation demonstration per position)")
     from sim.scene import PositionError, grid_to_xy
