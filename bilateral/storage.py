@@ -18,7 +18,9 @@ Attributes of the root: ``schema_version``, ``complete`` (True only once everyth
 ``joint_rate_hz`` (500), ``image_rate_hz`` (50), ``object_position`` (grid units),
 ``object_perturbation_m`` (dx, dy), ``seed``, ``split`` ("train" / "val"), ``success_lifted``,
 ``success_placed``, ``duration_s``, ``controller_params`` (TOML text), ``package_version``,
-``mujoco_version``, ``created_utc``, ``safety`` (JSON: counts and events), ``link`` (JSON).
+``mujoco_version``, ``created_utc``, ``safety`` (JSON: counts and events), ``link`` (JSON);
+from bilateral-collect also ``flow_through`` (segment names, "" = none), ``detour_probability``
+and ``detour_m`` (the approach's decoy offset [m], 0 = straight; bilateral.task.Detour).
 
 Crash safety: an episode is written to ``.<name>.<pid>.partial`` in the same directory, flushed
 and fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and
