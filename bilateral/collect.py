@@ -128,6 +128,7 @@ def run_demonstration(
         "flow_through": " ".join(flow_through),
         "detour_probability": float(detour.probability),
         "detour_m": float(plan.detour_m),
+        "detour_until_s": plan.detour_end_s,
         "controller_params": session.params.to_toml(),
         "safety": {
             "counts": dict(session.controller.safety.counts),

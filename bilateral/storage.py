@@ -20,7 +20,8 @@ Attributes of the root: ``schema_version``, ``complete`` (True only once everyth
 ``success_placed``, ``duration_s``, ``controller_params`` (TOML text), ``package_version``,
 ``mujoco_version``, ``created_utc``, ``safety`` (JSON: counts and events), ``link`` (JSON);
 from bilateral-collect also ``flow_through`` (segment names, "" = none), ``detour_probability``
-and ``detour_m`` (the approach's decoy offset [m], 0 = straight; bilateral.task.Detour).
+``detour_m`` (the approach's decoy offset [m], 0 = straight; bilateral.task.Detour) and
+``detour_until_s`` (when the hand is above the decoy [s], 0 = straight).
 
 Crash safety: an episode is written to ``.<name>.<pid>.partial`` in the same directory, flushed
 and fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and

@@ -133,6 +133,11 @@ class JointTrajectory:
     def duration(self) -> float:
         return float(self.times[-1])
 
+    @property
+    def detour_end_s(self) -> float:
+        """When the hand is above the decoy [s] (the first knot); 0 without a detour."""
+        return float(self.times[1]) if self.detour_m else 0.0
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if t >= self.times[-1]:
             last = self.velocities[-1] if self.velocities is not None else 0.0

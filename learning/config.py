@@ -190,6 +190,13 @@ class TrainConfig:
     #: LSTM's exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
     #: (results/flow/analysis.md).
     grad_clip_norm: float = 0.0
+    #: Leave each detoured demonstration's way to its decoy (bilateral.task.Detour) out of the
+    #: next-step loss; its inputs stay, so the LSTM still carries the detour's history into the
+    #: crossing to the object, which is imitated. Not the paper's (its demonstrations do not
+    #: detour). Why: imitating the detour itself gave a policy that swings between the sides
+    #: of the row (results/table1_detour); DART (Laskey et al. 2017) likewise executes its
+    #: perturbations but labels only the supervisor's corrections. Needs detoured data.
+    skip_decoy_leg: bool = False
 
     def validate(self) -> None:
         if self.encoder_chunk_frames < 0:

@@ -11,7 +11,10 @@ For every demonstration:
 4. input x_i = the follower's (theta, omega, tau^res) at sample i, target y_i = the leader's at
    sample i + 1 (the next step, 20 ms later);
 5. sequences are padded by repeating their last value to L = round(mean + 2 std) of the training
-   sequences' lengths; longer sequences are cut, and the number cut is reported.
+   sequences' lengths; longer sequences are cut, and the number cut is reported;
+6. of a demonstration whose approach detoured (bilateral.task.Detour), the number of leading
+   steps whose target lies on the way to the decoy is kept (``decoy_steps``), so the trainer
+   can leave them out of the loss (TrainConfig.skip_decoy_leg).
 
 An episode that cannot be read (corrupt, unfinished, off-schema) is skipped with a warning that
 names it and why (``TrainingSet.skipped``); ``strict=True`` (``bilateral-train --strict``) makes
@@ -70,6 +73,9 @@ class TrainingSet:
     config: BuilderConfig = BuilderConfig()
     #: (file, reason) of every episode left out because it could not be read.
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    #: (S,) leading steps of each sequence whose target (the leader at i + 1) comes before the
+    #: hand is above the decoy of a detoured demonstration; 0 for straight ones. None: zeros.
+    decoy_steps: np.ndarray | None = None
 
     def subset(self, split: str) -> np.ndarray:
         return np.flatnonzero(self.split == split)
@@ -92,9 +98,11 @@ def filter_episode(ep, config: BuilderConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def episode_sequences(ep, config: BuilderConfig, frame_base: int = 0):
-    """(inputs, targets, image_index, offset) for every phase offset of one episode."""
+    """(inputs, targets, image_index, offset, decoy_steps) for every phase offset of one
+    episode (decoy_steps: see TrainingSet.decoy_steps)."""
     leader, follower = filter_episode(ep, config)
     offsets = config.offsets if config.offsets is not None else range(config.decimation)
+    detour_until_s = float(ep.attrs.get("detour_until_s", 0.0))
     sequences = []
     for o in offsets:
         ticks = np.arange(o, ep.n_samples, config.decimation)
@@ -102,7 +110,8 @@ def episode_sequences(ep, config: BuilderConfig, frame_base: int = 0):
             continue
         # Newest frame taken at or before each sample tick.
         frame = np.searchsorted(ep.image_tick, ticks[:-1], side="right") - 1
-        sequences.append((follower[ticks[:-1]], leader[ticks[1:]], frame + frame_base, o))
+        decoy = int(np.sum(ep.time[ticks[1:]] < detour_until_s))
+        sequences.append((follower[ticks[:-1]], leader[ticks[1:]], frame + frame_base, o, decoy))
     return sequences
 
 
@@ -131,8 +140,8 @@ def build_training_set(
     per_seq, frames, frame_base = [], [], 0
     for e, ep in enumerate(episodes):
         frames.append(ep.images)
-        for x, y, idx, o in episode_sequences(ep, config, frame_base):
-            per_seq.append((x, y, idx, o, e, ep.attrs["split"]))
+        for x, y, idx, o, decoy in episode_sequences(ep, config, frame_base):
+            per_seq.append((x, y, idx, o, e, ep.attrs["split"], decoy))
         frame_base += ep.images.shape[0]
     if not per_seq:
         raise DatasetError(f"{source}: the episodes hold no sequences")
@@ -147,7 +156,7 @@ def build_training_set(
     inputs = np.zeros((n, seq_len, N_FEATURES), np.float32)
     targets = np.zeros((n, seq_len, N_FEATURES), np.float32)
     image_index = np.zeros((n, seq_len), np.int64)
-    for k, (x, y, idx, _, _, _) in enumerate(per_seq):
+    for k, (x, y, idx, *_) in enumerate(per_seq):
         m = min(len(x), seq_len)
         for dst, src in ((inputs, x), (targets, y), (image_index, idx)):
             dst[k, :m] = src[:m]
@@ -166,6 +175,7 @@ def build_training_set(
         int(np.sum(lengths > seq_len)),
         config,
         skipped,
+        np.array([min(s[6], seq_len) for s in per_seq]),
     )
 
 

@@ -133,7 +133,7 @@ def export_frames(path: str | Path, config: ExportConfig = ExportConfig()) -> Ex
     offsets = config.builder.offsets or (0,)
     if len(offsets) != 1:
         raise ExportError(f"builder.offsets: one phase offset per export, got {offsets}")
-    ((x, y, frame, o),) = episode_sequences(ep, config.builder)
+    ((x, y, frame, o, _),) = episode_sequences(ep, config.builder)
     ticks = np.arange(o, ep.n_samples, config.builder.decimation)[:-1]
     return ExportedEpisode(
         str(path),

@@ -125,9 +125,17 @@ def future_targets(targets: torch.Tensor, steps: tuple[int, ...]) -> torch.Tenso
     return targets[:, idx]
 
 
-def masked_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def masked_mse(
+    pred: torch.Tensor, target: torch.Tensor, step_weight: torch.Tensor | None = None
+) -> torch.Tensor:
+    """MSE over the loss features (B, T, ..., 24); with ``step_weight`` (B, T) of 0/1, over
+    the steps of weight 1 only (all ones: the plain MSE)."""
     idx = torch.tensor(LOSS_FEATURES, device=pred.device)
-    return torch.mean((pred.index_select(-1, idx) - target.index_select(-1, idx)) ** 2)
+    err = (pred.index_select(-1, idx) - target.index_select(-1, idx)) ** 2
+    if step_weight is None:
+        return torch.mean(err)
+    per_step = err.flatten(2).mean(-1)
+    return (per_step * step_weight).sum() / step_weight.sum().clamp(min=1.0)
 
 
 class Trainer:
@@ -176,6 +184,15 @@ class Trainer:
         self.inputs = torch.as_tensor(data.inputs, device=device)
         self.targets = torch.as_tensor(data.targets, device=device)
         self.image_index = torch.as_tensor(data.image_index, device=device)
+        self.step_weight = None
+        if config.train.skip_decoy_leg:
+            if data.decoy_steps is None or not data.decoy_steps.any():
+                raise ConfigError(
+                    "skip_decoy_leg: the data hold no detoured demonstrations "
+                    "(bilateral-collect --detour-probability; episode attribute detour_until_s)"
+                )
+            steps = np.arange(data.seq_len)[None, :] >= data.decoy_steps[:, None]
+            self.step_weight = torch.as_tensor(steps.astype(np.float32), device=device)
         self.train_rows = data.subset("train")
         self.val_rows = data.subset("val")
         global_batch = config.train.batch_size * self.dist.world
@@ -230,6 +247,12 @@ class Trainer:
         if noise is not None:
             x = x + noise
         return x, self.image_index[rows_t], self.targets[rows_t]
+
+    def _step_weight(self, rows: np.ndarray) -> torch.Tensor | None:
+        """(B, T) loss weight of each step (skip_decoy_leg), or None: every step counts."""
+        if self.step_weight is None:
+            return None
+        return self.step_weight[torch.as_tensor(rows, device=self.device)]
 
     def _predict(self, model, x: torch.Tensor, image_index: torch.Tensor, training=None):
         return model(
@@ -330,20 +353,22 @@ class Trainer:
             feature_noise = feature_noise[mine].to(self.device)
         self.model.train()
         x, image_index, y = self._batch(rows[mine], noise[mine])
+        step_weight = self._step_weight(rows[mine])
         steps = self.config.model.future_steps
         y_future = future_targets(y, steps) if steps else None
         windows, shifts = self.augmentation(epoch, step, rows)
         if windows is not None:
-            x, image_index, y, y_future, feature_noise = clip_windows(
-                x, image_index, y, windows[0][mine], windows[1], y_future, feature_noise
-            )
+            x, image_index, y, y_future, feature_noise, step_weight = clip_windows(
+                x, image_index, y, windows[0][mine], windows[1], y_future, feature_noise,
+                step_weight,
+            )  # fmt: skip
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
         inputs = TrainingInputs(shift, self.frame_noise(epoch, step), feature_noise)
         out = self._predict(self.model, x, image_index, inputs)
-        loss = masked_mse(out.next_step, y)
+        loss = masked_mse(out.next_step, y, step_weight)
         total = loss
         if out.future is not None:
-            future_loss = masked_mse(out.future, y_future)
+            future_loss = masked_mse(out.future, y_future, step_weight)
             total = total + cfg.future_loss_weight * future_loss
         if out.reconstruction_mse is not None:
             total = total + cfg.reconstruction_loss_weight * out.reconstruction_mse
@@ -393,8 +418,10 @@ class Trainer:
         for start in range(0, len(rows), 16):
             chunk = rows[start : start + 16]
             x, image_index, y = self._batch(chunk, None)
-            losses.append(float(masked_mse(self._predict(self.policy, x, image_index), y)))
-            weights.append(len(chunk))
+            step_weight = self._step_weight(chunk)
+            pred = self._predict(self.policy, x, image_index)
+            losses.append(float(masked_mse(pred, y, step_weight)))
+            weights.append(len(chunk) if step_weight is None else float(step_weight.sum()))
         return float(np.average(losses, weights=weights))
 
     # ------------------------------------------------------------------------------- run

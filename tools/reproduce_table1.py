@@ -880,7 +880,7 @@ def demonstration_slope(data: Path) -> float:
     values: dict[float, list[float]] = {}
     for path in list_episodes(data / "episodes"):
         ep = read_episode(path)
-        (x, _, _, _), *_ = episode_sequences(ep, BuilderConfig(offsets=(0,)))
+        (x, *_), *_ = episode_sequences(ep, BuilderConfig(offsets=(0,)))
         values.setdefault(float(ep.attrs["object_position"]), []).append(positional_response(x))
     return response_slope(values)
 
