@@ -22,8 +22,9 @@ seeds=$(echo $mlp $ss | tr ' ' '\n' | sort -u | tr '\n' ' ')
 variants=""; [ -n "$mlp" ] && variants="mlp-w"; [ -n "$ss" ] && variants="$variants ss-w"
 $T --seeds $seeds --variants $variants --stages eval attribution report
 R=results/table1_detour
+rm -f $R/failure_classes.json  # rewritten over every evaluated run
 python tools/failure_classes.py $R/rollouts/* --json $R/failure_classes.json
-python tools/reach_error.py $R/rollouts/* --out $R/reach_error/all
+python tools/reach_error.py $R/rollouts/* --out $R/reach_error/all --force
 mkdir -p $R/training
 for r in "$@"; do
   d=$R/training/$r; mkdir -p $d

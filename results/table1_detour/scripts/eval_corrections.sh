@@ -11,8 +11,9 @@ python tools/reproduce_table1.py --out $R --data runs/table1_detour_mask/data \
   --config results/table1_detour/configs/corrections.toml --checkpoint average \
   --train-minutes 0 0 --reuse runs/table1_detour_mask --eval-seed 0 --no-progress --workers 2 \
   --seeds "$@" --variants mlp-w --stages train eval attribution report
+rm -f $R/failure_classes.json  # rewritten over every evaluated run
 python tools/failure_classes.py $R/rollouts/* --json $R/failure_classes.json
-python tools/reach_error.py $R/rollouts/* --out $R/reach_error/all
+python tools/reach_error.py $R/rollouts/* --out $R/reach_error/all --force
 mkdir -p $R/training
 for s in "$@"; do
   d=$R/training/mlp-w-s$s; mkdir -p $d
