@@ -177,7 +177,7 @@ def add_detour_argument(parser) -> None:
     )
 
 
-def check_flow_through(
+def check_operator(
     out: Path, flow_through: tuple[str, ...], detour_probability: float = 0.0
 ) -> None:
     """ValueError if ``out`` already holds demonstrations of another ``flow_through`` or
@@ -289,7 +289,7 @@ def collect(
     from sim.render import AsyncCamera
 
     detour.validate()
-    check_flow_through(out, flow_through, detour.probability)
+    check_operator(out, flow_through, detour.probability)
     episode_dir = out / "episodes"
     episode_dir.mkdir(parents=True, exist_ok=True)
     session = session or BilateralSession()
@@ -426,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(f"--detour-probability: {exc}")
     try:
-        check_flow_through(args.out, tuple(args.flow_through), detour.probability)
+        check_operator(args.out, tuple(args.flow_through), detour.probability)
     except ValueError as exc:
         parser.error(f"--flow-through / --detour-probability: {exc}")
 
