@@ -561,6 +561,25 @@ def plot_losses(history: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def emulated_bf16_warning(config: Config, device: torch.device) -> str | None:
+    """A warning when ``encoder_bf16`` asks a CPU without native bfloat16 for it.
+
+    oneDNN then emulates bf16 in float32 with conversions around every convolution: on an AMD
+    EPYC with AVX2 only (Zen 3) the first spatial-softmax epoch of the ``table1`` preset took
+    410 s under bf16 (results/table1_select). The setting is kept (it changes the encoder's
+    numerics, so it stays what the configuration says); the warning names the fix."""
+    if not config.train.encoder_bf16 or device.type != "cpu":
+        return None
+    if torch.ops.mkldnn._is_mkldnn_bf16_supported():
+        return None
+    capability = torch.backends.cpu.get_cpu_capability()
+    return (
+        f"warning: [train] encoder_bf16 is on, but this CPU ({capability}) has no native "
+        "bfloat16: the encoder's convolutions are emulated and much slower than float32; set "
+        "[train] encoder_bf16 = false in --config (BENCHMARKS.md, trainer)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
@@ -678,6 +697,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{data.n_cut} of {len(data.lengths)} sequences were longer than the padded "
             f"length {data.seq_len} and were cut"
         )
+    bf16_note = emulated_bf16_warning(config, device)
+    if bf16_note and dist.main:
+        print(bf16_note)
     args.out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.train.seed)
     if device.type == "cpu":

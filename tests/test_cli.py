@@ -1,4 +1,4 @@
-"""The eight commands share one vocabulary: the same flag means the same thing, one overwrite rule
+"""The nine commands share one vocabulary: the same flag means the same thing, one overwrite rule
 (refuse unless --force; collect appends), and a clean stop with exit 130 on SIGTERM."""
 
 import json
@@ -15,14 +15,16 @@ COMMANDS = {
     "bilateral-train": "learning.train",
     "bilateral-run": "learning.autonomous",
     "bilateral-eval": "learning.evaluate",
+    "bilateral-select": "learning.selection",
     "bilateral-attribution": "learning.attribution",
     "bilateral-export": "learning.export",
     "bilateral-view": "bilateral.view",
 }
 FORCE = ["bilateral-replay", "bilateral-train", "bilateral-run", "bilateral-eval",
-         "bilateral-attribution", "bilateral-export", "bilateral-view"]  # fmt: skip
-NO_PROGRESS = ["bilateral-collect", "bilateral-train", "bilateral-eval", "bilateral-attribution",
-               "bilateral-export"]  # fmt: skip
+         "bilateral-select", "bilateral-attribution", "bilateral-export",
+         "bilateral-view"]  # fmt: skip
+NO_PROGRESS = ["bilateral-collect", "bilateral-train", "bilateral-eval", "bilateral-select",
+               "bilateral-attribution", "bilateral-export"]  # fmt: skip
 VIDEO_PATH = ["bilateral-replay", "bilateral-run"]
 RUN_OPTIONS = ["--interpolate", "--link", "--delay-ms", "--outage", "--watchdog-ms", "--max-age-ms"]
 

@@ -1234,3 +1234,19 @@ def test_the_reconstruction_loss_is_the_decoders_mse_and_reaches_the_encoder(dat
     log = (tmp_path / "log.csv").read_text().splitlines()
     assert "train_reconstruction_loss" in log[0].split(",")
     assert float(log[1].split(",")[-1]) > 0
+
+
+def test_bf16_encoder_on_a_cpu_without_native_bf16_is_warned_about():
+    """The table1 preset asks for bf16 autocast; where oneDNN has no native bf16 (AVX2-only
+    CPUs) it is emulated and slower than float32, and training says so and names the fix."""
+    from learning.train import emulated_bf16_warning
+
+    config = preset("table1", "spatial-softmax")
+    assert config.train.encoder_bf16
+    cpu = torch.device("cpu")
+    note = emulated_bf16_warning(config, cpu)
+    assert (note is None) == torch.ops.mkldnn._is_mkldnn_bf16_supported()
+    if note is not None:
+        assert "encoder_bf16 = false" in note and torch.backends.cpu.get_cpu_capability() in note
+    off = replace(config, train=replace(config.train, encoder_bf16=False))
+    assert emulated_bf16_warning(off, cpu) is None

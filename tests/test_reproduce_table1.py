@@ -433,3 +433,38 @@ def test_the_average_checkpoint_is_made_and_evaluated(trained, tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert any(c.startswith("bilateral-average --run") for c in manifest["commands"])
     assert "newest 2 kept checkpoints" in (out / "report.md").read_text()
+
+
+def test_select_stage_validates_each_models_seeds_apart_from_the_evaluation(trained, tmp_path):
+    """--validation-seed: the seeds of a model are rolled out at the training positions with
+    that seed (never the evaluation's), the choice is written per model and reported."""
+    import shutil
+
+    from robot_model import seeds
+
+    out = tmp_path / "select"
+    shutil.copytree(trained[0], out)
+    two = [*SMALL[:-1], "0", "1", "--variants", "mlp-w"]
+    refused = _tool("--out", out, *two, "--stages", "select", "--validation-seed", "0")
+    assert refused.returncode == 2 and "evaluation's seed" in refused.stderr
+    result = _tool(
+        "--out", out, *two, "--stages", "train", "select", "eval", "report",
+        "--validation-seed", "1000", "--validation-trials", "1",
+        "--eval-positions", "2", "--trials", "1", "--workers", "1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    selection = json.loads((out / "selection" / "mlp-w" / "selection.json").read_text())
+    assert selection["seed"] == 1000 and selection["positions"] == [0.0, 4.0]
+    assert sorted(r["run"] for r in selection["ranking"]) == ["mlp-w-s0", "mlp-w-s1"]
+    assert selection["selected_run"] == selection["ranking"][0]["run"]
+    for row in (out / "selection" / "mlp-w" / "rollouts").rglob("p*_t*.json"):
+        rollout = json.loads(row.read_text())
+        assert rollout["position"] in (0.0, 4.0)  # the training positions, not the table's
+        assert rollout["seed"] == seeds.rollout_seed(1000, rollout["trial"], rollout["position"])
+    assert len(list((out / "selection" / "mlp-w" / "rollouts").rglob("p*_t*.json"))) == 4
+    report = (out / "report.md").read_text()
+    assert "## The seed chosen by closed-loop validation" in report
+    lifted = {r["seed"]: r["lifted"] for r in selection["ranking"]}
+    assert f"| mlp-w | s0 {lifted[0]}/2, s1 {lifted[1]}/2 | {selection['selected_run']} |" in report
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "select" in manifest["stages"]

@@ -13,10 +13,13 @@ Stages (each resumable: a killed run continues where it was when started again w
 2. ``train``: ``OUT/runs/<encoder>-<w|wo>-s<seed>/``, ``--parallel`` trainings at a time as
    ``bilateral-train`` processes (``--resume`` when a run has a ``last.pt``), each with its wall
    budget; ``done.json`` marks a finished training;
-3. ``eval``: one ``bilateral-eval`` table of every trained model (rows = models x seeds),
+3. ``select`` (only with ``--validation-seed``): each model's seeds rolled out at the training
+   positions with that perturbation seed (``bilateral-select``), ``OUT/selection/<model>/``;
+   the report names the seed that validates best beside every seed's row;
+4. ``eval``: one ``bilateral-eval`` table of every trained model (rows = models x seeds),
    ``OUT/success.{json,csv,md,png}``; finished rollouts are reused on resume;
-4. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
-5. ``report``: ``OUT/report.md`` (our table beside the paper's, per position; spread over seeds;
+5. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
+6. ``report``: ``OUT/report.md`` (our table beside the paper's, per position; spread over seeds;
    the attribution heatmaps; loss curves; diagnostics of what fails) and ``OUT/manifest.json``
    (commit, commands, configs, dataset summary, wall time per stage, machine). The evaluated
    checkpoints are copied (weights only) to ``OUT/models/`` when each is at most 5 MB.
@@ -348,6 +351,10 @@ class Protocol:
     eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
     eval_trials: int = 5
     eval_seed: int = 0
+    #: Perturbation seed of the closed-loop validation that chooses among each model's training
+    #: seeds (stage ``select``, learning.selection); None: no selection (the paper's protocol).
+    validation_seed: int | None = None
+    validation_trials: int = 5  # per training position
     workers: int = 2
     parallel: int = 2  # trainings at a time
     threads: int = 1  # torch threads per training
@@ -824,6 +831,99 @@ def stage_eval(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest,
     return report
 
 
+def stage_select(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress: bool):
+    """Closed-loop validation of each model's seeds at the training positions
+    (``bilateral-select``): ``OUT/selection/<model>/selection.json`` where a model has two or
+    more finished seeds. Never the evaluation's seed (refused on the command line)."""
+    from learning.evaluate import evaluate
+    from learning.selection import rank_candidates, selection_markdown
+
+    t0 = time.perf_counter()
+    for variant in proto.variants():
+        seed_of = {proto.run_name(variant, seed): seed for seed in proto.seeds}
+        mine = [run for run in runs if run.name in seed_of]
+        if len(mine) < 2:
+            log(f"select: {variant.name} has {len(mine)} finished seed(s); nothing to choose")
+            continue
+        policies = [evaluated_checkpoint(run, proto, manifest) for run in mine]
+        where = out / "selection" / variant.name
+        log(
+            f"select: {variant.name}: {len(mine)} seeds x {len(proto.positions)} training "
+            f"positions x {proto.validation_trials} trials, seed {proto.validation_seed}"
+        )
+        manifest.command(
+            ["bilateral-select", "--policy", *policies, "--positions", *proto.positions,
+             "--trials", proto.validation_trials, "--seed", proto.validation_seed,
+             "--workers", proto.workers, "--out", where, "--resume"]
+        )  # fmt: skip
+        report = evaluate(
+            policies,
+            list(proto.positions),
+            proto.validation_trials,
+            where,
+            proto.workers,
+            proto.validation_seed,
+            progress=progress,
+            resume=True,
+            rollout_names=[run.name for run in mine],
+        )
+        seeds = {str(p): seed_of[run.name] for p, run in zip(policies, mine, strict=True)}
+        rows = rank_candidates(report, seeds)
+        for row in rows:
+            row["run"] = Path(row["path"]).parent.name
+        selection = {
+            "rule": "most lifted, then most placed, then the lower training seed",
+            "positions": list(proto.positions),
+            "trials": proto.validation_trials,
+            "seed": proto.validation_seed,
+            "selected": rows[0]["path"],
+            "selected_run": rows[0]["run"],
+            "ranking": rows,
+        }
+        (where / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
+        (where / "selection.md").write_text(
+            selection_markdown(rows, list(proto.positions), proto.validation_trials,
+                               proto.validation_seed)
+        )  # fmt: skip
+        log(f"select: {variant.name}: {rows[0]['run']} ({rows[0]['lifted']}/{rows[0]['rollouts']})")
+    manifest.stage("select", time.perf_counter() - t0)
+
+
+def _selection_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
+    """The seed each model's closed-loop validation chose, and its row of the table."""
+    found = sorted((out / "selection").glob("*/selection.json"))
+    if not found:
+        return []
+    lines = [
+        "## The seed chosen by closed-loop validation",
+        "",
+        f"Each model's seeds rolled out at the training positions "
+        f"{', '.join(f'{p:g}' for p in proto.positions)} x {proto.validation_trials} trials "
+        f"with perturbation seed {proto.validation_seed} (never the evaluation's "
+        f"{proto.eval_seed}); the rule: most lifted, then most placed, then the lower seed "
+        "(`bilateral-select`, `selection/<model>/`). Positions between the training positions "
+        "are unseen by the choice.",
+        "",
+        "| model | validation lifted per seed | chosen | its success | its lowest position | "
+        "mean over seeds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for path in found:
+        sel = json.loads(path.read_text())
+        ranked = sorted(sel["ranking"], key=lambda r: r["seed"])
+        per_seed = ", ".join(f"s{r['seed']} {r['lifted']}/{r['rollouts']}" for r in ranked)
+        chosen = by_run.get(sel["selected_run"])
+        totals = [100 * by_run[r["run"]]["total"] for r in ranked if r["run"] in by_run]
+        if chosen is None:
+            cells = "not evaluated | - "
+        else:
+            cells = f"{100 * chosen['total']:.1f} % | {min(_rates(chosen, positions)):.0f} % "
+        mean = f"{np.mean(totals):.1f} %" if totals else "-"
+        chosen_run = sel["selected_run"]
+        lines.append(f"| {path.parent.name} | {per_seed} | {chosen_run} | {cells}| {mean} |")
+    return lines + [""]
+
+
 def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest) -> None:
     from learning.attribution import attribution_matrix, plot_matrix
     from learning.checkpoint import policy_from_checkpoint
@@ -936,6 +1036,7 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         lines += _table1_section(proto, report["positions"], by_run)
     else:
         lines += _questions_section(out, proto, report["positions"], by_run)
+    lines += _selection_section(out, proto, report["positions"], by_run)
     lines += ["![success per position](success.png)", ""]
     lines += _diagnostics_section(out, proto, runs, by_run)
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -1331,6 +1432,19 @@ def main(argv: list[str] | None = None) -> int:
         "--eval-positions", type=float, nargs="+", help="evaluation positions (default the 11)"
     )
     parser.add_argument("--eval-seed", type=int, default=0, help="base seed of the perturbations")
+    parser.add_argument(
+        "--validation-seed",
+        type=int,
+        help="choose among each model's training seeds by closed-loop validation at the "
+        "training positions with this perturbation seed (stage select, bilateral-select; "
+        "e.g. 1000; must differ from --eval-seed; default: no selection, as in the paper)",
+    )
+    parser.add_argument(
+        "--validation-trials",
+        type=int,
+        default=5,
+        help="validation trials per training position (default 5)",
+    )
     add_flow_through_argument(
         parser,
         "collect demonstrations whose operator passes the end of these segments without "
@@ -1351,9 +1465,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stages",
         nargs="+",
-        choices=("collect", "train", "eval", "attribution", "report"),
-        default=["collect", "train", "eval", "attribution", "report"],
-        help="stages to run (default all, in order)",
+        choices=("collect", "train", "select", "eval", "attribution", "report"),
+        default=["collect", "train", "select", "eval", "attribution", "report"],
+        help="stages to run (default all, in order; select only with --validation-seed)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
@@ -1361,6 +1475,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--trials, --workers, --parallel and --threads must be >= 1")
     if args.average_last < 1:
         parser.error("--average-last must be >= 1")
+    if args.validation_trials < 1:
+        parser.error("--validation-trials must be >= 1")
+    if args.validation_seed is not None and args.validation_seed == args.eval_seed:
+        parser.error(
+            f"--validation-seed {args.validation_seed} is the evaluation's seed: the choice "
+            "would see the rollouts it is judged by; pick another (e.g. 1000)"
+        )
     if not 0.0 <= args.detour_probability <= 1.0:
         parser.error(f"--detour-probability must be in [0, 1], got {args.detour_probability}")
     if args.per_position is not None and args.per_position < 2:
@@ -1406,6 +1527,8 @@ def main(argv: list[str] | None = None) -> int:
         eval_positions=tuple(args.eval_positions) if args.eval_positions else None,
         eval_trials=args.trials,
         eval_seed=args.eval_seed,
+        validation_seed=args.validation_seed,
+        validation_trials=args.validation_trials,
         flow_through=tuple(args.flow_through),
         detour_probability=args.detour_probability,
         workers=args.workers,
@@ -1460,6 +1583,9 @@ def _run(args, proto: Protocol, out: Path) -> int:
             manifest.save()
         if "train" in args.stages:
             runs = stage_train(out, proto, manifest, budget)
+        if "select" in args.stages and proto.validation_seed is not None:
+            budget.check("select")
+            stage_select(out, proto, runs, manifest, not args.no_progress)
         if "eval" in args.stages:
             budget.check("eval")
             stage_eval(out, proto, runs, manifest, not args.no_progress)

@@ -1,0 +1,254 @@
+"""Choosing among trained policies by closed-loop validation rollouts (``tools/select_policy.py``).
+
+Validation MSE does not tell a policy that follows the object from one that repeats the mean
+motion (the paper, Discussion; results/table1_seeds: the lowest validation loss belonged to a
+41.8 % seed, against 85.5 %). A few rollouts at the positions the demonstrations were taken at
+do (results/table1_select): they are the validation set a user has without touching the
+positions an evaluation tests generalisation on. This module ranks the rows of a
+``bilateral-eval`` report of such rollouts and summarises what the rule gives when the
+candidates are also evaluated elsewhere.
+
+The rule: most objects lifted; ties go to more rollouts "placed" (the object set down at its
+place, a stricter criterion), then to the lower training seed, then to the path's name, so the
+choice never depends on the order the candidates were given in.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+#: The paper's training positions (Task design: demonstrations at 0-4, 4 + 1 per position).
+TRAINING_POSITIONS = (0.0, 1.0, 2.0, 3.0, 4.0)
+#: The perturbation seed of validation rollouts. No committed table is evaluated with it
+#: (Table I's seed is 0; 1 and 3 served as checks), so validation and report never share a
+#: rollout.
+VALIDATION_SEED = 1000
+
+
+def training_seed(state: dict) -> int | None:
+    """The training seed recorded in a checkpoint's config, or None."""
+    seed = state.get("config", {}).get("train", {}).get("seed")
+    return None if seed is None else int(seed)
+
+
+def rank_candidates(report: dict, seeds: dict[str, int | None] | None = None) -> list[dict]:
+    """Rows of a ``bilateral-eval`` report, best first, by the rule of this module.
+
+    ``seeds`` maps a row's path to its training seed (missing or None sorts after any seed).
+    Each row: path, lifted, placed, rollouts, success (lifted / rollouts), seed, rank (1 = the
+    selected one)."""
+    seeds = seeds or {}
+    rows = []
+    for path, model in report["models"].items():
+        rollouts = model["rollouts"]
+        if not rollouts:
+            raise ValueError(f"{path}: no validation rollouts in the report")
+        lifted = sum(bool(r["lifted"]) for r in rollouts)
+        placed = sum(bool(r["placed"]) for r in rollouts)
+        rows.append(
+            {
+                "path": str(path),
+                "lifted": lifted,
+                "placed": placed,
+                "rollouts": len(rollouts),
+                "success": lifted / len(rollouts),
+                "seed": seeds.get(str(path)),
+            }
+        )
+    counts = {r["rollouts"] for r in rows}
+    if len(counts) > 1:
+        raise ValueError(f"candidates have different numbers of rollouts {sorted(counts)}")
+
+    def key(row: dict) -> tuple:
+        seed = row["seed"]
+        return (-row["lifted"], -row["placed"], math.inf if seed is None else seed, row["path"])
+
+    rows.sort(key=key)
+    for rank, row in enumerate(rows, start=1):
+        row["rank"] = rank
+    return rows
+
+
+def procedure_expectation(
+    validation: dict[str, tuple[int, int, int]], reported: dict[str, float], k: int
+) -> dict:
+    """What "train ``k`` seeds, keep the one that validates best" gives, over every k-subset.
+
+    ``validation`` maps a candidate to (lifted, placed, seed) of its validation rollouts,
+    ``reported`` the same candidates to a success measured elsewhere (e.g. Table I's 11 x 5).
+    Returns the mean, lowest and highest reported success of the selected candidate over all
+    ``C(n, k)`` subsets, and how many subsets there were. ``k = 1`` is the plain mean."""
+    names = sorted(validation)
+    if set(names) != set(reported):
+        raise ValueError("validation and reported must name the same candidates")
+    if not 1 <= k <= len(names):
+        raise ValueError(f"k must be in 1..{len(names)}, got {k}")
+    picked = []
+    for subset in itertools.combinations(names, k):
+        best = min(
+            subset,
+            key=lambda n: (-validation[n][0], -validation[n][1], validation[n][2], n),
+        )
+        picked.append(reported[best])
+    return {
+        "k": k,
+        "subsets": len(picked),
+        "mean": sum(picked) / len(picked),
+        "min": min(picked),
+        "max": max(picked),
+    }
+
+
+def selection_markdown(rows: list[dict], positions: list[float], trials: int, seed: int) -> str:
+    """The ranking as a Markdown table, selected row first."""
+    where = ", ".join(f"{p:g}" for p in positions)
+    lines = [
+        f"Validation: positions {where}, {trials} trials each, perturbation seed {seed}.",
+        "",
+        "| rank | checkpoint | training seed | lifted | placed | success |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        name = Path(row["path"]).as_posix()
+        seed_text = "-" if row["seed"] is None else str(row["seed"])
+        mark = " **(selected)**" if row["rank"] == 1 else ""
+        lines.append(
+            f"| {row['rank']} | `{name}`{mark} | {seed_text} | {row['lifted']}/{row['rollouts']}"
+            f" | {row['placed']}/{row['rollouts']} | {100 * row['success']:.1f} % |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def rollout_names(paths: list[Path]) -> list[str]:
+    """A distinct folder name under ``OUT/rollouts/`` per checkpoint: its stem, or
+    ``<parent>_<stem>`` where stems repeat (``runs/*/average.pt``), or an index prefix."""
+    stems = [p.stem for p in paths]
+    if len(set(stems)) == len(stems):
+        return stems
+    named = [f"{p.parent.name}_{p.stem}" for p in paths]
+    if len(set(named)) == len(named):
+        return named
+    return [f"{i}_{n}" for i, n in enumerate(named)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import json
+    import sys
+
+    from learning.checkpoint import CheckpointError, load_checkpoint
+    from learning.evaluate import Interrupted, evaluate
+    from sim.scene import PositionError, grid_to_xy
+
+    parser = argparse.ArgumentParser(
+        prog="bilateral-select",
+        description="Choose among trained policies (training seeds, checkpoints) by "
+        "closed-loop validation rollouts at the training positions: most objects lifted, then "
+        "most placed, then the lower training seed. Writes bilateral-eval's success table of "
+        "the validation rollouts and selection.{json,md} into OUT.",
+        epilog="Keep the validation seed apart from the seed of any table you report "
+        "(Table I's is 0); the positions default to the paper's training positions, so the "
+        "positions between them stay unseen by the choice.",
+    )
+    parser.add_argument(
+        "--policy",
+        type=Path,
+        nargs="+",
+        required=True,
+        action="extend",
+        help="candidate checkpoints (at least 2)",
+    )
+    parser.add_argument(
+        "--positions",
+        type=float,
+        nargs="+",
+        default=list(TRAINING_POSITIONS),
+        help="validation positions (default: the training positions 0 1 2 3 4)",
+    )
+    parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=VALIDATION_SEED,
+        help=f"perturbation seed of the validation rollouts (default {VALIDATION_SEED})",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--workers", type=int, default=1, help="parallel processes")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite an existing selection")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    resolved = [p.resolve() for p in args.policy]
+    if len(set(resolved)) != len(resolved):
+        parser.error("--policy: a checkpoint is given twice")
+    if len(args.policy) < 2:
+        parser.error("--policy: give at least two candidates to choose from")
+    if args.trials < 1 or args.workers < 1:
+        parser.error("--trials and --workers must be >= 1")
+    try:
+        for p in args.positions:
+            grid_to_xy(p)
+    except PositionError as exc:
+        parser.error(f"--positions: {exc}")
+    if (args.out / "selection.json").exists() and not (args.force or args.resume):
+        parser.exit(
+            2,
+            f"bilateral-select: error: {args.out / 'selection.json'} exists; pass --resume to "
+            "continue it or --force to overwrite\n",
+        )
+    try:
+        seeds = {str(p): training_seed(load_checkpoint(p)) for p in args.policy}
+    except CheckpointError as exc:
+        print(f"bilateral-select: error: {exc}", file=sys.stderr)
+        return 2
+    from bilateral.signals import graceful_stop
+
+    try:
+        with graceful_stop() as stop:
+            report = evaluate(
+                args.policy,
+                args.positions,
+                args.trials,
+                args.out,
+                args.workers,
+                args.seed,
+                progress=not args.no_progress,
+                resume=args.resume,
+                rollout_names=rollout_names(args.policy),
+                stop=stop,
+            )
+    except Interrupted as exc:
+        print(
+            f"bilateral-select: stopped by {exc}; finished rollouts are in {args.out}/rollouts/ "
+            "(run again with --resume to continue)",
+            file=sys.stderr,
+        )
+        return 130
+    rows = rank_candidates(report, seeds)
+    selection = {
+        "rule": "most lifted, then most placed, then the lower training seed",
+        "positions": [float(p) for p in args.positions],
+        "trials": args.trials,
+        "seed": args.seed,
+        "selected": rows[0]["path"],
+        "ranking": rows,
+    }
+    (args.out / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
+    table = selection_markdown(rows, args.positions, args.trials, args.seed)
+    (args.out / "selection.md").write_text(table)
+    print(table)
+    print(f"wrote {args.out}/selection.json, selection.md and the validation's success table")
+    print(rows[0]["path"])
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

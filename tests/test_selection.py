@@ -1,0 +1,132 @@
+"""bilateral-select: choosing a trained policy by closed-loop validation rollouts."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from learning.selection import procedure_expectation, rank_candidates, rollout_names
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _report(outcomes: dict[str, list[tuple[bool, bool]]]) -> dict:
+    """A report laid out as bilateral-eval writes it: per path, (lifted, placed) per rollout."""
+    return {
+        "positions": [2.0],
+        "trials": 4,
+        "models": {
+            path: {"rollouts": [{"lifted": lifted, "placed": placed} for lifted, placed in rows]}
+            for path, rows in outcomes.items()
+        },
+    }
+
+
+def test_ranking_is_lifted_then_placed_then_seed_in_any_order():
+    outcomes = {
+        "a.pt": [(True, False), (True, False), (False, False), (False, False)],  # 2 lifted
+        "b.pt": [(True, True), (True, False), (False, False), (False, False)],  # 2, 1 placed
+        "c.pt": [(True, True), (True, False), (False, False), (False, False)],  # as b
+        "d.pt": [(True, False), (True, True), (True, False), (False, False)],  # 3 lifted
+    }
+    seeds = {"a.pt": 0, "b.pt": 5, "c.pt": 2, "d.pt": 9}
+    expected = ["d.pt", "c.pt", "b.pt", "a.pt"]
+    for order in (list(outcomes), list(reversed(outcomes))):
+        rows = rank_candidates(_report({k: outcomes[k] for k in order}), seeds)
+        assert [r["path"] for r in rows] == expected
+        assert [r["rank"] for r in rows] == [1, 2, 3, 4]
+    best = rank_candidates(_report(outcomes), seeds)[0]
+    assert (best["lifted"], best["placed"], best["rollouts"]) == (3, 1, 4)
+    assert best["success"] == pytest.approx(0.75)
+    # A candidate without a recorded seed loses a full tie to one with a seed.
+    rows = rank_candidates(_report({"x.pt": outcomes["b.pt"], "y.pt": outcomes["c.pt"]}),
+                           {"x.pt": None, "y.pt": 7})  # fmt: skip
+    assert rows[0]["path"] == "y.pt"
+
+
+def test_ranking_refuses_unequal_or_empty_validation():
+    with pytest.raises(ValueError, match="different numbers of rollouts"):
+        rank_candidates(_report({"a.pt": [(True, True)], "b.pt": [(True, True), (False, False)]}))
+    with pytest.raises(ValueError, match="b.pt: no validation rollouts"):
+        rank_candidates(_report({"a.pt": [(True, True)], "b.pt": []}))
+
+
+def test_procedure_expectation_over_subsets():
+    # Validation (lifted, placed, seed) and a success measured elsewhere.
+    validation = {"s0": (24, 20, 0), "s1": (10, 5, 1), "s2": (12, 3, 2), "s3": (22, 15, 3)}
+    reported = {"s0": 0.9, "s1": 0.4, "s2": 0.3, "s3": 0.8}
+    one = procedure_expectation(validation, reported, 1)
+    assert one["subsets"] == 4 and one["mean"] == pytest.approx(0.6)  # the plain mean
+    two = procedure_expectation(validation, reported, 2)
+    # Pairs: s0 wins its 3, s3 beats s1 and s2, s2 (12 lifted) beats s1: 0.9*3 + 0.8*2 + 0.3.
+    assert two["subsets"] == 6 and two["mean"] == pytest.approx((2.7 + 1.6 + 0.3) / 6)
+    assert (two["min"], two["max"]) == (0.3, 0.9)
+    assert procedure_expectation(validation, reported, 4)["mean"] == pytest.approx(0.9)
+    with pytest.raises(ValueError, match="k must be in 1..4"):
+        procedure_expectation(validation, reported, 5)
+    with pytest.raises(ValueError, match="same candidates"):
+        procedure_expectation(validation, {"s0": 0.9}, 1)
+
+
+def test_rollout_folder_names_are_distinct():
+    assert rollout_names([Path("m/a.pt"), Path("m/b.pt")]) == ["a", "b"]
+    runs = [Path("runs/ss-w-s0/average.pt"), Path("runs/ss-w-s1/average.pt")]
+    assert rollout_names(runs) == ["ss-w-s0_average", "ss-w-s1_average"]
+    same = [Path("x/r/average.pt"), Path("y/r/average.pt")]
+    assert rollout_names(same) == ["0_r_average", "1_r_average"]
+
+
+def test_select_picks_the_checkpoint_that_lifts_in_real_rollouts(tmp_path):
+    """Two committed checkpoints of one recipe: at position 2, Table I's evaluation (seed 0)
+    lifted the object in all 5 trials of mlp-w-s0 and in none of mlp-w-s1. Validation there
+    (real MuJoCo rollouts of the committed weights) must pick s0, whatever the order."""
+    models = ROOT / "results" / "table1_recon" / "models"
+    table = json.loads((ROOT / "results" / "table1_recon" / "success.json").read_text())
+    rates = {Path(p).parent.name: m["positions"]["2"]["success_rate"] for p, m in
+             table["models"].items()}  # fmt: skip
+    assert rates["mlp-w-s0"] == 1.0 and rates["mlp-w-s1"] == 0.0  # the premise, committed
+    out = tmp_path / "select"
+    args = [sys.executable, "-m", "learning.selection", "--policy", str(models / "mlp-w-s1.pt"),
+            str(models / "mlp-w-s0.pt"), "--positions", "2", "--trials", "1", "--seed", "0",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    done = subprocess.run(args, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    selection = json.loads((out / "selection.json").read_text())
+    assert Path(selection["selected"]).name == "mlp-w-s0.pt"
+    assert done.stdout.strip().splitlines()[-1] == selection["selected"]
+    ranking = {Path(r["path"]).name: r for r in selection["ranking"]}
+    assert ranking["mlp-w-s0.pt"]["lifted"] == 1 and ranking["mlp-w-s1.pt"]["lifted"] == 0
+    assert ranking["mlp-w-s0.pt"]["seed"] == 0 and ranking["mlp-w-s1.pt"]["seed"] == 1
+    assert (out / "success.json").exists() and (out / "rollouts" / "mlp-w-s0").is_dir()
+    # Nothing on disk is overwritten without --force; --resume reuses the rollouts.
+    before = (out / "selection.json").read_bytes()
+    refused = subprocess.run(args, capture_output=True, text=True)
+    assert refused.returncode == 2 and "--force" in refused.stderr
+    assert (out / "selection.json").read_bytes() == before
+    assert subprocess.run(args + ["--resume"], capture_output=True).returncode == 0
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--policy", "{a}"], "at least two"),
+        (["--policy", "{a}", "{a}"], "given twice"),
+        (["--policy", "{a}", "{missing}"], "missing.pt"),
+        (["--policy", "{a}", "{b}", "--positions", "9"], "--positions"),
+        (["--policy", "{a}", "{b}", "--trials", "0"], "--trials"),
+    ],
+)
+def test_select_bad_input_exits_2_and_names_it(tmp_path, extra, message):
+    models = ROOT / "results" / "table1_recon" / "models"
+    names = {"a": models / "mlp-w-s0.pt", "b": models / "mlp-w-s1.pt",
+             "missing": tmp_path / "missing.pt"}  # fmt: skip
+    argv = [a.format(**{k: str(v) for k, v in names.items()}) for a in extra]
+    done = subprocess.run(
+        [sys.executable, "-m", "learning.selection", "--out", str(tmp_path / "o"), *argv],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert not (tmp_path / "o" / "selection.json").exists()
