@@ -149,6 +149,44 @@ def main() -> int:
             "selected_meets_goal": goal,
             "expectation": expectations,
         }
+    pooled = [r for data in out["models"].values() for r in data["seeds"]]
+    val = [r["lifted"] / r["rollouts"] for r in pooled]
+    held = [r["table_held_out"] for r in pooled]
+    total = [r["table_total"] for r in pooled]
+    r_held = float(np.corrcoef(val, held)[0, 1])
+    r_total = float(np.corrcoef(val, total)[0, 1])
+    diff = [r["lifted"] / r["rollouts"] - r["table_training"] for r in pooled]
+    # Two independent 25-rollout estimates of one success p differ by sqrt(2 p (1-p) / 25).
+    expected = [np.sqrt(2 * max(v * (1 - v), 1e-9) / 25) for v in val]
+    md += [
+        "## Pooled over every checkpoint",
+        "",
+        f"Over all {len(pooled)} checkpoints (four models): Pearson r of the validation success "
+        f"with Table I's held-out six {r_held:.2f}, with its total {r_total:.2f}. At the same "
+        "five positions, validation (seed 1000) minus Table I (seed 0): RMS "
+        f"{100 * np.sqrt(np.mean(np.square(diff))):.1f} points, against "
+        f"{100 * np.sqrt(np.mean(np.square(expected))):.1f} expected from two independent "
+        "25-rollout samples of the same success (binomial): "
+        + (
+            "the two agree as well as sampling allows."
+            if np.sqrt(np.mean(np.square(diff))) <= 1.25 * np.sqrt(np.mean(np.square(expected)))
+            else "they differ by more than sampling explains."
+        ),
+        "",
+        "| checkpoint | validation [%] | Table I at positions 0-4 [%] | difference |",
+        "|---|---|---|---|",
+    ]
+    for r, v, d in zip(pooled, val, diff, strict=True):
+        md.append(
+            f"| {r['run']} | {100 * v:.0f} | {100 * r['table_training']:.0f} | {100 * d:+.0f} |"
+        )
+    md.append("")
+    out["pooled"] = {
+        "pearson_held_out": r_held,
+        "pearson_total": r_total,
+        "rms_difference_same_positions": float(np.sqrt(np.mean(np.square(diff)))),
+        "rms_expected_binomial": float(np.sqrt(np.mean(np.square(expected)))),
+    }
     (HERE / "analysis.md").write_text("\n".join(md) + "\n")
     (HERE / "analysis.json").write_text(json.dumps(out, indent=1) + "\n")
     _plot(out)
