@@ -6,6 +6,7 @@
 cd /work/main && source .venv/bin/activate && export MUJOCO_GL=egl
 for s in 4 5; do
   R=results/table1_select/runs/mlp-w-s$s; O=results/table1_select/checkpoints/mlp-w-s$s
+  mkdir -p $O
   bilateral-select --out $O --workers 2 --resume --no-progress --policy $R/average.pt \
     $R/epoch_0210.pt $R/epoch_0220.pt $R/epoch_0230.pt $R/epoch_0240.pt $R/epoch_0250.pt \
     $R/epoch_0260.pt $R/epoch_0270.pt $R/epoch_0280.pt $R/epoch_0290.pt $R/epoch_0300.pt \
