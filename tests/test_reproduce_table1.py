@@ -54,6 +54,7 @@ def test_collect_and_train_all_four_models(trained):
     assert packages["torch"] == torch.__version__
     if Path("/proc/cpuinfo").exists():
         assert manifest["machine"]["cpu_model"] in Path("/proc/cpuinfo").read_text()
+    assert manifest["machine"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
 
 
 def test_resume_skips_finished_work_and_resumes_a_killed_training(trained):

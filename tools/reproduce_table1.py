@@ -413,6 +413,13 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def cpu_capability() -> str | None:
+    """The vector instruction set torch's CPU kernels use here (e.g. AVX2, AVX512)."""
+    import torch
+
+    return torch.backends.cpu.get_cpu_capability()
+
+
 def cpu_model() -> str | None:
     """The CPU's model name (Linux ``/proc/cpuinfo``): training speed differs by about 2x
     between the machines this project runs on (an AMX Xeon, an AMD EPYC), so timings name it."""
@@ -446,6 +453,9 @@ class Manifest:
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
             "cpu_model": cpu_model(),
+            # "AMD EPYC" alone does not tell AVX2 from AVX-512 (bf16 is emulated on the first:
+            # BENCHMARKS.md), and the kernels torch picks, so the closed loop's last bits.
+            "cpu_capability": cpu_capability(),
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
         }
