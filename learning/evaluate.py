@@ -285,38 +285,69 @@ def _plot(path: Path, report: dict) -> None:
     plt.close(fig)
 
 
+def add_rollout_arguments(
+    parser: argparse.ArgumentParser,
+    policy_help: str,
+    positions: list[float],
+    positions_help: str,
+    seed: int,
+    seed_help: str,
+) -> None:
+    """The flags bilateral-eval and bilateral-select share: --policy, --positions, --trials,
+    --out, --workers, --seed, --resume, --no-progress (see :func:`check_rollout_arguments`)."""
+    parser.add_argument(
+        "--policy", type=Path, nargs="+", required=True, action="extend", help=policy_help
+    )
+    parser.add_argument(
+        "--positions", type=float, nargs="+", default=positions, help=positions_help
+    )
+    parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--workers", type=int, default=1, help="parallel processes")
+    parser.add_argument("--seed", type=int, default=seed, help=seed_help)
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def check_rollout_arguments(parser: argparse.ArgumentParser, args, table: Path) -> None:
+    """Exit 2 on a position off the grid, a count below 1, or an existing ``table`` without
+    --force or --resume (nothing on disk is overwritten)."""
+    from sim.scene import PositionError, grid_to_xy
+
+    try:
+        for p in args.positions:
+            grid_to_xy(p)
+    except PositionError as exc:
+        parser.error(f"--positions: {exc}")
+    if args.trials < 1 or args.workers < 1:
+        parser.error("--trials and --workers must be >= 1")
+    if table.exists() and not (args.force or args.resume):
+        parser.exit(
+            2,
+            f"{parser.prog}: error: {table} exists; pass --resume to continue it or --force to "
+            "overwrite\n",
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     from learning.checkpoint import CheckpointError
     from sim import GRID_POSITIONS
-    from sim.scene import PositionError, grid_to_xy
 
     parser = argparse.ArgumentParser(
         prog="bilateral-eval",
         description="Success rate of trained policies over object positions and trials.",
     )
-    parser.add_argument(
-        "--policy",
-        type=Path,
-        nargs="+",
-        required=True,
-        action="extend",
-        help="checkpoint(s); each is one row of the table",
-    )
-    parser.add_argument(
-        "--positions",
-        type=float,
-        nargs="+",
-        default=list(GRID_POSITIONS),
-        help="object positions (default: the paper's 11)",
-    )
-    parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the perturbations")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
+    add_rollout_arguments(
+        parser,
+        policy_help="checkpoint(s); each is one row of the table",
+        positions=list(GRID_POSITIONS),
+        positions_help="object positions (default: the paper's 11)",
+        seed=0,
+        seed_help="base seed of the perturbations",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing OUT table")
     parser.add_argument(
@@ -331,30 +362,17 @@ def main(argv: list[str] | None = None) -> int:
         help="low-pass the image features at run time at this cutoff [Hz], 1st order at 50 Hz "
         "(default 0 = off, as in training; a diagnostic for flickering keypoints)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from bilateral.link_cli import add_link_arguments, link_spec
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        for p in args.positions:
-            grid_to_xy(p)
-    except PositionError as exc:
-        parser.error(f"--positions: {exc}")
-    if args.trials < 1 or args.workers < 1:
-        parser.error("--trials and --workers must be >= 1")
+    check_rollout_arguments(parser, args, args.out / "success.json")
     from learning.runner import check_image_lowpass_hz
 
     try:
         check_image_lowpass_hz(args.image_lowpass_hz)
     except ValueError as exc:
         parser.error(f"--image-lowpass-hz: {exc}")
-    if (args.out / "success.json").exists() and not (args.force or args.resume):
-        parser.exit(
-            2,
-            f"bilateral-eval: error: {args.out / 'success.json'} exists; pass --resume to "
-            "continue it or --force to overwrite\n",
-        )
     link = link_spec(args, parser)
     from bilateral.signals import graceful_stop
 

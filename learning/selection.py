@@ -139,8 +139,12 @@ def main(argv: list[str] | None = None) -> int:
     import sys
 
     from learning.checkpoint import CheckpointError, load_checkpoint
-    from learning.evaluate import Interrupted, evaluate
-    from sim.scene import PositionError, grid_to_xy
+    from learning.evaluate import (
+        Interrupted,
+        add_rollout_arguments,
+        check_rollout_arguments,
+        evaluate,
+    )
 
     parser = argparse.ArgumentParser(
         prog="bilateral-select",
@@ -152,56 +156,22 @@ def main(argv: list[str] | None = None) -> int:
         "(Table I's is 0); the positions default to the paper's training positions, so the "
         "positions between them stay unseen by the choice.",
     )
-    parser.add_argument(
-        "--policy",
-        type=Path,
-        nargs="+",
-        required=True,
-        action="extend",
-        help="candidate checkpoints (at least 2)",
-    )
-    parser.add_argument(
-        "--positions",
-        type=float,
-        nargs="+",
-        default=list(TRAINING_POSITIONS),
-        help="validation positions (default: the training positions 0 1 2 3 4)",
-    )
-    parser.add_argument("--trials", type=int, default=5, help="trials per position (default 5)")
-    parser.add_argument(
-        "--seed",
-        type=int,
-        default=VALIDATION_SEED,
-        help=f"perturbation seed of the validation rollouts (default {VALIDATION_SEED})",
-    )
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="reuse rollouts already in OUT/rollouts/ (same checkpoint and seed)",
+    add_rollout_arguments(
+        parser,
+        policy_help="candidate checkpoints (at least 2)",
+        positions=list(TRAINING_POSITIONS),
+        positions_help="validation positions (default: the training positions 0 1 2 3 4)",
+        seed=VALIDATION_SEED,
+        seed_help=f"perturbation seed of the validation rollouts (default {VALIDATION_SEED})",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing selection")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     resolved = [p.resolve() for p in args.policy]
     if len(set(resolved)) != len(resolved):
         parser.error("--policy: a checkpoint is given twice")
     if len(args.policy) < 2:
         parser.error("--policy: give at least two candidates to choose from")
-    if args.trials < 1 or args.workers < 1:
-        parser.error("--trials and --workers must be >= 1")
-    try:
-        for p in args.positions:
-            grid_to_xy(p)
-    except PositionError as exc:
-        parser.error(f"--positions: {exc}")
-    if (args.out / "selection.json").exists() and not (args.force or args.resume):
-        parser.exit(
-            2,
-            f"bilateral-select: error: {args.out / 'selection.json'} exists; pass --resume to "
-            "continue it or --force to overwrite\n",
-        )
+    check_rollout_arguments(parser, args, args.out / "selection.json")
     try:
         seeds = {str(p): training_seed(load_checkpoint(p)) for p in args.policy}
     except CheckpointError as exc:

@@ -118,15 +118,17 @@ def test_select_picks_the_checkpoint_that_lifts_in_real_rollouts(tmp_path):
         (["--policy", "{a}", "{b}", "--trials", "0"], "--trials"),
     ],
 )
-def test_select_bad_input_exits_2_and_names_it(tmp_path, extra, message):
+def test_select_bad_input_exits_2_and_names_it(tmp_path, capsys, extra, message):
+    from learning.selection import main
+
     models = ROOT / "results" / "table1_recon" / "models"
     names = {"a": models / "mlp-w-s0.pt", "b": models / "mlp-w-s1.pt",
              "missing": tmp_path / "missing.pt"}  # fmt: skip
     argv = [a.format(**{k: str(v) for k, v in names.items()}) for a in extra]
-    done = subprocess.run(
-        [sys.executable, "-m", "learning.selection", "--out", str(tmp_path / "o"), *argv],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 2 and message in done.stderr, done.stderr
+    try:
+        code = main(["--out", str(tmp_path / "o"), "--no-progress", *argv])
+    except SystemExit as exc:  # argparse's errors
+        code = exc.code
+    assert code == 2
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "o" / "selection.json").exists()
