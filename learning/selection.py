@@ -16,6 +16,7 @@ choice never depends on the order the candidates were given in.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from pathlib import Path
 
@@ -31,6 +32,14 @@ def training_seed(state: dict) -> int | None:
     """The training seed recorded in a checkpoint's config, or None."""
     seed = state.get("config", {}).get("train", {}).get("seed")
     return None if seed is None else int(seed)
+
+
+RULE = "most lifted, then most placed, then the lower training seed"
+
+
+def rule_key(lifted: int, placed: int, seed: int | None, name: str) -> tuple:
+    """The rule's sort key (smaller = better); a missing seed sorts after any seed."""
+    return (-lifted, -placed, math.inf if seed is None else seed, name)
 
 
 def rank_candidates(report: dict, seeds: dict[str, int | None] | None = None) -> list[dict]:
@@ -61,11 +70,7 @@ def rank_candidates(report: dict, seeds: dict[str, int | None] | None = None) ->
     if len(counts) > 1:
         raise ValueError(f"candidates have different numbers of rollouts {sorted(counts)}")
 
-    def key(row: dict) -> tuple:
-        seed = row["seed"]
-        return (-row["lifted"], -row["placed"], math.inf if seed is None else seed, row["path"])
-
-    rows.sort(key=key)
+    rows.sort(key=lambda r: rule_key(r["lifted"], r["placed"], r["seed"], r["path"]))
     for rank, row in enumerate(rows, start=1):
         row["rank"] = rank
     return rows
@@ -87,10 +92,7 @@ def procedure_expectation(
         raise ValueError(f"k must be in 1..{len(names)}, got {k}")
     picked = []
     for subset in itertools.combinations(names, k):
-        best = min(
-            subset,
-            key=lambda n: (-validation[n][0], -validation[n][1], validation[n][2], n),
-        )
+        best = min(subset, key=lambda n: rule_key(*validation[n], n))
         picked.append(reported[best])
     return {
         "k": k,
@@ -121,6 +123,25 @@ def selection_markdown(rows: list[dict], positions: list[float], trials: int, se
     return "\n".join(lines) + "\n"
 
 
+def write_selection(
+    out: Path, rows: list[dict], positions: list[float], trials: int, seed: int, **extra
+) -> dict:
+    """``OUT/selection.json`` (the rule, the validation's settings, the chosen path, the ranking
+    and ``extra``) and ``OUT/selection.md``; returns what was written to the JSON."""
+    selection = {
+        "rule": RULE,
+        "positions": [float(p) for p in positions],
+        "trials": trials,
+        "seed": seed,
+        "selected": rows[0]["path"],
+        **extra,
+        "ranking": rows,
+    }
+    (out / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
+    (out / "selection.md").write_text(selection_markdown(rows, positions, trials, seed))
+    return selection
+
+
 def rollout_names(paths: list[Path]) -> list[str]:
     """A distinct folder name under ``OUT/rollouts/`` per checkpoint: its stem, or
     ``<parent>_<stem>`` where stems repeat (``runs/*/average.pt``), or an index prefix."""
@@ -135,7 +156,6 @@ def rollout_names(paths: list[Path]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     import argparse
-    import json
     import sys
 
     from learning.checkpoint import CheckpointError, load_checkpoint
@@ -201,17 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 130
     rows = rank_candidates(report, seeds)
-    selection = {
-        "rule": "most lifted, then most placed, then the lower training seed",
-        "positions": [float(p) for p in args.positions],
-        "trials": args.trials,
-        "seed": args.seed,
-        "selected": rows[0]["path"],
-        "ranking": rows,
-    }
-    (args.out / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
-    table = selection_markdown(rows, args.positions, args.trials, args.seed)
-    (args.out / "selection.md").write_text(table)
+    write_selection(args.out, rows, args.positions, args.trials, args.seed)
+    table = (args.out / "selection.md").read_text()
     print(table)
     print(f"wrote {args.out}/selection.json, selection.md and the validation's success table")
     print(rows[0]["path"])

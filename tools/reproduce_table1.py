@@ -846,7 +846,7 @@ def stage_select(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     (``bilateral-select``): ``OUT/selection/<model>/selection.json`` where a model has two or
     more finished seeds. Never the evaluation's seed (refused on the command line)."""
     from learning.evaluate import evaluate
-    from learning.selection import rank_candidates, selection_markdown
+    from learning.selection import rank_candidates, write_selection
 
     t0 = time.perf_counter()
     for variant in proto.variants():
@@ -881,20 +881,14 @@ def stage_select(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         rows = rank_candidates(report, seeds)
         for row in rows:
             row["run"] = Path(row["path"]).parent.name
-        selection = {
-            "rule": "most lifted, then most placed, then the lower training seed",
-            "positions": list(proto.positions),
-            "trials": proto.validation_trials,
-            "seed": proto.validation_seed,
-            "selected": rows[0]["path"],
-            "selected_run": rows[0]["run"],
-            "ranking": rows,
-        }
-        (where / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
-        (where / "selection.md").write_text(
-            selection_markdown(rows, list(proto.positions), proto.validation_trials,
-                               proto.validation_seed)
-        )  # fmt: skip
+        write_selection(
+            where,
+            rows,
+            list(proto.positions),
+            proto.validation_trials,
+            proto.validation_seed,
+            selected_run=rows[0]["run"],
+        )
         log(f"select: {variant.name}: {rows[0]['run']} ({rows[0]['lifted']}/{rows[0]['rollouts']})")
     manifest.stage("select", time.perf_counter() - t0)
 

@@ -55,13 +55,12 @@ def reported() -> dict[str, dict]:
 
 
 def spearman(a: list[float], b: list[float]) -> float | None:
-    if len(a) < 3:
+    """Spearman's rho with tied values given their average rank (validation scores tie)."""
+    from scipy.stats import spearmanr
+
+    if len(a) < 3 or len(set(a)) < 2 or len(set(b)) < 2:
         return None
-    ra = np.argsort(np.argsort(a)).astype(float)  # ties are rare here; ordinal ranks suffice
-    rb = np.argsort(np.argsort(b)).astype(float)
-    if ra.std() == 0 or rb.std() == 0:
-        return None
-    return float(np.corrcoef(ra, rb)[0, 1])
+    return float(spearmanr(a, b).statistic)
 
 
 def main() -> int:
