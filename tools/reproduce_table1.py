@@ -15,7 +15,7 @@ Stages (each resumable: a killed run continues where it was when started again w
    budget; ``done.json`` marks a finished training;
 3. ``select`` (only with ``--validation-seed``): each model's seeds rolled out at the training
    positions with that perturbation seed (``bilateral-select``), ``OUT/selection/<model>/``;
-   the report names the seed that validates best beside every seed's row;
+   the report's section names each model's seed that validates best, with every seed's score;
 4. ``eval``: one ``bilateral-eval`` table of every trained model (rows = models x seeds),
    ``OUT/success.{json,csv,md,png}``; finished rollouts are reused on resume;
 5. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
