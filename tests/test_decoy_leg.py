@@ -49,6 +49,9 @@ def test_the_loss_ignores_the_way_to_the_decoy_and_nothing_else(detoured, tmp_pa
 
     def first_loss(edit=None) -> float:
         trainer = Trainer(cfg, ts, tmp_path, torch.device("cpu"))
+        # A copy: the trainer's tensor shares memory with ts, whose targets also set the next
+        # trainer's normalisation; an edit left there would change every later loss.
+        trainer.targets = trainer.targets.clone()
         if edit is not None:
             edit(trainer.targets)
         return trainer.train_step(0, 0)
@@ -64,6 +67,7 @@ def test_the_loss_ignores_the_way_to_the_decoy_and_nothing_else(detoured, tmp_pa
     trainer = Trainer(plain, ts, tmp_path, torch.device("cpu"))
     loss = trainer.train_step(0, 0)
     trainer = Trainer(plain, ts, tmp_path, torch.device("cpu"))
+    trainer.targets = trainer.targets.clone()
     trainer.targets[:, : cut - 1].add_(5.0)
     assert abs(trainer.train_step(0, 0) - loss) > 1e-3
 
@@ -84,3 +88,37 @@ def test_weighted_mse_is_the_mse_of_the_kept_steps():
     weight[1, 4:] = 1.0
     expected = masked_mse(pred[1:2, 4:], target[1:2, 4:])
     assert float(masked_mse(pred, target, weight)) == pytest.approx(float(expected), rel=1e-6)
+
+
+def test_clipped_windows_keep_the_decoy_mask_on_its_own_steps(detoured, tmp_path):
+    """With random temporal clipping the loss mask is cut with the same window as the
+    targets: a step's weight follows its absolute time, not its place in the window."""
+    ts = build_training_set(detoured)
+    cfg = preset("smoke")
+    cfg = replace(
+        cfg,
+        train=replace(cfg.train, skip_decoy_leg=True, batch_size=4, clip_min_steps=ts.seq_len // 2),
+    )
+    probe = Trainer(cfg, ts, tmp_path, torch.device("cpu"))
+    rows = probe.epoch_order(0)[: cfg.train.batch_size]
+    (starts, length), _ = probe.augmentation(0, 0, rows)
+    assert length < ts.seq_len and starts.max() > 0  # the windows really move
+
+    def first_loss(spans) -> float:
+        trainer = Trainer(cfg, ts, tmp_path, torch.device("cpu"))
+        trainer.targets = trainer.targets.clone()  # ts itself stays as built
+        for row, (a, b) in zip(rows, spans, strict=True):
+            trainer.targets[row, a:b].add_(5.0)
+        return trainer.train_step(0, 0)
+
+    base = first_loss([(0, 0)] * len(rows))
+    decoy = ts.decoy_steps[rows]
+    end = starts + length
+    # Steps of the window still on the way to the decoy: masked, whatever their window place.
+    before = [(s, min(d, e)) for s, d, e in zip(starts, decoy, end, strict=True)]
+    assert first_loss(before) == pytest.approx(base, rel=1e-6)
+    # Steps past the decoy but within the window's first `decoy` places: a mask cut from the
+    # sequence's start instead of the window's would leave these out.
+    after = [(max(d, s), min(s + d, e)) for s, d, e in zip(starts, decoy, end, strict=True)]
+    assert sum(max(0, b - a) for a, b in after) > 0
+    assert abs(first_loss(after) - base) > 1e-3
