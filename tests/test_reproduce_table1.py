@@ -469,3 +469,33 @@ def test_select_stage_validates_each_models_seeds_apart_from_the_evaluation(trai
     assert f"| mlp-w | s0 {lifted[0]}/2, s1 {lifted[1]}/2 | {selection['selected_run']} |" in report
     manifest = json.loads((out / "manifest.json").read_text())
     assert "select" in manifest["stages"]
+
+
+def test_more_epochs_resume_finished_runs_and_fewer_are_refused(trained, tmp_path):
+    """--epochs raised on a finished --out continues its runs from last.pt (the first epochs
+    stay as trained); lowered, it is refused with exit 2 and nothing changes."""
+    import shutil
+
+    src, _ = trained
+    out = tmp_path / "longer"
+    shutil.copytree(src, out)
+    run = out / "runs" / "mlp-w-s0"
+    before = (run / "log.csv").read_text().splitlines()
+    assert len(before) == 1 + 3  # header + the smoke preset's 3 epochs
+    args = ["--out", out, *SMALL, "--variants", "mlp-w", "--stages", "train"]
+    result = _tool(*args, "--epochs", "5")
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert "mlp-w-s0 was trained for 3 epochs; resuming it to 5" in result.stdout
+    assert "start mlp-w-s0 (resumed)" in result.stdout
+    after = (run / "log.csv").read_text().splitlines()
+    assert after[: len(before)] == before and len(after) == 1 + 5
+    assert json.loads((run / "done.json").read_text())["epochs"] == 5
+    assert json.loads((run / "config.json").read_text())["train"]["epochs"] == 5
+    # The same request again: nothing to do.
+    result = _tool(*args, "--epochs", "5")
+    assert result.returncode == 0 and "1 of 1 trainings done; 0 to run" in result.stdout
+    # Fewer epochs than trained: refused, the run untouched.
+    result = _tool(*args, "--epochs", "4")
+    assert result.returncode == 2
+    assert str(run) in result.stderr and "trained for 5 epochs" in result.stderr
+    assert (run / "log.csv").read_text().splitlines() == after

@@ -694,6 +694,26 @@ def training_jobs(proto: Protocol) -> list[tuple[Variant, int]]:
     return [(v, s) for s in proto.seeds for v in ordered]
 
 
+def _to_extend(out: Path, proto: Protocol, job: tuple[Variant, int]) -> bool:
+    """Whether a finished run is to be resumed because the protocol now asks for more epochs
+    than it was trained for (``--epochs`` raised on the same ``--out``): with a constant
+    learning rate its last.pt continues exactly into the longer schedule. Fewer epochs than a
+    finished run's cannot be had from it: an error, with nothing changed."""
+    run = _r(out, proto, job)
+    asked = expected_config(out, proto, *job)["train"]["epochs"]
+    trained_for = json.loads((run / "config.json").read_text())["train"]["epochs"]
+    if asked == trained_for:
+        return False
+    if asked < trained_for:
+        raise SystemExit(
+            f"reproduce_table1: error: {run}: trained for {trained_for} epochs, the protocol "
+            f"asks for {asked}; a finished run cannot be shortened: use another --out, or "
+            f"--epochs {trained_for}"
+        )
+    log(f"train: {run.name} was trained for {trained_for} epochs; resuming it to {asked}")
+    return True
+
+
 def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
     """Train every (variant, seed) in :func:`training_jobs`'s order, and
     return the finished runs. Once ``budget`` is spent no new (group, seed) is begun (the
@@ -702,7 +722,11 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
     jobs = training_jobs(proto)
     if proto.reuse:
         reuse_runs(out, proto, jobs, manifest)
-    todo = [j for j in jobs if not (_r(out, proto, j) / "done.json").exists()]
+    todo = [
+        j
+        for j in jobs
+        if not (_r(out, proto, j) / "done.json").exists() or _to_extend(out, proto, j)
+    ]
     log(f"train: {len(jobs) - len(todo)} of {len(jobs)} trainings done; {len(todo)} to run")
     env = dict(os.environ, OMP_NUM_THREADS=str(proto.threads), MKL_NUM_THREADS=str(proto.threads))
     running: list[tuple[tuple, subprocess.Popen, float]] = []
@@ -1396,7 +1420,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--seeds", type=int, nargs="+", default=[0, 1], help="training seeds (default 0 1)"
     )
-    parser.add_argument("--epochs", type=int, help="epochs per training (default: the preset's)")
+    parser.add_argument(
+        "--epochs",
+        type=int,
+        help="epochs per training (default: the preset's); raised on an --out whose runs are "
+        "finished, they are resumed from their last.pt to it (the evaluation then reports the "
+        "longer schedule)",
+    )
     parser.add_argument(
         "--train-minutes",
         type=float,
