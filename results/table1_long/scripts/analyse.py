@@ -58,6 +58,25 @@ def table_rows() -> dict[tuple[int, int], dict]:
     return rows
 
 
+def eval3_rows() -> dict[tuple[int, int], dict]:
+    """(seed, epochs) -> the same summary at evaluation seed 3 (300 and 600 epochs only; added
+    after the seed-0 rows were seen: README.md, deviations)."""
+    models = json.loads((HERE / "table1_eval3" / "success.json").read_text())["models"]
+    rows = {}
+    for seed in SEEDS:
+        for epochs in (300, 600):
+            model = models[checkpoint(seed, epochs)]
+            rates = {p: v["success_rate"] for p, v in model["positions"].items()}
+            rows[(seed, epochs)] = {
+                "rates": rates,
+                "total": model["total"],
+                "held_out": float(np.mean([rates[p] for p in HELD_OUT])),
+                "lowest": min(rates.values()),
+                "goal": model["total"] >= 0.9 and min(rates.values()) >= 0.6,
+            }
+    return rows
+
+
 def validation() -> dict[tuple[int, int], int]:
     """(seed, epochs) -> objects lifted of 25 at positions 0-4, perturbation seed 1000."""
     out = {}
@@ -125,6 +144,22 @@ def main() -> None:
     for s in SEEDS:
         md += [f"- seed {s}: {100 * gains[s]:+.1f} points (held-out six {100 * held[s]:+.1f})"]
     md += [f"- mean: {100 * mean_gain:+.1f} points: {verdict(mean_gain)}", ""]
+    second = eval3_rows()
+    md += ["Second draw (eval seed 3, added after the above was seen; used for no choice):", ""]
+    md += ["| seed | epochs | " + " | ".join(positions) + " | total | held-out six | lowest |"]
+    md += ["|---" * (len(positions) + 5) + "|"]
+    for s in SEEDS:
+        for e in (300, 600):
+            r = second[(s, e)]
+            cells = " | ".join(f"{100 * r['rates'][p]:.0f}" for p in positions)
+            md += [
+                f"| {s} | {e} | {cells} | {pct(r['total'])} | {pct(r['held_out'])} | "
+                f"{100 * r['lowest']:.0f} |"
+            ]
+    gains3 = {s: second[(s, 600)]["total"] - second[(s, 300)]["total"] for s in SEEDS}
+    md += [""]
+    md += [f"- seed {s}: {100 * gains3[s]:+.1f} points at eval seed 3" for s in SEEDS]
+    md += [f"- mean: {100 * float(np.mean(list(gains3.values()))):+.1f} points", ""]
     (HERE / "analysis.md").write_text("\n".join(md))
 
     payload = {
@@ -135,6 +170,8 @@ def main() -> None:
         "held_out_gain_600_vs_300": {f"s{s}": held[s] for s in SEEDS},
         "mean_gain": mean_gain,
         "verdict": verdict(mean_gain),
+        "eval_seed_3": {f"s{s}-e{e}": second[(s, e)] for s in SEEDS for e in (300, 600)},
+        "gain_600_vs_300_eval_seed_3": {f"s{s}": gains3[s] for s in SEEDS},
     }
     (HERE / "analysis.json").write_text(json.dumps(payload, indent=1))
 
