@@ -101,6 +101,52 @@ def val_mse() -> dict[tuple[int, int], float]:
     return out
 
 
+def addendum_800(rows: dict, positions: list[str]) -> dict | None:
+    """The addendum (README.md): the average of epochs 760-800 at eval seed 0 and its
+    validation, paired against 600 with the same bands; None until it has run."""
+    table = HERE / "table1_e800" / "success.json"
+    if not table.exists():
+        return None
+    models = json.loads(table.read_text())["models"]
+    md = ["Addendum, 800 epochs (average of 760-800; eval seed 0; used for no choice):", ""]
+    md += ["| seed | epochs | " + " | ".join(positions) + " | total | held-out six | lowest |"]
+    md += ["|---" * (len(positions) + 5) + "|"]
+    out = {"rows": {}, "validation_lifted": {}, "gain_800_vs_600": {}}
+    for seed in SEEDS:
+        model = models[f"results/table1_long/models/mlp-w-s{seed}-e800.pt"]
+        rates = {p: v["success_rate"] for p, v in model["positions"].items()}
+        row = {
+            "rates": rates,
+            "total": model["total"],
+            "held_out": float(np.mean([rates[p] for p in HELD_OUT])),
+            "lowest": min(rates.values()),
+            "goal": model["total"] >= 0.9 and min(rates.values()) >= 0.6,
+        }
+        sel = HERE / "validation_e800" / f"mlp-w-s{seed}" / "selection.json"
+        ranking = json.loads(sel.read_text())["ranking"]
+        lifted = next(r["lifted"] for r in ranking if r["path"].endswith(f"s{seed}-e800.pt"))
+        out["rows"][f"s{seed}-e800"] = row
+        out["validation_lifted"][f"s{seed}-e800"] = lifted
+        out["gain_800_vs_600"][f"s{seed}"] = row["total"] - rows[(seed, 600)]["total"]
+        for e, r in ((600, rows[(seed, 600)]), (800, row)):
+            cells = " | ".join(f"{100 * r['rates'][p]:.0f}" for p in positions)
+            md += [
+                f"| {seed} | {e} | {cells} | {100 * r['total']:.1f} | "
+                f"{100 * r['held_out']:.1f} | {100 * r['lowest']:.0f} |"
+            ]
+    mean = float(np.mean(list(out["gain_800_vs_600"].values())))
+    out["mean_gain"] = mean
+    md += [""]
+    md += [
+        f"- seed {s}: {100 * out['gain_800_vs_600'][f's{s}']:+.1f} points; validation "
+        f"{out['validation_lifted'][f's{s}-e800']} of 25"
+        for s in SEEDS
+    ]
+    md += [f"- mean: {100 * mean:+.1f} points, 800 against 600: {verdict(mean)}", ""]
+    out["md"] = md
+    return out
+
+
 def verdict(gain: float) -> str:
     if gain >= BAND:
         return "longer training helps (>= +10 points)"
@@ -160,6 +206,9 @@ def main() -> None:
     md += [""]
     md += [f"- seed {s}: {100 * gains3[s]:+.1f} points at eval seed 3" for s in SEEDS]
     md += [f"- mean: {100 * float(np.mean(list(gains3.values()))):+.1f} points", ""]
+    addendum = addendum_800(rows, positions)
+    if addendum:
+        md += addendum["md"]
     (HERE / "analysis.md").write_text("\n".join(md))
 
     payload = {
@@ -173,6 +222,8 @@ def main() -> None:
         "eval_seed_3": {f"s{s}-e{e}": second[(s, e)] for s in SEEDS for e in (300, 600)},
         "gain_600_vs_300_eval_seed_3": {f"s{s}": gains3[s] for s in SEEDS},
     }
+    if addendum:
+        payload["addendum_800"] = {k: v for k, v in addendum.items() if k != "md"}
     (HERE / "analysis.json").write_text(json.dumps(payload, indent=1))
 
     import matplotlib
