@@ -694,24 +694,25 @@ def training_jobs(proto: Protocol) -> list[tuple[Variant, int]]:
     return [(v, s) for s in proto.seeds for v in ordered]
 
 
-def _to_extend(out: Path, proto: Protocol, job: tuple[Variant, int]) -> bool:
-    """Whether a finished run is to be resumed because the protocol now asks for more epochs
-    than it was trained for (``--epochs`` raised on the same ``--out``): with a constant
-    learning rate its last.pt continues exactly into the longer schedule. Fewer epochs than a
-    finished run's cannot be had from it: an error, with nothing changed."""
+def _finished(out: Path, proto: Protocol, job: tuple[Variant, int]) -> bool:
+    """Whether a run's training is finished for this protocol: its ``done.json`` exists and
+    it was trained for the epochs the protocol asks. A finished run asked for more
+    (``--epochs`` raised on the same ``--out``) is not: the train stage resumes its last.pt,
+    which with a constant learning rate continues exactly into the longer schedule, and no
+    other stage uses it before. Fewer epochs than a finished run's cannot be had from it: an
+    error, with nothing changed."""
     run = _r(out, proto, job)
+    if not (run / "done.json").exists():
+        return False
     asked = expected_config(out, proto, *job)["train"]["epochs"]
     trained_for = json.loads((run / "config.json").read_text())["train"]["epochs"]
-    if asked == trained_for:
-        return False
     if asked < trained_for:
         raise SystemExit(
             f"reproduce_table1: error: {run}: trained for {trained_for} epochs, the protocol "
             f"asks for {asked}; a finished run cannot be shortened: use another --out, or "
             f"--epochs {trained_for}"
         )
-    log(f"train: {run.name} was trained for {trained_for} epochs; resuming it to {asked}")
-    return True
+    return asked == trained_for
 
 
 def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) -> list[Path]:
@@ -722,11 +723,13 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
     jobs = training_jobs(proto)
     if proto.reuse:
         reuse_runs(out, proto, jobs, manifest)
-    todo = [
-        j
-        for j in jobs
-        if not (_r(out, proto, j) / "done.json").exists() or _to_extend(out, proto, j)
-    ]
+    todo = [j for j in jobs if not _finished(out, proto, j)]
+    for job in todo:
+        run = _r(out, proto, job)
+        if (run / "done.json").exists():
+            trained_for = json.loads((run / "config.json").read_text())["train"]["epochs"]
+            asked = expected_config(out, proto, *job)["train"]["epochs"]
+            log(f"train: {run.name} was trained for {trained_for} epochs; resuming it to {asked}")
     log(f"train: {len(jobs) - len(todo)} of {len(jobs)} trainings done; {len(todo)} to run")
     env = dict(os.environ, OMP_NUM_THREADS=str(proto.threads), MKL_NUM_THREADS=str(proto.threads))
     running: list[tuple[tuple, subprocess.Popen, float]] = []
@@ -787,9 +790,10 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
 
 
 def finished_runs(out: Path, proto: Protocol) -> list[Path]:
-    """Runs with a finished training, in table order (variant-major, then seed)."""
-    runs = [_r(out, proto, (v, s)) for v in proto.variants() for s in proto.seeds]
-    return [run for run in runs if (run / "done.json").exists()]
+    """Runs with a finished training (:func:`_finished`), in table order (variant-major,
+    then seed)."""
+    jobs = [(v, s) for v in proto.variants() for s in proto.seeds]
+    return [_r(out, proto, job) for job in jobs if _finished(out, proto, job)]
 
 
 def _r(out: Path, proto: Protocol, job) -> Path:
