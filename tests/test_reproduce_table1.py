@@ -482,6 +482,19 @@ def test_more_epochs_resume_finished_runs_and_fewer_are_refused(trained, tmp_pat
     run = out / "runs" / "mlp-w-s0"
     before = (run / "log.csv").read_text().splitlines()
     assert len(before) == 1 + 3  # header + the smoke preset's 3 epochs
+    # Without the train stage the 3-epoch run is not evaluated under a 5-epoch protocol:
+    # it is named as left out, and with nothing left the call is refused.
+    result = _tool(
+        "--out", out, *SMALL, "--variants", "mlp-w", "--stages", "eval", "--epochs", "5",
+        "--eval-positions", "2", "--trials", "1",
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr + result.stdout
+    assert "mlp-w-s0 left out: trained for 3 epochs, the protocol asks for 5" in result.stdout
+    assert "no run is trained for this protocol" in result.stderr
+    assert (
+        not (out / "success.json").exists()
+        or (out / "success.json").read_bytes() == (src / "success.json").read_bytes()
+    )
     args = ["--out", out, *SMALL, "--variants", "mlp-w", "--stages", "train"]
     result = _tool(*args, "--epochs", "5")
     assert result.returncode == 0, result.stderr + result.stdout

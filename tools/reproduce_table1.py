@@ -796,6 +796,27 @@ def finished_runs(out: Path, proto: Protocol) -> list[Path]:
     return [_r(out, proto, job) for job in jobs if _finished(out, proto, job)]
 
 
+def _report_unfinished(out: Path, proto: Protocol, runs: list[Path]) -> None:
+    """Without the train stage the later stages use the finished runs only: say which of
+    the protocol's runs are left out and why, and refuse when none is left."""
+    for job in [(v, s) for v in proto.variants() for s in proto.seeds]:
+        run = _r(out, proto, job)
+        if run in runs:
+            continue
+        if (run / "done.json").exists():
+            trained_for = json.loads((run / "config.json").read_text())["train"]["epochs"]
+            asked = expected_config(out, proto, *job)["train"]["epochs"]
+            why = f"trained for {trained_for} epochs, the protocol asks for {asked}"
+        else:
+            why = "its training is not finished" if run.exists() else "not trained"
+        log(f"{run.name} left out: {why}; run --stages train to train it")
+    if not runs:
+        raise SystemExit(
+            f"reproduce_table1: error: {out}: no run is trained for this protocol; "
+            "run --stages train first"
+        )
+
+
 def _r(out: Path, proto: Protocol, job) -> Path:
     return out / "runs" / proto.run_name(*job)
 
@@ -1621,6 +1642,8 @@ def _run(args, proto: Protocol, out: Path) -> int:
             manifest.save()
         if "train" in args.stages:
             runs = stage_train(out, proto, manifest, budget)
+        elif {"select", "eval", "attribution", "report"} & set(args.stages):
+            _report_unfinished(out, proto, runs)
         if "select" in args.stages and proto.validation_seed is not None:
             budget.check("select")
             stage_select(out, proto, runs, manifest, not args.no_progress)
