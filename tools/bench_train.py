@@ -19,6 +19,12 @@ dataset, model configuration, batch composition and threads. Cases, per encoder:
 - ``now, bf16, chunks, compiled``: the same through ``torch.compile`` (``encoder_compile``);
 - ``now (the preset)``: the preset's own settings.
 
+With ``--float32-grid`` today's cases are instead the encoder in float32 at chunks of 16, 32
+and 64 frames compiled, 32 not compiled and the whole batch (for a CPU without native
+bfloat16, where the preset's ``encoder_bf16`` is emulated; BENCHMARKS.md). ``--config``
+applies a TOML over the preset for today's cases (e.g. a recipe such as
+``results/table1_select/configs/recon_fp32.toml``).
+
 Each case times ``--steps`` optimiser steps after one warm-up step (which also compiles) and
 reports seconds per
 epoch (steps x steps per epoch) and the speed-up over the first case. With ``--epochs-total``
@@ -111,6 +117,15 @@ def main(argv: list[str] | None = None) -> int:
         help="encoder chunk size of the chunked cases (default 32)",
     )
     parser.add_argument("--no-baseline", action="store_true", help="time today's code only")
+    parser.add_argument(
+        "--config", type=Path, help="TOML applied over the preset for today's cases"
+    )
+    parser.add_argument(
+        "--float32-grid",
+        action="store_true",
+        help="today's cases: float32 encoder at chunks of 16/32/64 compiled, 32 not compiled, "
+        "whole batch (instead of the bf16 cases)",
+    )
     parser.add_argument("--json", type=Path, help="write the results here")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -135,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         base = None if args.no_baseline else load_baseline(args.baseline, tmp)
         for encoder in args.encoders:
             now = now_config.preset(args.preset, encoder, True)
+            if args.config:
+                now = now.overridden(args.config)
             cases = []
             if base is not None:
                 old_cfg, old_train = base
@@ -156,15 +173,28 @@ def main(argv: list[str] | None = None) -> int:
             whole = dict(encoder_chunk_frames=0, encoder_compile=False)
             chunked = dict(encoder_chunk_frames=args.chunk_frames, encoder_compile=False)
             compiled = dict(encoder_chunk_frames=args.chunk_frames, encoder_compile=True)
+            now_cases = (
+                ("now, float32", dict(whole, encoder_bf16=False)),
+                ("now, bf16", dict(whole, encoder_bf16=True)),
+                (f"now, bf16, chunks of {args.chunk_frames}", dict(chunked, encoder_bf16=True)),
+                ("now, bf16, chunks, compiled", dict(compiled, encoder_bf16=True)),
+                ("now (the preset)", {}),
+            )
+            if args.float32_grid:
+                fp32 = dict(encoder_bf16=False)
+                now_cases = tuple(
+                    (f"fp32, chunks of {n}, compiled", dict(fp32, encoder_chunk_frames=n,
+                                                            encoder_compile=True))
+                    for n in (32, 16, 64)
+                ) + (
+                    ("fp32, chunks of 32", dict(fp32, encoder_chunk_frames=32,
+                                                encoder_compile=False)),
+                    ("fp32, whole batch", dict(fp32, encoder_chunk_frames=0,
+                                               encoder_compile=False)),
+                )  # fmt: skip
             cases += [
                 (label, now_config, now_train, now.model, replace(now.train, **fields))
-                for label, fields in (
-                    ("now, float32", dict(whole, encoder_bf16=False)),
-                    ("now, bf16", dict(whole, encoder_bf16=True)),
-                    (f"now, bf16, chunks of {args.chunk_frames}", dict(chunked, encoder_bf16=True)),
-                    ("now, bf16, chunks, compiled", dict(compiled, encoder_bf16=True)),
-                    ("now (the preset)", {}),
-                )
+                for label, fields in now_cases
             ]
             first = None
             for label, cmod, tmod, mcfg, tcfg in cases:
