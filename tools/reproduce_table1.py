@@ -792,14 +792,18 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
 def finished_runs(out: Path, proto: Protocol) -> list[Path]:
     """Runs with a finished training (:func:`_finished`), in table order (variant-major,
     then seed)."""
-    jobs = [(v, s) for v in proto.variants() for s in proto.seeds]
-    return [_r(out, proto, job) for job in jobs if _finished(out, proto, job)]
+    return [_r(out, proto, job) for job in _table_jobs(proto) if _finished(out, proto, job)]
+
+
+def _table_jobs(proto: Protocol) -> list[tuple[Variant, int]]:
+    """Every (variant, seed) of the protocol in table order (variant-major, then seed)."""
+    return [(v, s) for v in proto.variants() for s in proto.seeds]
 
 
 def _report_unfinished(out: Path, proto: Protocol, runs: list[Path]) -> None:
     """Without the train stage the later stages use the finished runs only: say which of
     the protocol's runs are left out and why, and refuse when none is left."""
-    for job in [(v, s) for v in proto.variants() for s in proto.seeds]:
+    for job in _table_jobs(proto):
         run = _r(out, proto, job)
         if run in runs:
             continue
