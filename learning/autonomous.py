@@ -182,14 +182,20 @@ def run_policy(
 
 
 def main(argv: list[str] | None = None) -> int:
-    from learning.checkpoint import CheckpointError, policy_from_checkpoint
+    from learning.checkpoint import CheckpointError
+    from learning.ensemble import load_policy
     from sim.scene import PositionError, grid_to_xy
 
     parser = argparse.ArgumentParser(
         prog="bilateral-run",
         description="Autonomous follower mode: a trained policy commands the follower.",
     )
-    parser.add_argument("--policy", type=Path, required=True, help="checkpoint (RUN/best.pt)")
+    parser.add_argument(
+        "--policy",
+        type=Path,
+        required=True,
+        help="checkpoint (RUN/best.pt) or ensemble file (*.toml, learning/ensemble.py)",
+    )
     parser.add_argument("--position", type=float, required=True, help="object grid position")
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the object and initial-pose perturbation"
@@ -214,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         if out is not None and out.exists() and not args.force:
             parser.exit(2, f"bilateral-run: error: {out} exists; pass --force to overwrite\n")
     try:
-        policy, state = policy_from_checkpoint(args.policy)
+        policy, state = load_policy(args.policy)
     except CheckpointError as exc:
         print(f"bilateral-run: error: {exc}", file=sys.stderr)
         return 2

@@ -51,6 +51,8 @@ def model_label(state: dict, path: Path) -> dict:
         each = "w/o"
     else:  # a partial mask: which layers (LSTM 1..L, then the output layer) get the image
         each = "layers " + "".join("1" if m else "0" for m in mask)
+    if state.get("ensemble"):  # learning.ensemble: the mean of several trained policies
+        encoder = f"{encoder} (ensemble of {len(state['ensemble'])})"
     return {"encoder": encoder, "each_layer_input": each, "path": str(path)}
 
 
@@ -58,7 +60,7 @@ def _rollout(job: tuple) -> dict:
     import torch
 
     from learning.autonomous import run_policy
-    from learning.checkpoint import policy_from_checkpoint
+    from learning.ensemble import load_policy
 
     torch.set_num_threads(1)
     policy_path, position, trial, seed, rollout_dir, digest, options = job
@@ -70,7 +72,7 @@ def _rollout(job: tuple) -> dict:
         if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
             return done  # resumed evaluation: this rollout of this checkpoint finished before
     if policy_path not in _POLICIES:
-        _POLICIES[policy_path] = policy_from_checkpoint(policy_path)
+        _POLICIES[policy_path] = load_policy(policy_path)
     policy, state = _POLICIES[policy_path]
     link, watchdog = None, None
     if options["link"] is not None:
@@ -132,18 +134,16 @@ def evaluate(
     ``interpolate`` and ``link`` (:func:`bilateral.link_cli.link_spec`) are bilateral-run's run
     options, ``image_lowpass_hz`` its run-time image-feature filter (0 = off). ``stop()`` true
     ends it early with :class:`Interrupted`."""
-    import hashlib
-
     from tqdm import tqdm
 
-    from learning.checkpoint import load_checkpoint
+    from learning.ensemble import policy_digest, policy_state
 
     out.mkdir(parents=True, exist_ok=True)
     labels, jobs = {}, []
     for m, path in enumerate(policies):
-        state = load_checkpoint(path)  # fail early on a bad checkpoint
+        state = policy_state(path)  # fail early on a bad checkpoint or ensemble file
         labels[str(path)] = model_label(state, path)
-        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest() if resume else None
+        digest = policy_digest(path) if resume else None
         rollout_dir = out / "rollouts" / (rollout_names[m] if rollout_names else f"model{m}")
         rollout_dir.mkdir(parents=True, exist_ok=True)
         for p in positions:
@@ -343,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_rollout_arguments(
         parser,
-        policy_help="checkpoint(s); each is one row of the table",
+        policy_help="checkpoint(s) or ensemble file(s) (*.toml, learning/ensemble.py); each is "
+        "one row of the table",
         positions=list(GRID_POSITIONS),
         positions_help="object positions (default: the paper's 11)",
         seed=0,

@@ -1,0 +1,161 @@
+"""Prediction ensembles: several trained policies acting as one.
+
+An ensemble file (TOML) names member checkpoints, paths relative to the file::
+
+    # results/ensemble/mlp-w-e600-x4.toml
+    members = ["../table1_long/models/mlp-w-s4-e600.pt", "../table1_long/models/mlp-w-s5-e600.pt"]
+
+At each 50 Hz step every member gets the same filtered joint features and camera frame and
+keeps its own LSTM state; the command is the uniform mean of the members' denormalised
+predictions (theta, omega, tau^res). Seeds of one configuration land in different basins, so
+their weights cannot be averaged (``bilateral-average`` averages epochs of *one* run); their
+predictions can. Each member normalises and denormalises with its own buffers, so members
+trained on different data are allowed; what the runner needs must agree: the episode length,
+the training-set builder's low-pass filter and the image input mode.
+
+:func:`load_policy` loads either a checkpoint or an ensemble file; ``bilateral-eval`` and
+``bilateral-run`` take both.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from pathlib import Path
+
+import torch
+
+from learning.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
+from learning.models import Policy
+
+ENSEMBLE_SUFFIX = ".toml"
+
+
+class EnsemblePolicy:
+    """The members' mean prediction, with the :class:`learning.models.Policy` step interface
+    that :class:`learning.runner.PolicyRunner` uses (``encode``, ``initial_state``, ``step``)."""
+
+    def __init__(self, members: list[Policy]) -> None:
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        self.members = list(members)
+        self.cfg = members[0].cfg  # the runner reads cfg.image_frames; members agree on it
+        self._widths: list[int] | None = None
+
+    def eval(self) -> EnsemblePolicy:
+        for m in self.members:
+            m.eval()
+        return self
+
+    @torch.no_grad()
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        """(..., 64, 64, 3) uint8 -> the members' image features side by side (..., sum)."""
+        parts = [m.encode(images) for m in self.members]
+        self._widths = [p.shape[-1] for p in parts]
+        return torch.cat(parts, dim=-1)
+
+    def initial_state(self, batch: int = 1, device=None) -> list:
+        return [m.initial_state(batch, device) for m in self.members]
+
+    @torch.no_grad()
+    def step(self, joints_raw: torch.Tensor, image, state: list, features=None):
+        """One 50 Hz step of every member -> (B, 24) mean denormalised prediction, new states.
+        ``features`` (from :meth:`encode`) replaces the frame, split back per member."""
+        if features is not None:
+            if self._widths is None:
+                raise ValueError("image features must come from this ensemble's encode()")
+            split = torch.split(features, self._widths, dim=-1)
+        preds, states = [], []
+        for k, (member, member_state) in enumerate(zip(self.members, state, strict=True)):
+            pred, new = member.step(
+                joints_raw,
+                image,
+                member_state,
+                features=None if features is None else split[k],
+            )
+            preds.append(pred)
+            states.append(new)
+        return torch.stack(preds).mean(dim=0), states
+
+
+def is_ensemble_file(path: str | Path) -> bool:
+    return Path(path).suffix == ENSEMBLE_SUFFIX
+
+
+def ensemble_members(path: str | Path) -> list[Path]:
+    """The member checkpoints an ensemble file names (resolved against the file's folder);
+    :class:`CheckpointError` naming the file and field when it is unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such ensemble file")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: not a TOML ensemble file ({exc})") from None
+    unknown = sorted(set(doc) - {"members"})
+    if unknown:
+        raise CheckpointError(f"{path}: unknown key(s) {unknown}; an ensemble file has 'members'")
+    members = doc.get("members")
+    if not isinstance(members, list) or not members or not all(isinstance(m, str) for m in members):
+        raise CheckpointError(
+            f"{path}: 'members' must be a non-empty list of checkpoint paths, got {members!r}"
+        )
+    resolved = [(path.parent / m) for m in members]
+    for m, r in zip(members, resolved, strict=True):
+        if is_ensemble_file(r):
+            raise CheckpointError(f"{path}: member {m!r} is an ensemble file; name checkpoints")
+    return resolved
+
+
+def _runner_contract(state: dict) -> dict:
+    """What :class:`learning.runner.PolicyRunner` reads from a checkpoint: must agree."""
+    builder = state.get("builder", {})
+    return {
+        "seq_len": int(state["seq_len"]),
+        "lowpass_hz": float(builder.get("lowpass_hz", 10.0)),
+        "lowpass_order": int(builder.get("lowpass_order", 2)),
+        "image_frames": state["config"]["model"].get("image_frames", "live"),
+    }
+
+
+def ensemble_state(path: str | Path) -> dict:
+    """An ensemble's stand-in for a checkpoint's contents: the first member's (its config
+    labels the row), with ``ensemble`` = the member paths; members must agree on the runner's
+    contract (:class:`CheckpointError` naming the member and field otherwise)."""
+    members = ensemble_members(path)
+    states = [load_checkpoint(m) for m in members]
+    first = _runner_contract(states[0])
+    for m, s in zip(members[1:], states[1:], strict=True):
+        contract = _runner_contract(s)
+        for key, value in contract.items():
+            if value != first[key]:
+                raise CheckpointError(
+                    f"{path}: member {m} has {key} = {value!r}, the first member "
+                    f"{members[0]} has {first[key]!r}; members must agree on it"
+                )
+    return {**states[0], "model": None, "ensemble": [str(m) for m in members]}
+
+
+def load_policy(path: str | Path) -> tuple[Policy | EnsemblePolicy, dict]:
+    """A checkpoint (``*.pt``) or an ensemble file (``*.toml``) -> (policy, state) for
+    :class:`learning.runner.PolicyRunner`."""
+    if not is_ensemble_file(path):
+        return policy_from_checkpoint(path)
+    state = ensemble_state(path)
+    policy = EnsemblePolicy([policy_from_checkpoint(m)[0] for m in state["ensemble"]])
+    return policy, state
+
+
+def policy_state(path: str | Path) -> dict:
+    """The checkpoint's contents, or an ensemble's stand-in (:func:`ensemble_state`)."""
+    return ensemble_state(path) if is_ensemble_file(path) else load_checkpoint(path)
+
+
+def policy_digest(path: str | Path) -> str:
+    """SHA-256 that changes when the policy changes: a checkpoint's bytes, or an ensemble
+    file's bytes followed by each member's."""
+    h = hashlib.sha256(Path(path).read_bytes())
+    if is_ensemble_file(path):
+        for m in ensemble_members(path):
+            h.update(m.read_bytes())
+    return h.hexdigest()
