@@ -123,7 +123,12 @@ def ensemble_state(path: str | Path) -> dict:
     labels the row), with ``ensemble`` = the member paths; members must agree on the runner's
     contract (:class:`CheckpointError` naming the member and field otherwise)."""
     members = ensemble_members(path)
-    states = [load_checkpoint(m) for m in members]
+    states = []
+    for m in members:
+        try:
+            states.append(load_checkpoint(m))
+        except CheckpointError as exc:
+            raise CheckpointError(f"{path}: member {exc}") from None
     first = _runner_contract(states[0])
     for m, s in zip(members[1:], states[1:], strict=True):
         contract = _runner_contract(s)
