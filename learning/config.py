@@ -20,6 +20,7 @@ from controllers.hybrid import RESPONSE_SIZE
 ENCODERS = ("mlp", "spatial-softmax")
 PRESETS = ("paper", "table1", "cpu", "smoke")
 NOISE_SPACES = ("raw", "normalised")
+COMMAND_LOSSES = ("mse", "l1")
 #: Which camera frame the policy sees at step t: ``live`` the frame of step t (the paper), or
 #: ``first`` the episode's first frame at every step (a diagnostic, see ModelConfig).
 IMAGE_FRAMES = ("live", "first")
@@ -197,6 +198,14 @@ class TrainConfig:
     #: of the row (results/table1_detour); DART (Laskey et al. 2017) likewise executes its
     #: perturbations but labels only the supervisor's corrections. Needs detoured data.
     skip_decoy_leg: bool = False
+    #: The optimised next-step (and future-head) loss on the command outputs: "mse" (the
+    #: paper's) or "l1" (mean absolute error, as ACT, Zhao et al. 2023). Why an option: for a
+    #: sharp event whose onset the inputs do not pin down to a step, such as the gripper
+    #: closing, the MSE's optimum is the mean over the demonstrated onsets (a partial close,
+    #: then a partial re-opening), the L1's their median (a whole close at one step); the
+    #: weak seeds' failures are such half-closes (results/ensemble). The validation loss stays
+    #: the MSE in either case, so runs compare.
+    command_loss: str = "mse"
 
     def validate(self) -> None:
         if self.encoder_chunk_frames < 0:
@@ -208,6 +217,10 @@ class TrainConfig:
             raise ConfigError(f"clip_min_steps must be >= 0, got {self.clip_min_steps}")
         if not 0 <= self.image_shift_px <= 16:
             raise ConfigError(f"image_shift_px must be in 0..16, got {self.image_shift_px}")
+        if self.command_loss not in COMMAND_LOSSES:
+            raise ConfigError(
+                f"command_loss must be one of {COMMAND_LOSSES}, got {self.command_loss!r}"
+            )
         if self.input_noise_space not in NOISE_SPACES:
             raise ConfigError(
                 f"input_noise_space must be one of {NOISE_SPACES}, got {self.input_noise_space!r}"

@@ -126,12 +126,17 @@ def future_targets(targets: torch.Tensor, steps: tuple[int, ...]) -> torch.Tenso
 
 
 def masked_mse(
-    pred: torch.Tensor, target: torch.Tensor, step_weight: torch.Tensor | None = None
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    step_weight: torch.Tensor | None = None,
+    kind: str = "mse",
 ) -> torch.Tensor:
     """MSE over the loss features (B, T, ..., 24); with ``step_weight`` (B, T) of 0/1, over
-    the steps of weight 1 only (all ones: the plain MSE)."""
+    the steps of weight 1 only (all ones: the plain MSE). ``kind`` "l1": the mean absolute
+    error instead (TrainConfig.command_loss)."""
     idx = torch.tensor(LOSS_FEATURES, device=pred.device)
-    err = (pred.index_select(-1, idx) - target.index_select(-1, idx)) ** 2
+    diff = pred.index_select(-1, idx) - target.index_select(-1, idx)
+    err = diff.abs() if kind == "l1" else diff**2
     if step_weight is None:
         return torch.mean(err)
     per_step = err.flatten(2).mean(-1)
@@ -365,10 +370,10 @@ class Trainer:
         shift = None if shifts is None else torch.as_tensor(shifts[mine], device=self.device)
         inputs = TrainingInputs(shift, self.frame_noise(epoch, step), feature_noise)
         out = self._predict(self.model, x, image_index, inputs)
-        loss = masked_mse(out.next_step, y, step_weight)
+        loss = masked_mse(out.next_step, y, step_weight, cfg.command_loss)
         total = loss
         if out.future is not None:
-            future_loss = masked_mse(out.future, y_future, step_weight)
+            future_loss = masked_mse(out.future, y_future, step_weight, cfg.command_loss)
             total = total + cfg.future_loss_weight * future_loss
         if out.reconstruction_mse is not None:
             total = total + cfg.reconstruction_loss_weight * out.reconstruction_mse
@@ -504,7 +509,7 @@ class Trainer:
                     self._save("last.pt", epoch)
                 break
         if self.dist.main:
-            plot_losses(self.history, self.out / "loss.png")
+            plot_losses(self.history, self.out / "loss.png", self.config.train.command_loss)
             (self.out / "config.json").write_text(json.dumps(self.config.to_dict(), indent=1))
         return self.history
 
@@ -529,7 +534,7 @@ class Trainer:
             writer.writerow(row)
 
 
-def plot_losses(history: list[dict], path: Path) -> None:
+def plot_losses(history: list[dict], path: Path, command_loss: str = "mse") -> None:
     if not history:
         return
     import matplotlib
@@ -543,9 +548,10 @@ def plot_losses(history: list[dict], path: Path) -> None:
         2 if norms else 1, 1, figsize=(6, 6 if norms else 4), sharex=True, squeeze=False
     )
     ax = axes[0, 0]
-    ax.semilogy(epochs, [r["train_loss"] for r in history], label="train (with input noise)")
-    ax.semilogy(epochs, [r["val_loss"] for r in history], label="validation")
-    ax.set_ylabel("MSE (denormalised, joint 2 excluded)")
+    train = "train, L1" if command_loss == "l1" else "train"
+    ax.semilogy(epochs, [r["train_loss"] for r in history], label=f"{train} (with input noise)")
+    ax.semilogy(epochs, [r["val_loss"] for r in history], label="validation, MSE")
+    ax.set_ylabel("loss (denormalised, joint 2 excluded)")
     ax.grid(True, alpha=0.3)
     ax.legend()
     if norms:  # a loss spike shows here first, as the largest step's gradient

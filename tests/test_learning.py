@@ -1250,3 +1250,38 @@ def test_bf16_encoder_on_a_cpu_without_native_bf16_is_warned_about():
         assert "encoder_bf16 = false" in note and torch.backends.cpu.get_cpu_capability() in note
     off = replace(config, train=replace(config.train, encoder_bf16=False))
     assert emulated_bf16_warning(off, cpu) is None
+
+
+def test_l1_command_loss_is_what_the_step_optimises(data, tmp_path):
+    """command_loss = "l1": the training step optimises (and returns) the mean absolute error
+    of the model's prediction on its batch over the loss features; "mse" (the default) the
+    MSE of the same prediction; the validation loss stays the MSE; other values are a
+    ConfigError."""
+    from learning.train import LOSS_FEATURES
+
+    pred, target = torch.zeros(1, 2, 24), torch.zeros(1, 2, 24)
+    target[..., LOSS_FEATURES] = torch.linspace(-1.0, 2.0, len(LOSS_FEATURES))
+    expected = float(target[..., LOSS_FEATURES].abs().mean())
+    assert float(masked_mse(pred, target, kind="l1")) == pytest.approx(expected)
+    assert float(masked_mse(pred, target)) == pytest.approx(
+        float((target[..., LOSS_FEATURES] ** 2).mean())
+    )
+    base = preset("smoke")
+    returned, validation = {}, {}
+    for kind in ("mse", "l1"):
+        torch.manual_seed(0)
+        train = replace(base.train, command_loss=kind, input_noise_var=0.0)
+        trainer = Trainer(Config(base.model, train), data, tmp_path / kind, "cpu")
+        rows = trainer.epoch_order(0)[: train.batch_size]
+        trainer.model.train()
+        with torch.no_grad():
+            x, image_index, y = trainer._batch(rows, None)
+            inputs = TrainingInputs(None, None, None)
+            before = trainer._predict(trainer.model, x, image_index, inputs).next_step
+        validation[kind] = trainer.validation_loss()
+        returned[kind] = trainer.train_step(0, 0)
+        assert returned[kind] == pytest.approx(float(masked_mse(before, y, kind=kind)), rel=1e-5)
+    assert returned["l1"] != pytest.approx(returned["mse"], rel=1e-2)
+    assert validation["l1"] == pytest.approx(validation["mse"], rel=1e-6)  # both the MSE
+    with pytest.raises(ConfigError, match="command_loss"):
+        replace(base.train, command_loss="huber").validate()
