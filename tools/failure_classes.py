@@ -9,7 +9,13 @@ counts those whose *command* (the policy's predicted leader angles) never gets b
 either (``no descent: command too``): the policy stalled, not the follower's tracking; and
 those whose tool point never moves more than 5 cm from where it started (``no descent: never
 left the start``): the policy did not begin the reach at all (the demonstrations' begins within
-about 0.6 s).
+about 0.6 s). Of the ``descends and closes, not lifted`` failures it counts the
+``half-close``s: after the tool point first gets below 4 cm, the gripper starts closing (below
+1.05 rad from the open 1.14) and opens again by at least 0.05 rad before it ever gets below
+0.5 rad (the demonstrations close in one sweep to about 0.2 rad, results/ensemble); and the
+``lifted before gripping``: when the tool point, having been below 4 cm, first rises above
+6 cm, the gripper is still above 0.3 rad (a closed grip on the 4 cm object stops at 0.19-0.25
+rad; a close on air goes below 0.1), i.e. the arm lifted before the fingers held anything.
 
     python tools/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
 """
@@ -31,6 +37,15 @@ GRIPPER_MOVE_RAD = 0.2
 STALLED = "no descent: command too"
 NEVER_LEFT_M = 0.05
 NEVER_LEFT = "no descent: never left the start"
+CLOSED_NOT_LIFTED = "descends and closes, not lifted"
+HALF_CLOSE = "descends and closes, not lifted: half-close"
+LIFTED_EARLY = "descends and closes, not lifted: lifted before gripping"
+HALF_CLOSE_Z_M = 0.04
+LIFT_Z_M = 0.06
+GRIPPED_RAD = 0.3
+CLOSE_BEGAN_RAD = 1.05
+CLOSED_RAD = 0.5
+REOPEN_RAD = 0.05
 
 
 def _lowest_tool_point(theta: np.ndarray, dyn: ArmDynamics) -> float:
@@ -42,6 +57,35 @@ def _tool_travel(theta: np.ndarray, dyn: ArmDynamics) -> float:
     """How far [m] the tool point gets from its first position over 50 Hz joint angles."""
     start = np.array(dyn.tcp_pose(theta[0]).translation)  # a copy: the pose is reused
     return max(float(np.linalg.norm(dyn.tcp_pose(q).translation - start)) for q in theta[::5])
+
+
+def half_closed(theta: np.ndarray, dyn: ArmDynamics) -> bool:
+    """Whether the gripper, once the tool point is low, starts closing and re-opens before
+    it has closed (module docstring), over 50 Hz joint angles [rad]."""
+    z = np.array([dyn.tcp_pose(q).translation[2] for q in theta])
+    low = np.flatnonzero(z < HALF_CLOSE_Z_M)
+    if not low.size:
+        return False
+    grip = theta[low[0] :, GRIPPER]
+    began = np.flatnonzero(grip < CLOSE_BEGAN_RAD)
+    if not began.size:
+        return False
+    grip = grip[began[0] :]
+    closed = np.flatnonzero(grip < CLOSED_RAD)
+    if closed.size:
+        grip = grip[: closed[0]]
+    return bool(np.any(grip - np.minimum.accumulate(grip) >= REOPEN_RAD))
+
+
+def lifted_before_gripping(theta: np.ndarray, dyn: ArmDynamics) -> bool:
+    """Whether the gripper is still above 0.3 rad when the tool point, having been below
+    4 cm, first rises above 6 cm (module docstring), over 50 Hz joint angles [rad]."""
+    z = np.array([dyn.tcp_pose(q).translation[2] for q in theta])
+    low = np.flatnonzero(z < HALF_CLOSE_Z_M)
+    if not low.size:
+        return False
+    rise = np.flatnonzero(z[low[0] :] > LIFT_Z_M)
+    return bool(rise.size and theta[low[0] + rise[0], GRIPPER] > GRIPPED_RAD)
 
 
 def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
@@ -63,7 +107,11 @@ def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
         elif np.ptp(grip) < GRIPPER_MOVE_RAD:
             kind = "descends, hand never closes"
         else:
-            kind = "descends and closes, not lifted"
+            kind = CLOSED_NOT_LIFTED
+            if half_closed(theta, dyn):
+                counts[HALF_CLOSE] = counts.get(HALF_CLOSE, 0) + 1
+            if lifted_before_gripping(theta, dyn):
+                counts[LIFTED_EARLY] = counts.get(LIFTED_EARLY, 0) + 1
         counts[kind] = counts.get(kind, 0) + 1
     return counts
 
