@@ -92,20 +92,11 @@ def test_runs_of_one_name_from_two_folders_are_kept_apart(tmp_path):
     assert counts[str(second)] == {"descends and closes, not lifted": 1}
 
 
-def test_a_close_that_turns_back_is_a_half_close(tmp_path):
-    """Low over the table, a gripper that starts closing, opens again by 0.1 rad and only
-    then closes is a half-close; one that closes in one sweep, or that re-opens only after
-    it has closed, is not (both descend and close)."""
+def _counts_of_failed_rollouts(tmp_path: Path, features_by_name: dict) -> dict:
+    """failure_classes' counts of one run of failed rollouts with these follower features."""
     runs = tmp_path / "run-s0"
     runs.mkdir()
-    profiles = {
-        "hesitates": [1.14, 1.1, 1.0, 0.95, 1.0, 1.05, 0.8, 0.4, 0.2],
-        "one-sweep": [1.14, 1.1, 1.0, 0.8, 0.6, 0.4, 0.2, 0.2, 0.2],
-        "opens-after-closing": [1.14, 1.0, 0.6, 0.3, 0.2, 0.4, 0.8, 1.1, 1.1],
-    }
-    for name, grip in profiles.items():
-        features = np.tile(_posture(LOW), (len(grip), 1))
-        features[:, 7] = grip
+    for name, features in features_by_name.items():
         np.savez(runs / f"{name}.npz", features=features, predictions=features)
         (runs / f"{name}.json").write_text(json.dumps({"lifted": False}))
     out = tmp_path / "counts.json"
@@ -113,7 +104,23 @@ def test_a_close_that_turns_back_is_a_half_close(tmp_path):
         [sys.executable, TOOL, runs, "--json", out], capture_output=True, text=True
     )
     assert done.returncode == 0, done.stderr
-    assert json.loads(out.read_text())["run-s0"] == {
+    return json.loads(out.read_text())["run-s0"]
+
+
+def test_a_close_that_turns_back_is_a_half_close(tmp_path):
+    """Low over the table, a gripper that starts closing, opens again by 0.1 rad and only
+    then closes is a half-close; one that closes in one sweep, or that re-opens only after
+    it has closed, is not (both descend and close)."""
+    profiles = {
+        "hesitates": [1.14, 1.1, 1.0, 0.95, 1.0, 1.05, 0.8, 0.4, 0.2],
+        "one-sweep": [1.14, 1.1, 1.0, 0.8, 0.6, 0.4, 0.2, 0.2, 0.2],
+        "opens-after-closing": [1.14, 1.0, 0.6, 0.3, 0.2, 0.4, 0.8, 1.1, 1.1],
+    }
+    rollouts = {}
+    for name, grip in profiles.items():
+        rollouts[name] = np.tile(_posture(LOW), (len(grip), 1))
+        rollouts[name][:, 7] = grip
+    assert _counts_of_failed_rollouts(tmp_path, rollouts) == {
         "descends and closes, not lifted": 3,
         "descends and closes, not lifted: half-close": 1,
     }
@@ -122,22 +129,15 @@ def test_a_close_that_turns_back_is_a_half_close(tmp_path):
 def test_a_lift_before_the_fingers_hold_is_counted(tmp_path):
     """Low, then raised above 6 cm: with the gripper still at 0.6 rad it lifted before
     gripping; at 0.22 (a grip on the object) or 0.05 (closed on air) it did not."""
-    runs = tmp_path / "run-s0"
-    runs.mkdir()
+    rollouts = {}
     for name, grip in {"early": 0.6, "gripped": 0.22, "on-air": 0.05}.items():
         features = np.tile(_posture(LOW), (12, 1))
         features[:, 7] = np.linspace(1.14, grip, 12)
         features[6:, 7] = grip
         features[8:, :8] = _posture(HIGH)[:8]  # raised after step 8
         features[8:, 7] = grip
-        np.savez(runs / f"{name}.npz", features=features, predictions=features)
-        (runs / f"{name}.json").write_text(json.dumps({"lifted": False}))
-    out = tmp_path / "counts.json"
-    done = subprocess.run(
-        [sys.executable, TOOL, runs, "--json", out], capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    assert json.loads(out.read_text())["run-s0"] == {
+        rollouts[name] = features
+    assert _counts_of_failed_rollouts(tmp_path, rollouts) == {
         "descends and closes, not lifted": 3,
         "descends and closes, not lifted: lifted before gripping": 1,
     }
