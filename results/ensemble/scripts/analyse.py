@@ -164,11 +164,12 @@ def main() -> None:
             "verdict": verdict,
         }
 
-    seed4 = None
-    seed4_path = HERE / "table1_seed4" / "success.json"
-    if seed4_path.exists():
-        s4 = json.loads(seed4_path.read_text())["models"]
-        seed4 = {Path(k).stem if k.endswith(".toml") else k: _summary(v) for k, v in s4.items()}
+    seed4 = {}
+    for folder in ("table1_seed4_confirm", "table1_seed4"):
+        path = HERE / folder / "success.json"
+        if path.exists():
+            for k, v in json.loads(path.read_text())["models"].items():
+                seed4[Path(k).stem if k.endswith(".toml") else k] = _summary(v)
 
     stored = {f"{k[0]}-w-s{k[2]}": _row(*v)["total"] for k, v in STORED.items()}
     here = {f"{k[0]}-w-s{k[2]}": members[k]["total"] for k in STORED}
@@ -249,7 +250,8 @@ def _markdown(out: dict) -> str:
     if out["seed4"]:
         lines += [
             "",
-            "Evaluation seed 4 (README.md, added): the four-member ensemble and its members.",
+            "Evaluation seed 4 (README.md, added): the two ensembles that met 90 % at seed 0 "
+            "(no members), then the four-member 600-epoch ensemble and its members.",
             "",
             "| checkpoint | total | lowest | goal |",
             "|---|---|---|---|",
