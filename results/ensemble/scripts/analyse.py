@@ -84,6 +84,8 @@ ENSEMBLES = {  # ensemble file -> (encoder, schedule, member seeds)
         for a, b in combinations((4, 5, 6, 7), 2)
     },
     **{f"{E}/mlp-w-e300-s{a}s{a + 1}.toml": ("mlp", 300, (a, a + 1)) for a in (0, 2, 4, 6)},
+    f"{E}/mlp-w-e300-s0-3.toml": ("mlp", 300, (0, 1, 2, 3)),
+    f"{E}/mlp-w-e300-s4-7.toml": ("mlp", 300, (4, 5, 6, 7)),
     f"{E}/mlp-w-e300-x8.toml": ("mlp", 300, tuple(range(8))),
     f"{E}/ss-w-e300-x3.toml": ("ss", 300, (0, 1, 2)),
 }
@@ -116,10 +118,18 @@ def _lifted_at_validation(schedule: int, seed: int) -> int:
 
 
 def main() -> None:
-    table = json.loads((HERE / "table1" / "success.json").read_text())["models"]
+    table, folders = {}, {}  # ensemble file -> its row, and its rollout folder
+    for sub in ("table1", "table1_quads"):  # seed 0; the quads were added later (README.md)
+        path = HERE / sub / "success.json"
+        if path.exists():
+            for i, (key, model) in enumerate(json.loads(path.read_text())["models"].items()):
+                table[key] = model
+                folders[key] = HERE / sub / "rollouts" / f"model{i}"
     members = {k: _row(*v) for k, v in MEMBERS.items()}
     rows, pairs = {}, {300: [], 600: []}
     for path, (encoder, schedule, seeds) in ENSEMBLES.items():
+        if path not in table:
+            continue  # not evaluated (yet)
         ens = table[path]
         singles = [members[(encoder, schedule, s)] for s in seeds]
         trials = _trials(ens)
@@ -176,11 +186,9 @@ def main() -> None:
 
     classes = HERE / "failure_classes.json"
     if not classes.exists():
-        names = list(table)
-        folders = [HERE / "table1" / "rollouts" / f"model{i}" for i in range(len(names))]
         tmp = HERE / "_classes"
         tmp.mkdir(exist_ok=True)
-        for name, folder in zip(names, folders, strict=True):
+        for name, folder in folders.items():
             link = tmp / Path(name).stem
             if not link.exists():
                 link.symlink_to(folder.resolve())
