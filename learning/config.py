@@ -203,8 +203,8 @@ class TrainConfig:
     #: sharp event whose onset the inputs do not pin down to a step, such as the gripper
     #: closing, the MSE's optimum is the mean over the demonstrated onsets (a partial close,
     #: then a partial re-opening), the L1's their median (a whole close at one step); the
-    #: weak seeds' failures are such half-closes (results/ensemble). The validation loss stays
-    #: the MSE in either case, so runs compare.
+    #: weak seeds' failures are such half-closes (results/ensemble). Measured: no gain, and the
+    #: half-closes stay (results/table1_l1). The validation loss stays the MSE in either case.
     command_loss: str = "mse"
 
     def validate(self) -> None:
