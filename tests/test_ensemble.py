@@ -152,3 +152,13 @@ def test_bad_ensemble_files_are_clear_errors(tmp_path, capsys, text, message):
     assert not (out / "success.json").exists()
     with pytest.raises(CheckpointError, match="no such ensemble file"):
         policy_state(tmp_path / "absent.toml")
+
+
+def test_bilateral_run_refuses_a_bad_ensemble_with_exit_2(tmp_path, capsys):
+    from learning import autonomous
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('members = ["absent.pt"]\n')
+    assert autonomous.main(["--policy", str(bad), "--position", "2"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "no such checkpoint" in err
