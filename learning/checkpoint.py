@@ -62,6 +62,12 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
 def policy_from_checkpoint(path: str | Path, map_location="cpu") -> tuple[Policy, dict]:
     """The trained policy (eval mode, fused for stepping) and the checkpoint's contents."""
     state = load_checkpoint(path, map_location)
+    return policy_from_state(state, path), state
+
+
+def policy_from_state(state: dict, path: str | Path) -> Policy:
+    """The trained policy (eval mode, fused) from a checkpoint's loaded contents; ``path``
+    names it in errors."""
     try:
         config = Config.from_dict(state["config"], f"{path}: config")
     except (ConfigError, TypeError) as exc:
@@ -75,4 +81,4 @@ def policy_from_checkpoint(path: str | Path, map_location="cpu") -> tuple[Policy
         ) from None
     policy.eval()
     policy.fuse()
-    return policy, state
+    return policy

@@ -25,8 +25,15 @@ from pathlib import Path
 
 import torch
 
-from learning.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
+from learning.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    policy_from_checkpoint,
+    policy_from_state,
+)
+from learning.config import IMAGE_FEATURES
 from learning.models import Policy
+from learning.runner import runner_settings
 
 ENSEMBLE_SUFFIX = ".toml"
 
@@ -40,7 +47,6 @@ class EnsemblePolicy:
             raise ValueError("an ensemble needs at least one member")
         self.members = list(members)
         self.cfg = members[0].cfg  # the runner reads cfg.image_frames; members agree on it
-        self._widths: list[int] | None = None
 
     def eval(self) -> EnsemblePolicy:
         for m in self.members:
@@ -49,10 +55,9 @@ class EnsemblePolicy:
 
     @torch.no_grad()
     def encode(self, images: torch.Tensor) -> torch.Tensor:
-        """(..., 64, 64, 3) uint8 -> the members' image features side by side (..., sum)."""
-        parts = [m.encode(images) for m in self.members]
-        self._widths = [p.shape[-1] for p in parts]
-        return torch.cat(parts, dim=-1)
+        """(..., 64, 64, 3) uint8 -> the members' image features side by side
+        (..., members x IMAGE_FEATURES)."""
+        return torch.cat([m.encode(images) for m in self.members], dim=-1)
 
     def initial_state(self, batch: int = 1, device=None) -> list:
         return [m.initial_state(batch, device) for m in self.members]
@@ -62,9 +67,7 @@ class EnsemblePolicy:
         """One 50 Hz step of every member -> (B, 24) mean denormalised prediction, new states.
         ``features`` (from :meth:`encode`) replaces the frame, split back per member."""
         if features is not None:
-            if self._widths is None:
-                raise ValueError("image features must come from this ensemble's encode()")
-            split = torch.split(features, self._widths, dim=-1)
+            split = torch.split(features, IMAGE_FEATURES, dim=-1)
         preds, states = [], []
         for k, (member, member_state) in enumerate(zip(self.members, state, strict=True)):
             pred, new = member.step(
@@ -107,21 +110,10 @@ def ensemble_members(path: str | Path) -> list[Path]:
     return resolved
 
 
-def _runner_contract(state: dict) -> dict:
-    """What :class:`learning.runner.PolicyRunner` reads from a checkpoint: must agree."""
-    builder = state.get("builder", {})
-    return {
-        "seq_len": int(state["seq_len"]),
-        "lowpass_hz": float(builder.get("lowpass_hz", 10.0)),
-        "lowpass_order": int(builder.get("lowpass_order", 2)),
-        "image_frames": state["config"]["model"].get("image_frames", "live"),
-    }
-
-
-def ensemble_state(path: str | Path) -> dict:
-    """An ensemble's stand-in for a checkpoint's contents: the first member's (its config
-    labels the row), with ``ensemble`` = the member paths; members must agree on the runner's
-    contract (:class:`CheckpointError` naming the member and field otherwise)."""
+def _member_states(path: str | Path) -> tuple[list[Path], list[dict]]:
+    """The members' paths and loaded contents; :class:`CheckpointError` naming the ensemble
+    file and the member when one is unusable or disagrees with the first on what the runner
+    reads (:func:`learning.runner.runner_settings`)."""
     members = ensemble_members(path)
     states = []
     for m in members:
@@ -129,16 +121,26 @@ def ensemble_state(path: str | Path) -> dict:
             states.append(load_checkpoint(m))
         except CheckpointError as exc:
             raise CheckpointError(f"{path}: member {exc}") from None
-    first = _runner_contract(states[0])
+    first = runner_settings(states[0])
     for m, s in zip(members[1:], states[1:], strict=True):
-        contract = _runner_contract(s)
-        for key, value in contract.items():
+        for key, value in runner_settings(s).items():
             if value != first[key]:
                 raise CheckpointError(
                     f"{path}: member {m} has {key} = {value!r}, the first member "
                     f"{members[0]} has {first[key]!r}; members must agree on it"
                 )
+    return members, states
+
+
+def _stand_in(members: list[Path], states: list[dict]) -> dict:
+    # The first member's contents label the row; ``ensemble`` lists the members.
     return {**states[0], "model": None, "ensemble": [str(m) for m in members]}
+
+
+def ensemble_state(path: str | Path) -> dict:
+    """An ensemble's stand-in for a checkpoint's contents: the first member's (its config
+    labels the row), with ``ensemble`` = the member paths (see :func:`_member_states`)."""
+    return _stand_in(*_member_states(path))
 
 
 def load_policy(path: str | Path) -> tuple[Policy | EnsemblePolicy, dict]:
@@ -146,9 +148,9 @@ def load_policy(path: str | Path) -> tuple[Policy | EnsemblePolicy, dict]:
     :class:`learning.runner.PolicyRunner`."""
     if not is_ensemble_file(path):
         return policy_from_checkpoint(path)
-    state = ensemble_state(path)
-    policy = EnsemblePolicy([policy_from_checkpoint(m)[0] for m in state["ensemble"]])
-    return policy, state
+    members, states = _member_states(path)  # each member file read once
+    policy = EnsemblePolicy([policy_from_state(s, m) for m, s in zip(members, states, strict=True)])
+    return policy, _stand_in(members, states)
 
 
 def policy_state(path: str | Path) -> dict:

@@ -33,6 +33,18 @@ def check_image_lowpass_hz(hz: float) -> float:
     return float(hz)
 
 
+def runner_settings(state: dict) -> dict:
+    """What a checkpoint's contents set in the runner: the episode length [50 Hz steps], the
+    training-set builder's low-pass filter (defaults: the builder's) and the image input."""
+    builder = state.get("builder", {})
+    return {
+        "seq_len": int(state["seq_len"]),
+        "lowpass_hz": float(builder.get("lowpass_hz", 10.0)),
+        "lowpass_order": int(builder.get("lowpass_order", 2)),
+        "image_frames": state.get("config", {}).get("model", {}).get("image_frames", "live"),
+    }
+
+
 class PolicyRunner:
     """A trained policy stepping at 50 Hz on features observed at 500 Hz."""
 
@@ -41,17 +53,17 @@ class PolicyRunner:
         Butterworth at 50 Hz, primed at the first frame; 0 = off, as in training): a run-time
         guard against a spatial-softmax keypoint that flips between frames
         (results/table1_flow/analysis.md). The policy was trained on unfiltered features."""
-        builder = state.get("builder", {})
+        settings = runner_settings(state)
         self.image_lowpass_hz = check_image_lowpass_hz(image_lowpass_hz)
         self._image_lowpass: SignalLowPass | None = None
         #: The filtered image features of the last step (only with ``image_lowpass_hz`` > 0).
         self.image_features: np.ndarray | None = None
         self.policy, self.state = policy, state
         #: Filter settings the training data was built with (defaults: the builder's).
-        self.lowpass_hz = float(builder.get("lowpass_hz", 10.0))
-        self.lowpass_order = int(builder.get("lowpass_order", 2))
+        self.lowpass_hz = settings["lowpass_hz"]
+        self.lowpass_order = settings["lowpass_order"]
         #: 50 Hz steps of an episode: the padded length of the training sequences.
-        self.steps = int(state["seq_len"])
+        self.steps = settings["seq_len"]
         self._lowpass = SignalLowPass(N_FEATURES, self.lowpass_hz, self.lowpass_order)
         self.features = np.zeros(N_FEATURES)
         self._primed = False

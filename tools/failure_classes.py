@@ -59,10 +59,14 @@ def _tool_travel(theta: np.ndarray, dyn: ArmDynamics) -> float:
     return max(float(np.linalg.norm(dyn.tcp_pose(q).translation - start)) for q in theta[::5])
 
 
-def half_closed(theta: np.ndarray, dyn: ArmDynamics) -> bool:
+def _tool_heights(theta: np.ndarray, dyn: ArmDynamics) -> np.ndarray:
+    """The tool point's height above the table [m] at each of the 50 Hz joint angles [rad]."""
+    return np.array([dyn.tcp_pose(q).translation[2] for q in theta])
+
+
+def half_closed(theta: np.ndarray, z: np.ndarray) -> bool:
     """Whether the gripper, once the tool point is low, starts closing and re-opens before
-    it has closed (module docstring), over 50 Hz joint angles [rad]."""
-    z = np.array([dyn.tcp_pose(q).translation[2] for q in theta])
+    it has closed (module docstring); joint angles [rad] and tool heights ``z`` [m] at 50 Hz."""
     low = np.flatnonzero(z < HALF_CLOSE_Z_M)
     if not low.size:
         return False
@@ -77,10 +81,9 @@ def half_closed(theta: np.ndarray, dyn: ArmDynamics) -> bool:
     return bool(np.any(grip - np.minimum.accumulate(grip) >= REOPEN_RAD))
 
 
-def lifted_before_gripping(theta: np.ndarray, dyn: ArmDynamics) -> bool:
+def lifted_before_gripping(theta: np.ndarray, z: np.ndarray) -> bool:
     """Whether the gripper is still above 0.3 rad when the tool point, having been below
-    4 cm, first rises above 6 cm (module docstring), over 50 Hz joint angles [rad]."""
-    z = np.array([dyn.tcp_pose(q).translation[2] for q in theta])
+    4 cm, first rises above 6 cm (module docstring); angles [rad] and heights [m] at 50 Hz."""
     low = np.flatnonzero(z < HALF_CLOSE_Z_M)
     if not low.size:
         return False
@@ -108,9 +111,10 @@ def classify(rollouts: Path, dyn: ArmDynamics) -> dict[str, int]:
             kind = "descends, hand never closes"
         else:
             kind = CLOSED_NOT_LIFTED
-            if half_closed(theta, dyn):
+            z = _tool_heights(theta, dyn)
+            if half_closed(theta, z):
                 counts[HALF_CLOSE] = counts.get(HALF_CLOSE, 0) + 1
-            if lifted_before_gripping(theta, dyn):
+            if lifted_before_gripping(theta, z):
                 counts[LIFTED_EARLY] = counts.get(LIFTED_EARLY, 0) + 1
         counts[kind] = counts.get(kind, 0) + 1
     return counts
