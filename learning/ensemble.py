@@ -2,8 +2,11 @@
 
 An ensemble file (TOML) names member checkpoints, paths relative to the file::
 
-    # results/ensemble/mlp-w-e600-x4.toml
-    members = ["../table1_long/models/mlp-w-s4-e600.pt", "../table1_long/models/mlp-w-s5-e600.pt"]
+    # results/ensemble/ensembles/mlp-w-e600-s4s5.toml
+    members = [
+      "../../table1_long/models/mlp-w-s4-e600.pt",
+      "../../table1_long/models/mlp-w-s5-e600.pt",
+    ]
 
 At each 50 Hz step every member gets the same filtered joint features and camera frame and
 keeps its own LSTM state; the command is the uniform mean of the members' denormalised
