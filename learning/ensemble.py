@@ -23,6 +23,7 @@ the training-set builder's low-pass filter and the image input mode.
 from __future__ import annotations
 
 import hashlib
+import os
 import tomllib
 from pathlib import Path
 
@@ -86,6 +87,23 @@ class EnsemblePolicy:
 
 def is_ensemble_file(path: str | Path) -> bool:
     return Path(path).suffix == ENSEMBLE_SUFFIX
+
+
+def ensemble_text(path: str | Path, members: list[Path], comment: str = "") -> str:
+    """The TOML of an ensemble file at ``path`` naming ``members`` relative to its folder
+    (so a folder of checkpoints and its ensemble files can be moved together); ``comment``
+    lines go above, each prefixed with ``#``."""
+    folder = Path(path).resolve().parent
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+    lines.append("members = [")
+    for m in members:
+        rel = Path(os.path.relpath(Path(m).resolve(), folder)).as_posix()
+        lines.append(f"  {_toml_string(rel)},")
+    return "\n".join(lines + ["]", ""])
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def ensemble_members(path: str | Path) -> list[Path]:

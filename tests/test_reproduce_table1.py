@@ -512,3 +512,66 @@ def test_more_epochs_resume_finished_runs_and_fewer_are_refused(trained, tmp_pat
     assert result.returncode == 2
     assert str(run) in result.stderr and "trained for 5 epochs" in result.stderr
     assert (run / "log.csv").read_text().splitlines() == after
+
+
+def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(trained, tmp_path):
+    """--ensemble: per model, the ensemble of all its finished seeds' evaluated checkpoints,
+    rolled out with the table's perturbations, reported beside its members, and written again
+    under models/ so that bilateral-eval re-runs it from the committed files."""
+    import shutil
+
+    from learning.ensemble import ensemble_members
+
+    out = tmp_path / "ens"
+    shutil.copytree(trained[0], out)
+    common = ["--eval-positions", "2", "--trials", "1", "--workers", "1"]
+    one = _tool("--out", out, *SMALL, "--variants", "mlp-w", "--stages", "ensemble", "--ensemble")
+    assert one.returncode == 0, one.stderr + one.stdout
+    assert "mlp-w has 1 finished seed(s); nothing to average" in one.stdout
+    assert not (out / "ensembles").exists()
+    two = [*SMALL[:-1], "0", "1", "--variants", "mlp-w", *common]
+    result = _tool("--out", out, *two, "--stages", "train", "eval", "ensemble", "report")
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert not (out / "ensembles").exists()  # the stage runs only with --ensemble
+    result = _tool("--out", out, *two, "--stages", "ensemble", "report", "--ensemble")
+    assert result.returncode == 0, result.stderr + result.stdout
+    file = out / "ensembles" / "mlp-w-x2-s0-1.toml"
+    assert [m.resolve() for m in ensemble_members(file)] == [
+        (out / "runs" / f"mlp-w-s{s}" / "last.pt").resolve() for s in (0, 1)
+    ]  # the checkpoints the table evaluated, every finished seed
+    rollouts = out / "ensembles" / "rollouts" / file.stem
+    ens = json.loads((rollouts / "p+2.0_t0.json").read_text())
+    member = json.loads((out / "rollouts" / "mlp-w-s0" / "p+2.0_t0.json").read_text())
+    assert ens["seed"] == member["seed"]  # the same perturbation as the members' own rows
+    table = json.loads((out / "ensembles" / "success.json").read_text())
+    (model,) = table["models"].values()
+    assert model["label"]["encoder"] == "CNN + MLP (ensemble of 2)"
+    report = (out / "report.md").read_text()
+    assert "## Ensembles of the training seeds (a separate recipe)" in report
+    by_run = {
+        Path(p).parent.name: m
+        for p, m in json.loads((out / "success.json").read_text())["models"].items()
+    }
+    alone = [100 * by_run[f"mlp-w-s{s}"]["total"] for s in (0, 1)]
+    row = next(line for line in report.splitlines() if line.startswith(f"| {file.stem} |"))
+    assert "| mlp-w-s0, mlp-w-s1 |" in row
+    assert f"| **{100 * model['total']:.1f}** |" in row
+    assert f"{min(alone):.1f}-{max(alone):.1f} ({sum(alone) / 2:.1f})" in row
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "ensemble" in manifest["stages"]
+    # The copy under models/ names the committed checkpoints and plays the same rollout.
+    copy = out / "models" / file.name
+    assert [m.name for m in ensemble_members(copy)] == ["mlp-w-s0.pt", "mlp-w-s1.pt"]
+    again = subprocess.run(
+        [sys.executable, "-m", "learning.evaluate", "--policy", str(copy), "--positions", "2",
+         "--trials", "1", "--out", str(tmp_path / "again"), "--no-progress"],
+        capture_output=True, text=True, cwd=ROOT,
+    )  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    (replay,) = (tmp_path / "again" / "rollouts").rglob("p+2.0_t0.npz")
+    import numpy as np
+
+    with np.load(replay) as a, np.load(rollouts / "p+2.0_t0.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -355,6 +355,9 @@ class Protocol:
     #: seeds (stage ``select``, learning.selection); None: no selection (the paper's protocol).
     validation_seed: int | None = None
     validation_trials: int = 5  # per training position
+    #: Stage ``ensemble``: per model, the uniform mean of the commands of all its finished
+    #: seeds (learning.ensemble), evaluated like the table; a separate recipe, not a cell.
+    ensemble: bool = False
     workers: int = 2
     parallel: int = 2  # trainings at a time
     threads: int = 1  # torch threads per training
@@ -946,6 +949,132 @@ def stage_select(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     manifest.stage("select", time.perf_counter() - t0)
 
 
+def ensemble_file(out: Path, proto: Protocol, variant: Variant, seeds: list[int]) -> Path:
+    """Where the ensemble of ``variant``'s ``seeds`` is written (one file per member list, so
+    a later invocation with more finished seeds writes a new one beside it)."""
+    return out / "ensembles" / f"{variant.name}-x{len(seeds)}-s{'-'.join(map(str, seeds))}.toml"
+
+
+def ensemble_jobs(proto: Protocol, runs: list[Path]) -> list[tuple[Variant, list[Path]]]:
+    """Per model, its finished seeds' runs when there are two or more, in seed order."""
+    jobs = []
+    for variant in proto.variants():
+        names = {proto.run_name(variant, seed) for seed in proto.seeds}
+        mine = [run for run in runs if run.name in names]
+        if len(mine) < 2:
+            log(f"ensemble: {variant.name} has {len(mine)} finished seed(s); nothing to average")
+            continue
+        jobs.append((variant, mine))
+    return jobs
+
+
+def _seeds_of(proto: Protocol, variant: Variant, runs: list[Path]) -> list[int]:
+    seed_of = {proto.run_name(variant, seed): seed for seed in proto.seeds}
+    return [seed_of[run.name] for run in runs]
+
+
+def stage_ensemble(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress):
+    """Per model, the ensemble of all its finished seeds (``OUT/ensembles/<model>-x<K>-s...
+    .toml``: the evaluated checkpoint of each seed, the uniform mean of their commands) at the
+    table's positions, trials and evaluation seed, so each trial is paired with the members'
+    own rows; ``OUT/ensembles/success.*``. The members are every finished seed: none is chosen."""
+    from learning.ensemble import ensemble_text
+    from learning.evaluate import evaluate
+    from sim import GRID_POSITIONS
+
+    t0 = time.perf_counter()
+    files, names = [], []
+    for variant, mine in ensemble_jobs(proto, runs):
+        seeds = _seeds_of(proto, variant, mine)
+        path = ensemble_file(out, proto, variant, seeds)
+        path.parent.mkdir(exist_ok=True)
+        members = [evaluated_checkpoint(run, proto, manifest) for run in mine]
+        rule = (
+            f"the average of the newest {proto.average_last} kept checkpoints"
+            if proto.checkpoint == "average"
+            else f"{proto.checkpoint}.pt"
+        )
+        text = ensemble_text(
+            path,
+            members,
+            f"tools/reproduce_table1.py stage ensemble: {variant.name}, training seeds "
+            f"{', '.join(map(str, seeds))}\n(every finished seed; each member is {rule})",
+        )
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)  # rollouts of a changed file are redone (resume digest)
+        files.append(path)
+        names.append(path.stem)
+    if not files:
+        manifest.stage("ensemble", time.perf_counter() - t0)
+        return None
+    positions = list(proto.eval_positions or GRID_POSITIONS)
+    where = out / "ensembles"
+    log(
+        f"ensemble: {len(files)} ensembles x {len(positions)} positions x {proto.eval_trials} "
+        f"trials on {proto.workers} processes"
+    )
+    manifest.command(
+        ["bilateral-eval", "--policy", *files, "--trials", proto.eval_trials,
+         "--seed", proto.eval_seed, "--workers", proto.workers, "--out", where, "--resume"]
+    )  # fmt: skip
+    report = evaluate(
+        files,
+        positions,
+        proto.eval_trials,
+        where,
+        proto.workers,
+        proto.eval_seed,
+        progress=progress,
+        resume=True,
+        rollout_names=names,
+    )
+    manifest.stage("ensemble", time.perf_counter() - t0)
+    return report
+
+
+def _ensemble_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
+    """The ensembles' rows beside their members' (OUT/ensembles/success.json)."""
+    path = out / "ensembles" / "success.json"
+    if not path.exists():
+        return []
+    report = json.loads(path.read_text())
+    cols = " | ".join(f"{p:g}" for p in positions)
+    lines = [
+        "## Ensembles of the training seeds (a separate recipe)",
+        "",
+        "Each model's finished seeds acting as one policy: at every 50 Hz step each member "
+        "gets the same joints and frame and keeps its own LSTM state, and the command is the "
+        "uniform mean of their predictions (`learning/ensemble.py`; the files are in "
+        "`ensembles/`). Same positions, trials and perturbations as the table above, so each "
+        "trial is paired with the members' own. K trainings and K networks at run time: not a "
+        "cell of the paper's Table I, which is one network per cell.",
+        "",
+        f"| model | members | {cols} | total | lowest position | members alone (mean) | "
+        "goal (>= 90 %, every position >= 60 %) |",
+        "|" + "---|" * (len(positions) + 6),
+    ]
+    from learning.ensemble import ensemble_members
+
+    for file, model in report["models"].items():
+        members = [m.parent.name for m in ensemble_members(path.parent / Path(file).name)]
+        rates = _rates(model, positions)
+        alone = [100 * by_run[m]["total"] for m in members if m in by_run]
+        spread = (
+            f"{min(alone):.1f}-{max(alone):.1f} ({np.mean(alone):.1f})"
+            if alone
+            else "not evaluated"
+        )
+        met = 100 * model["total"] >= 90.0 and min(rates) >= 60.0
+        lines.append(
+            f"| {Path(file).stem} | {', '.join(members)} | "
+            + " | ".join(f"{v:.0f}" for v in rates)
+            + f" | **{100 * model['total']:.1f}** | {min(rates):.0f} | {spread} | "
+            + ("met" if met else "missed")
+            + " |"
+        )
+    return lines + ["", "![ensembles per position](ensembles/success.png)", ""]
+
+
 def _selection_section(out: Path, proto: Protocol, positions: list, by_run: dict) -> list[str]:
     """The seed each model's closed-loop validation chose, and its row of the table."""
     found = sorted((out / "selection").glob("*/selection.json"))
@@ -1094,6 +1223,7 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     else:
         lines += _questions_section(out, proto, report["positions"], by_run)
     lines += _selection_section(out, proto, report["positions"], by_run)
+    lines += _ensemble_section(out, proto, report["positions"], by_run)
     lines += ["![success per position](success.png)", ""]
     lines += _diagnostics_section(out, proto, runs, by_run)
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -1396,6 +1526,23 @@ def _copy_models(out: Path, proto: Protocol, runs: list[Path]) -> None:
             log(f"report: {run.name} checkpoint is over {MAX_COMMITTED_MB:g} MB; not copied")
         else:
             tmp.replace(dst)
+    _copy_ensembles(out, models)
+
+
+def _copy_ensembles(out: Path, models: Path) -> None:
+    """Each evaluated ensemble file again under ``models/``, naming the copied checkpoints,
+    so ``bilateral-eval --policy models/<ensemble>.toml`` re-runs it from the committed files."""
+    from learning.ensemble import ensemble_members, ensemble_text
+
+    for file in sorted((out / "ensembles").glob("*.toml")):
+        copies = [models / f"{m.parent.name}.pt" for m in ensemble_members(file)]
+        if not all(c.exists() for c in copies):
+            log(f"report: {file.name}: a member checkpoint is not under models/; not copied")
+            continue
+        dst = models / file.name
+        dst.write_text(
+            ensemble_text(dst, copies, f"{file.name} of ensembles/, members from models/")
+        )
 
 
 # --------------------------------------------------------------------------------- CLI
@@ -1503,6 +1650,14 @@ def main(argv: list[str] | None = None) -> int:
         "e.g. 1000; must differ from --eval-seed; default: no selection, as in the paper)",
     )
     parser.add_argument(
+        "--ensemble",
+        action="store_true",
+        help="also evaluate, per model, the ensemble of all its finished seeds (stage "
+        "ensemble, learning/ensemble.py: the uniform mean of their commands, each member with "
+        "its own LSTM state) at the same positions, trials and --eval-seed; written to "
+        "OUT/ensembles/ and reported as a separate recipe, not as a Table I cell",
+    )
+    parser.add_argument(
         "--validation-trials",
         type=int,
         default=5,
@@ -1528,9 +1683,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stages",
         nargs="+",
-        choices=("collect", "train", "select", "eval", "attribution", "report"),
-        default=["collect", "train", "select", "eval", "attribution", "report"],
-        help="stages to run (default all, in order; select only with --validation-seed)",
+        choices=("collect", "train", "select", "eval", "ensemble", "attribution", "report"),
+        default=["collect", "train", "select", "eval", "ensemble", "attribution", "report"],
+        help="stages to run (default all, in order; select only with --validation-seed, "
+        "ensemble only with --ensemble)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
@@ -1592,6 +1748,7 @@ def main(argv: list[str] | None = None) -> int:
         eval_seed=args.eval_seed,
         validation_seed=args.validation_seed,
         validation_trials=args.validation_trials,
+        ensemble=args.ensemble,
         flow_through=tuple(args.flow_through),
         detour_probability=args.detour_probability,
         workers=args.workers,
@@ -1646,7 +1803,7 @@ def _run(args, proto: Protocol, out: Path) -> int:
             manifest.save()
         if "train" in args.stages:
             runs = stage_train(out, proto, manifest, budget)
-        elif {"select", "eval", "attribution", "report"} & set(args.stages):
+        elif {"select", "eval", "ensemble", "attribution", "report"} & set(args.stages):
             _report_unfinished(out, proto, runs)
         if "select" in args.stages and proto.validation_seed is not None:
             budget.check("select")
@@ -1654,6 +1811,9 @@ def _run(args, proto: Protocol, out: Path) -> int:
         if "eval" in args.stages:
             budget.check("eval")
             stage_eval(out, proto, runs, manifest, not args.no_progress)
+        if "ensemble" in args.stages and proto.ensemble:
+            budget.check("ensemble")
+            stage_ensemble(out, proto, runs, manifest, not args.no_progress)
         if "attribution" in args.stages:
             budget.check("attribution")
             stage_attribution(out, proto, runs, manifest)
