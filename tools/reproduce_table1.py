@@ -905,12 +905,9 @@ def stage_select(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
     from learning.selection import rank_candidates, write_selection
 
     t0 = time.perf_counter()
-    for variant in proto.variants():
-        seed_of = {proto.run_name(variant, seed): seed for seed in proto.seeds}
-        mine = [run for run in runs if run.name in seed_of]
-        if len(mine) < 2:
-            log(f"select: {variant.name} has {len(mine)} finished seed(s); nothing to choose")
-            continue
+    for variant, by_seed in models_with_seeds(proto, runs, "select", "choose"):
+        mine = list(by_seed.values())
+        seed_of = {run.name: seed for seed, run in by_seed.items()}
         policies = [evaluated_checkpoint(run, proto, manifest) for run in mine]
         where = out / "selection" / variant.name
         log(
@@ -955,22 +952,22 @@ def ensemble_file(out: Path, proto: Protocol, variant: Variant, seeds: list[int]
     return out / "ensembles" / f"{variant.name}-x{len(seeds)}-s{'-'.join(map(str, seeds))}.toml"
 
 
-def ensemble_jobs(proto: Protocol, runs: list[Path]) -> list[tuple[Variant, list[Path]]]:
-    """Per model, its finished seeds' runs when there are two or more, in seed order."""
-    jobs = []
+def models_with_seeds(proto: Protocol, runs: list[Path], stage: str, what: str) -> list:
+    """Per model with two or more finished seeds, ``(variant, {seed: run})`` in seed order;
+    a model with fewer is logged as ``stage: <model> has N finished seed(s); nothing to
+    <what>`` and left out (the select and ensemble stages work across a model's seeds)."""
+    found, finished = [], {run.name: run for run in runs}
     for variant in proto.variants():
-        names = {proto.run_name(variant, seed) for seed in proto.seeds}
-        mine = [run for run in runs if run.name in names]
+        mine = {
+            seed: finished[proto.run_name(variant, seed)]
+            for seed in proto.seeds
+            if proto.run_name(variant, seed) in finished
+        }
         if len(mine) < 2:
-            log(f"ensemble: {variant.name} has {len(mine)} finished seed(s); nothing to average")
+            log(f"{stage}: {variant.name} has {len(mine)} finished seed(s); nothing to {what}")
             continue
-        jobs.append((variant, mine))
-    return jobs
-
-
-def _seeds_of(proto: Protocol, variant: Variant, runs: list[Path]) -> list[int]:
-    seed_of = {proto.run_name(variant, seed): seed for seed in proto.seeds}
-    return [seed_of[run.name] for run in runs]
+        found.append((variant, mine))
+    return found
 
 
 def stage_ensemble(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress):
@@ -984,8 +981,8 @@ def stage_ensemble(out: Path, proto: Protocol, runs: list[Path], manifest: Manif
 
     t0 = time.perf_counter()
     files, names = [], []
-    for variant, mine in ensemble_jobs(proto, runs):
-        seeds = _seeds_of(proto, variant, mine)
+    for variant, by_seed in models_with_seeds(proto, runs, "ensemble", "average"):
+        seeds, mine = list(by_seed), list(by_seed.values())
         path = ensemble_file(out, proto, variant, seeds)
         path.parent.mkdir(exist_ok=True)
         members = [evaluated_checkpoint(run, proto, manifest) for run in mine]
