@@ -16,3 +16,4 @@ bilateral-eval --policy results/table1_recon/models/mlp-w-s0.pt \
 python tools/reach_error.py $D/ss/rollouts/model0 $D/ss/rollouts/model1 \
   $D/more/rollouts/model0 $D/more/rollouts/model1 $D/more/rollouts/model2 --out $D/reach
 python $D/scripts/keypoints_row.py > $D/keypoints.txt
+python $D/scripts/yaw_at_close.py > $D/yaw_at_close.md
