@@ -162,3 +162,31 @@ def test_bilateral_run_refuses_a_bad_ensemble_with_exit_2(tmp_path, capsys):
     assert autonomous.main(["--policy", str(bad), "--position", "2"]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "no such checkpoint" in err
+
+
+def test_a_written_ensemble_file_names_its_members_relative_to_itself(tmp_path):
+    """ensemble_text: members relative to the file's folder (quoted safely), so the folder can
+    be moved; the moved file still loads the same members."""
+    import shutil
+
+    from learning.ensemble import ensemble_members, ensemble_text
+
+    models = tmp_path / "exp" / "models"
+    models.mkdir(parents=True)
+    odd = tmp_path / "exp" / 'we"ird\\dir'
+    odd.mkdir()
+    members = [models / "a.pt", odd / "b.pt"]
+    for k, m in enumerate(members):
+        _member(m, k)
+    file = tmp_path / "exp" / "ensembles" / "x2.toml"
+    file.parent.mkdir()
+    text = ensemble_text(file, members, "two members\nsecond line")
+    assert text.startswith("# two members\n# second line\nmembers = [\n")
+    assert '"../models/a.pt"' in text
+    file.write_text(text)
+    assert [m.resolve() for m in ensemble_members(file)] == [m.resolve() for m in members]
+    shutil.move(tmp_path / "exp", tmp_path / "moved")
+    moved = tmp_path / "moved" / "ensembles" / "x2.toml"
+    assert [m.name for m in ensemble_members(moved)] == ["a.pt", "b.pt"]
+    policy, state = load_policy(moved)
+    assert len(policy.members) == 2 and len(state["ensemble"]) == 2
