@@ -13,7 +13,10 @@ bilateral-eval --policy results/ensemble/ensembles/ss-w-e300-x3.toml \
 bilateral-eval --policy results/table1_recon/models/mlp-w-s0.pt \
   results/table1_recon/models/ss-w-s0.pt results/table1_seeds/models/ss-w-s2.pt \
   --positions 3.5 4 4.5 --trials 5 --seed 0 --workers 1 --no-progress --resume --out $D/more
+bilateral-eval --policy results/ensemble/ensembles/mlp-w-e300-x8.toml --positions 3.5 4 4.5 \
+  --trials 5 --seed 0 --workers 1 --no-progress --resume --out $D/mlp8
 python tools/reach_error.py $D/ss/rollouts/model0 $D/ss/rollouts/model1 \
-  $D/more/rollouts/model0 $D/more/rollouts/model1 $D/more/rollouts/model2 --out $D/reach
+  $D/more/rollouts/model0 $D/more/rollouts/model1 $D/more/rollouts/model2 $D/mlp8/rollouts/model0 \
+  --out $D/reach --force
 python $D/scripts/keypoints_row.py > $D/keypoints.txt
 python $D/scripts/yaw_at_close.py > $D/yaw_at_close.md

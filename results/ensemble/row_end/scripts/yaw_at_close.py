@@ -23,6 +23,7 @@ ROLLOUTS = {
     "spatial softmax s1": "ss/rollouts/model1",
     "spatial softmax s2": "more/rollouts/model2",
     "CNN+MLP w/ s0": "more/rollouts/model0",
+    "CNN+MLP w/, ensemble of the eight 300-epoch seeds": "mlp8/rollouts/model0",
 }
 
 
