@@ -18,11 +18,16 @@ Stages (each resumable: a killed run continues where it was when started again w
    the report's section names each model's seed that validates best, with every seed's score;
 4. ``eval``: one ``bilateral-eval`` table of every trained model (rows = models x seeds),
    ``OUT/success.{json,csv,md,png}``; finished rollouts are reused on resume;
-5. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
-6. ``report``: ``OUT/report.md`` (our table beside the paper's, per position; spread over seeds;
+5. ``ensemble`` (only with ``--ensemble``): per model with two or more finished seeds, the
+   ensemble of all of them (``learning.ensemble``: the uniform mean of their commands), file
+   ``OUT/ensembles/<model>-x<K>-s<seeds>.toml``, rolled out with the table's positions, trials
+   and perturbations into ``OUT/ensembles/success.*``; reported as a separate recipe;
+6. ``attribution``: ``OUT/attribution/<run>.{npy,png}`` over that model's evaluation rollouts;
+7. ``report``: ``OUT/report.md`` (our table beside the paper's, per position; spread over seeds;
    the attribution heatmaps; loss curves; diagnostics of what fails) and ``OUT/manifest.json``
    (commit, commands, configs, dataset summary, wall time per stage, machine). The evaluated
-   checkpoints are copied (weights only) to ``OUT/models/`` when each is at most 5 MB.
+   checkpoints are copied (weights only) to ``OUT/models/`` when each is at most 5 MB, and
+   each ensemble file again there, naming those copies.
 
 Which checkpoint is evaluated is fixed before the evaluation (``--checkpoint``, default
 ``last``: the paper argues that a low next-step validation loss can mean the model ignores the
