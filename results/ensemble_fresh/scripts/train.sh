@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # results/ensemble_fresh (README.md): fresh CNN+MLP w/ seeds of the recipe through the committed
 # tool, two at a time. Usage: scripts/train.sh 8 9. Run again to resume: finished runs are kept,
-# a killed one resumes from its last.pt.
+# a killed one resumes from its last.pt. OUT=DIR trains in another directory (default
+# runs/ensemble_fresh), so that seeds can train while that one is being evaluated; its runs
+# are then reused there (scripts/gather.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
 echo "[$(date -u +%T)] start $(git rev-parse --short HEAD) seeds $*"
-python tools/reproduce_table1.py --out runs/ensemble_fresh --data runs/table1_flow/data \
+python tools/reproduce_table1.py --out "${OUT:-runs/ensemble_fresh}" --data runs/table1_flow/data \
   --variants mlp-w --seeds "$@" --train-minutes 0 0 \
   --config results/table1_select/configs/recon_fp32.toml --checkpoint average \
   --parallel 2 --threads 1 --stages train --no-progress
