@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # results/ss600 (README.md): as soon as both runs keep epoch 300, their 300-epoch tail
 # averages (epochs 260-300) at Table I's 11 x 5, evaluation seed 0 (one process, beside the
-# trainings; kept files are written whole, then renamed). scripts/eval.sh later evaluates all four checkpoints on the same --out with
-# --resume, which reads these rollouts back (same checkpoint bytes, same seeds).
+# trainings; a kept file is written whole, then renamed). scripts/eval.sh later evaluates all
+# four checkpoints on the same --out with --resume, which reads these rollouts back (same
+# checkpoint bytes, same seeds).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
