@@ -24,8 +24,9 @@ def meets_goal(model: dict) -> bool:
 def main() -> None:
     members, ensembles = {}, {}
     for folder in sorted(HERE.glob("seeds-*")):
-        for path, model in json.loads((folder / "success.json").read_text())["models"].items():
-            members[Path(path).parent.name] = model
+        if (folder / "success.json").exists():  # ensemble.sh writes the ensemble alone
+            for path, model in json.loads((folder / "success.json").read_text())["models"].items():
+                members[Path(path).parent.name] = model
         table = folder / "ensembles" / "success.json"
         if table.exists():
             for path, model in json.loads(table.read_text())["models"].items():
