@@ -145,6 +145,12 @@ class TrainConfig:
     #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
     #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
     encoder_bf16: bool = False
+    #: The numerics of ``encoder_bf16`` without its arithmetic: each encoder convolution's
+    #: input, weight, bias and output (and so their gradients) rounded to bfloat16, computed
+    #: in float32. For a CPU without native bfloat16 (AVX2), where ``encoder_bf16`` is emulated
+    #: by oneDNN and several times slower (results/bf16_rounding asks whether the rounding
+    #: itself changes what the model learns). Training only; exclusive with ``encoder_bf16``.
+    encoder_bf16_emulated: bool = False
     #: Encode a batch's frames in chunks of this many, each chunk's activations recomputed in
     #: the backward pass, so its full-resolution maps stay in the CPU cache (0 = the whole
     #: batch at once). Speed only: same function and gradients (Policy.set_training_encoder).
@@ -215,6 +221,11 @@ class TrainConfig:
             )
         if self.clip_min_steps < 0:
             raise ConfigError(f"clip_min_steps must be >= 0, got {self.clip_min_steps}")
+        if self.encoder_bf16 and self.encoder_bf16_emulated:
+            raise ConfigError(
+                "encoder_bf16 and encoder_bf16_emulated are exclusive: the first computes the "
+                "encoder in bfloat16, the second rounds to it in float32; set one"
+            )
         if not 0 <= self.image_shift_px <= 16:
             raise ConfigError(f"image_shift_px must be in 0..16, got {self.image_shift_px}")
         if self.command_loss not in COMMAND_LOSSES:

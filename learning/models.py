@@ -81,6 +81,31 @@ def _float32(t: torch.Tensor):
     return torch.autocast(t.device.type, enabled=False)
 
 
+def round_to_bf16(t: torch.Tensor) -> torch.Tensor:
+    """``t`` rounded to the nearest bfloat16 and kept in its own dtype. The casts are
+    differentiable, so the gradient flowing back through this point is rounded too."""
+    return t.to(torch.bfloat16).to(t.dtype)
+
+
+def _conv_layers(layers: nn.Sequential, x: torch.Tensor, rounded: bool) -> torch.Tensor:
+    """``layers`` (Conv2d and elementwise modules) applied to ``x``. ``rounded``: each
+    convolution's input, weight, bias and output rounded to bfloat16 (so their gradients
+    too), as bfloat16 autocast has them, while the arithmetic stays float32 (training option
+    ``encoder_bf16_emulated``). Only the first input is rounded here: the elementwise modules
+    between convolutions (ReLU) keep bfloat16 values exact, so every later input already is,
+    and the gradient reaching it is rounded at the preceding output."""
+    if not rounded:
+        return layers(x)
+    r = round_to_bf16
+    x = r(x)
+    for layer in layers:
+        if isinstance(layer, nn.Conv2d):
+            x = r(layer._conv_forward(x, r(layer.weight), r(layer.bias)))
+        else:
+            x = layer(x)
+    return x
+
+
 class CNNMLPEncoder(nn.Module):
     def __init__(self, channels=(32, 64, 128), hidden: int = 1024) -> None:
         super().__init__()
@@ -89,6 +114,7 @@ class CNNMLPEncoder(nn.Module):
             layers += [nn.Conv2d(c_in, c, kernel_size=4, stride=2, padding=1), nn.ReLU()]
             c_in = c
         self.conv = nn.Sequential(*layers)
+        self.round_bf16 = False  # Policy.set_training_encoder; a plain attribute, not state
         self.mlp = nn.Sequential(
             nn.Flatten(),
             nn.Linear(c_in * 8 * 8, hidden),
@@ -97,7 +123,7 @@ class CNNMLPEncoder(nn.Module):
         )
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        maps = self.conv(image)
+        maps = _conv_layers(self.conv, image, self.round_bf16)
         with _float32(maps):  # under bf16 autocast only the convolutions run in bf16
             return self.mlp(maps.float())
 
@@ -112,6 +138,7 @@ class SpatialSoftmaxEncoder(nn.Module):
                 layers.append(nn.ReLU())
             c_in = c
         self.conv = nn.Sequential(*layers)
+        self.round_bf16 = False  # Policy.set_training_encoder; a plain attribute, not state
         self.log_temperature = nn.Parameter(torch.tensor(float(temperature)).log())
         # The 64x64 grid as buffers (not saved: the state dict is unchanged), so the encoder
         # has no state that changes between calls (torch.compile and recomputation see the
@@ -141,9 +168,12 @@ class SpatialSoftmaxEncoder(nn.Module):
         training time on a CPU; BENCHMARKS.md)."""
         last = self.conv[-1]
         inv_t = torch.exp(-self.log_temperature)
-        return nn.functional.conv2d(
-            self.conv[:-1](image), last.weight * inv_t, last.bias * inv_t, padding=1
-        )
+        x = _conv_layers(self.conv[:-1], image, self.round_bf16)
+        weight, bias = last.weight * inv_t, last.bias * inv_t
+        if not self.round_bf16:
+            return nn.functional.conv2d(x, weight, bias, padding=1)
+        r = round_to_bf16  # x is rounded already (_conv_layers)
+        return r(nn.functional.conv2d(x, r(weight), r(bias), padding=1))
 
     def spatial_softmax(self, maps: torch.Tensor) -> torch.Tensor:
         """(B, 16, H, W) maps -> (B, 32) expected coordinates [x_0..x_15, y_0..y_15]."""
@@ -268,9 +298,15 @@ class Policy(nn.Module):
         self._fused: list[tuple[torch.Tensor, torch.Tensor]] | None = None
 
     # ------------------------------------------------------------------------ training path
-    def set_training_encoder(self, chunk_frames: int = 0, compile: bool = False) -> None:
-        """Speed settings of :meth:`encode` (training options ``encoder_chunk_frames`` and
-        ``encoder_compile``); neither changes the function or its gradients.
+    def set_training_encoder(
+        self, chunk_frames: int = 0, compile: bool = False, round_bf16: bool = False
+    ) -> None:
+        """Training settings of :meth:`encode`. ``chunk_frames`` and ``compile`` (training
+        options ``encoder_chunk_frames`` and ``encoder_compile``) are speed settings: neither
+        changes the function or its gradients. ``round_bf16`` (``encoder_bf16_emulated``) does:
+        it rounds each convolution's input, weight, bias and output, and so their gradients,
+        to bfloat16 in float32 arithmetic, the numerics of ``encoder_bf16`` on a CPU that has
+        no native bfloat16, where the real autocast is several times slower.
 
         ``chunk_frames`` > 0 encodes the frames in chunks of that many and, when gradients are
         on, recomputes each chunk's activations in the backward pass (activation checkpointing)
@@ -283,9 +319,13 @@ class Policy(nn.Module):
         if chunk_frames < 0:
             raise ValueError(f"chunk_frames must be >= 0, got {chunk_frames}")
         self._chunk_frames = int(chunk_frames)
+        self.encoder.round_bf16 = bool(round_bf16)
+        # Inductor otherwise fuses a rounding cast pair away (float32 -> bf16 -> float32 kept in
+        # registers as float32), and the compiled encoder would not round at all.
+        options = {"emulate_precision_casts": True} if round_bf16 else None
         # A plain attribute, not a submodule: the state dict keeps only ``encoder.*``.
         self._compiled_encoder = (
-            torch.compile(self.encoder.forward, dynamic=False) if compile else None
+            torch.compile(self.encoder.forward, dynamic=False, options=options) if compile else None
         )
 
     def _encode_frames(

@@ -173,7 +173,9 @@ class Trainer:
         if config.train.encoder_compile:
             require_compiler()
         self.policy.set_training_encoder(
-            config.train.encoder_chunk_frames, config.train.encoder_compile
+            config.train.encoder_chunk_frames,
+            config.train.encoder_compile,
+            round_bf16=config.train.encoder_bf16_emulated,
         )
         self.model = self.policy
         if self.dist.world > 1:
@@ -582,7 +584,8 @@ def emulated_bf16_warning(config: Config, device: torch.device) -> str | None:
     return (
         f"warning: [train] encoder_bf16 is on, but this CPU ({capability}) has no native "
         "bfloat16: the encoder's convolutions are emulated and much slower than float32; set "
-        "[train] encoder_bf16 = false in --config (BENCHMARKS.md, trainer)"
+        "[train] encoder_bf16 = false in --config (BENCHMARKS.md, trainer), or "
+        "encoder_bf16_emulated = true for bfloat16's rounding at about float32's speed"
     )
 
 

@@ -1285,3 +1285,75 @@ def test_l1_command_loss_is_what_the_step_optimises(data, tmp_path):
     assert validation["l1"] == pytest.approx(validation["mse"], rel=1e-6)  # both the MSE
     with pytest.raises(ConfigError, match="command_loss"):
         replace(base.train, command_loss="huber").validate()
+
+
+def _encoder_pass(policy, frames, weights, bf16=False, rounded=False, chunk=0, compiled=False):
+    """Features and every encoder gradient of one weighted-sum backward pass."""
+    policy.set_training_encoder(chunk, compiled, round_bf16=rounded)
+    policy.zero_grad()
+    z = policy.encode(frames, bf16=bf16)
+    (z * weights).sum().backward()
+    grads = torch.cat([p.grad.flatten() for p in policy.encoder.parameters()])
+    first = policy.encoder.conv[0].weight.grad.clone()
+    policy.set_training_encoder()
+    return z.detach(), grads, first
+
+
+@pytest.mark.parametrize("encoder", ["mlp", "spatial-softmax"])
+def test_bf16_emulated_encoder_has_bf16_autocasts_numerics(encoder):
+    """encoder_bf16_emulated rounds in float32 what bfloat16 autocast computes in bfloat16:
+    its features and gradients are much closer to the autocast ones than float32's are, the
+    convolution weights' gradients are bfloat16 numbers, and the state dict is unchanged."""
+    torch.manual_seed(5)
+    policy = Policy(preset("smoke", encoder).model)
+    keys = set(policy.state_dict())
+    frames = torch.randint(0, 256, (8, 64, 64, 3), dtype=torch.uint8)
+    weights = torch.randn(8, IMAGE_FEATURES)
+    z32, g32, w32 = _encoder_pass(policy, frames, weights)
+    zbf, gbf, _ = _encoder_pass(policy, frames, weights, bf16=True)
+    zem, gem, wem = _encoder_pass(policy, frames, weights, rounded=True)
+    off_features = float((z32 - zbf).abs().max())
+    assert off_features > 1e-6  # bf16 changes the features measurably here
+    assert float((zem - zbf).abs().max()) < 0.05 * off_features
+    assert float((gem - gbf).norm()) < 0.6 * float((g32 - gbf).norm())
+    assert torch.equal(wem, wem.to(torch.bfloat16).float())
+    assert not torch.equal(w32, w32.to(torch.bfloat16).float())
+    assert policy.encoder.round_bf16 is False  # reset by set_training_encoder()
+    assert set(policy.state_dict()) == keys
+
+
+def test_bf16_emulated_encoder_still_rounds_when_compiled():
+    """Under torch.compile (the table1 preset's encoder_compile), chunked, the rounding
+    survives: Inductor would otherwise keep the float32 -> bf16 -> float32 casts in float32,
+    and the compiled features would equal float32's, not the rounded ones."""
+    if not _have_cpp_compiler():
+        pytest.skip("no C++ compiler for torch.compile here (encoder_compile needs one)")
+    torch.manual_seed(6)
+    policy = Policy(preset("smoke", "spatial-softmax").model)
+    frames = torch.randint(0, 256, (16, 64, 64, 3), dtype=torch.uint8)
+    weights = torch.randn(16, IMAGE_FEATURES)
+    z32, _, _ = _encoder_pass(policy, frames, weights)
+    zem, gem, _ = _encoder_pass(policy, frames, weights, rounded=True)
+    zc, gc, _ = _encoder_pass(policy, frames, weights, rounded=True, chunk=8, compiled=True)
+    off = float((z32 - zem).abs().max())
+    assert off > 1e-6
+    assert float((zc - zem).abs().max()) < 0.05 * off
+    assert float((gc - gem).norm()) < 0.05 * float(gem.norm())
+
+
+def test_bf16_emulated_training_option_reaches_the_encoder(data, tmp_path):
+    """[train] encoder_bf16_emulated = true turns the rounding on in the trainer's policy (and
+    a training epoch runs); with encoder_bf16 as well it is a ConfigError naming both."""
+    base = preset("smoke", "spatial-softmax")
+    on = replace(base, train=replace(base.train, encoder_bf16_emulated=True))
+    on.validate()
+    trainer = Trainer(on, data, tmp_path, torch.device("cpu"))
+    assert trainer.policy.encoder.round_bf16 is True
+    trainer.run(epochs=1, progress=False)
+    assert np.isfinite(float((tmp_path / "log.csv").read_text().splitlines()[1].split(",")[1]))
+    assert (
+        Trainer(base, data, tmp_path / "b", torch.device("cpu")).policy.encoder.round_bf16 is False
+    )
+    both = replace(on, train=replace(on.train, encoder_bf16=True))
+    with pytest.raises(ConfigError, match="encoder_bf16 and encoder_bf16_emulated"):
+        both.validate()

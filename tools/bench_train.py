@@ -21,7 +21,8 @@ dataset, model configuration, batch composition and threads. Cases, per encoder:
 
 With ``--float32-grid`` today's cases are instead the encoder in float32 at chunks of 16, 32
 and 64 frames compiled, 32 not compiled and the whole batch (for a CPU without native
-bfloat16, where the preset's ``encoder_bf16`` is emulated; BENCHMARKS.md). ``--config``
+bfloat16, where the preset's ``encoder_bf16`` is emulated; BENCHMARKS.md), and chunks of 32
+compiled with bfloat16's rounding in float32 (``encoder_bf16_emulated``). ``--config``
 applies a TOML over the preset for today's cases (e.g. a recipe such as
 ``results/table1_select/configs/recon_fp32.toml``).
 
@@ -191,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
                                                 encoder_compile=False)),
                     ("fp32, whole batch", dict(fp32, encoder_chunk_frames=0,
                                                encoder_compile=False)),
+                    ("fp32, bf16 rounding, chunks of 32, compiled",
+                     dict(fp32, encoder_bf16_emulated=True, encoder_chunk_frames=32,
+                          encoder_compile=True)),
                 )  # fmt: skip
             cases += [
                 (label, now_config, now_train, now.model, replace(now.train, **fields))
