@@ -703,14 +703,17 @@ def test_speed_settings_do_not_block_a_resume(data, tmp_path):
         Trainer(other, data, tmp_path, torch.device("cpu"), resume=True)
 
 
-def test_encoder_compile_without_a_compiler_is_a_clear_error(data, tmp_path, monkeypatch):
+def test_encoder_compile_without_a_compiler_is_a_clear_error(data, tmp_path):
     from torch._inductor import config as inductor_config
 
-    monkeypatch.setattr(inductor_config.cpp, "cxx", (None, "no-such-c++-compiler"))
+    # Inductor's own patch, not pytest's monkeypatch: monkeypatch's undo deletes the setting
+    # on torch's config proxy, and every later compile in the session then finds no compiler.
     cfg = preset("smoke", "spatial-softmax")
     cfg = Config(cfg.model, replace(cfg.train, encoder_compile=True))
-    with pytest.raises(ConfigError, match="C\\+\\+ compiler"):
-        Trainer(cfg, data, tmp_path, torch.device("cpu"))
+    with inductor_config.patch({"cpp.cxx": (None, "no-such-c++-compiler")}):
+        with pytest.raises(ConfigError, match="C\\+\\+ compiler"):
+            Trainer(cfg, data, tmp_path, torch.device("cpu"))
+    assert inductor_config.cpp.cxx != (None, "no-such-c++-compiler")
 
 
 def _first_frame_policy(encoder: str = "mlp") -> Policy:
