@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # results/bf16_rounding (README.md): before a session ends with the trainings unfinished, copy
-# each run's last.pt (weights and optimiser), config.json, log.csv, train.log and the kept
+# each run's last.pt (weights and optimiser), log.csv, train.log and the kept
 # weights of the averaging window into resume/, so the next session resumes exactly on any
 # machine (scripts/train.sh restores them).
 set -euo pipefail
@@ -9,7 +9,7 @@ R=runs/bf16_rounding/runs; K=results/bf16_rounding/resume
 for s in 3 4; do
   [ -f $R/ss-w-s$s/last.pt ] || continue
   mkdir -p $K/ss-w-s$s
-  cp $R/ss-w-s$s/{last.pt,config.json,log.csv,train.log} $K/ss-w-s$s/
+  cp $R/ss-w-s$s/{last.pt,log.csv,train.log} $K/ss-w-s$s/
   for e in 0260 0270 0280 0290; do
     [ -f $R/ss-w-s$s/epoch_$e.pt ] && cp $R/ss-w-s$s/epoch_$e.pt $K/ss-w-s$s/
   done
