@@ -882,6 +882,55 @@ def test_image_reliance_conditions(smoke_run, tmp_path):
     assert out.read_text() == "{}"
 
 
+def test_object_ratio_reads_the_objects_place(smoke_run, tmp_path):
+    """The object ratio (theta_0's error with another position's first frame held over that
+    with the own first frame held, 1-3 s) is 1 exactly for a policy whose image features are
+    constant (encoder weights zeroed) and moves off 1 for a trained one; ``--run`` scores every
+    kept epoch_NNNN.pt of a run and ``--plot`` draws them; bad input exits 2, nothing
+    overwritten."""
+    from bilateral.collect import collect
+    from tools import image_reliance
+
+    data_dir = tmp_path / "val"
+    collect(data_dir, [0.0, 4.0], 1, 1, seed=21, progress=False)
+    live = image_reliance.reliance(smoke_run[0] / "best.pt", data_dir)
+    (approach,) = [w for w in live["windows"] if (w["from_s"], w["to_s"]) == (1.0, 3.0)]
+    assert live["object_ratio"] == pytest.approx(
+        approach["theta0_first-other"] / approach["theta0_first"], rel=1e-12
+    )
+    assert abs(live["object_ratio"] - 1.0) > 1e-3
+
+    policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
+    with torch.no_grad():
+        for parameter in policy.encoder.parameters():
+            parameter.zero_()
+    run = tmp_path / "run"
+    run.mkdir()
+    extra = {k: state[k] for k in ("seq_len", "normalisation")}
+    cfg = Config.from_dict(state["config"])
+    save_checkpoint(run / "epoch_0020.pt", policy, None, cfg, 19, extra)
+    (run / "epoch_0010.pt").write_bytes((smoke_run[0] / "best.pt").read_bytes())
+    blind = image_reliance.reliance(run / "epoch_0020.pt", data_dir)
+    assert blind["object_ratio"] == pytest.approx(1.0, abs=1e-9)
+    assert image_reliance.ratio_table([blind]).splitlines()[-1].endswith("| no |")
+
+    out, png = tmp_path / "ratios.json", tmp_path / "ratios.png"
+    args = ["--data", str(data_dir), "--run", str(run), "--json", str(out), "--plot", str(png)]
+    assert image_reliance.main(args) == 0
+    scored = json.loads(out.read_text())
+    assert [os.path.basename(r["policy"]) for r in scored] == ["epoch_0010.pt", "epoch_0020.pt"]
+    assert scored[0]["object_ratio"] == pytest.approx(live["object_ratio"], rel=1e-9)
+    assert png.stat().st_size > 0
+    png.write_bytes(b"kept")
+    again = ["--data", str(data_dir), "--run", str(run), "--plot", str(png)]
+    assert image_reliance.main(again) == 2
+    assert png.read_bytes() == b"kept"
+    assert image_reliance.main(["--data", str(data_dir), "--run", str(tmp_path / "val")]) == 2
+    plot_alone = ["--data", str(data_dir), "--policy", str(run / "epoch_0010.pt")]
+    assert image_reliance.main([*plot_alone, "--plot", str(tmp_path / "p.png")]) == 2
+    assert image_reliance.main(["--data", str(data_dir)]) == 2
+
+
 def test_future_targets_are_the_leader_that_many_samples_later(data):
     """At [:, t, j] the builder's leader features at sample t + steps[j], taken straight from
     the filtered, decimated episode (not from the padded targets), and the last value past the
