@@ -912,7 +912,7 @@ def test_object_ratio_reads_the_objects_place(smoke_run, tmp_path):
     (run / "epoch_0010.pt").write_bytes((smoke_run[0] / "best.pt").read_bytes())
     blind = image_reliance.reliance(run / "epoch_0020.pt", data_dir)
     assert blind["object_ratio"] == pytest.approx(1.0, abs=1e-9)
-    assert image_reliance.ratio_table([blind]).splitlines()[-1].endswith("| no |")
+    assert image_reliance.ratio_table([blind]).splitlines()[-1] == "| run/epoch_0020 | 1.000 | no |"
 
     out, png = tmp_path / "ratios.json", tmp_path / "ratios.png"
     args = ["--data", str(data_dir), "--run", str(run), "--json", str(out), "--plot", str(png)]

@@ -137,6 +137,12 @@ def object_ratio(result: dict) -> float:
     return w["theta0_first-other"] / w["theta0_first"]
 
 
+def label(policy: str) -> str:
+    """A checkpoint's name in the tables: its stem, with the run directory for kept epochs."""
+    path = Path(policy)
+    return f"{path.parent.name}/{path.stem}" if KEPT_NAME.match(path.name) else path.stem
+
+
 def ratio_table(results: list[dict]) -> str:
     lines = [
         f"| policy | object ratio ({OBJECT_RATIO_WINDOW_S[0]:g}-{OBJECT_RATIO_WINDOW_S[1]:g} s) "
@@ -146,7 +152,7 @@ def ratio_table(results: list[dict]) -> str:
     for r in results:
         ratio = r["object_ratio"]
         uses = "yes" if ratio >= OBJECT_RATIO_THRESHOLD else "no"
-        lines.append(f"| {Path(r['policy']).stem} | {ratio:.3f} | {uses} |")
+        lines.append(f"| {label(r['policy'])} | {ratio:.3f} | {uses} |")
     return "\n".join(lines)
 
 
@@ -192,7 +198,7 @@ def table(results: list[dict]) -> str:
             cells = [f"{w[f'loss_{c}']:.4g}" for c in CONDITIONS]
             cells += [f"{w[f'theta0_{c}']:.3g}" for c in (*CONDITIONS, "copy")]
             lines.append(
-                f"| {Path(r['policy']).stem} | {w['from_s']:g}-{end} | " + " | ".join(cells) + " |"
+                f"| {label(r['policy'])} | {w['from_s']:g}-{end} | " + " | ".join(cells) + " |"
             )
     return "\n".join(lines)
 
