@@ -23,12 +23,8 @@ MEMBERS = {
     5: "results/ss800_fresh/models/ss-w-s5-e800.pt",
     6: "results/ss800_fresh/models/ss-w-s6-e800.pt",
 }
-TABLES = {
-    3: "results/ss800",
-    4: "results/ss800",
-    5: "results/ss800_fresh",
-    6: "results/ss800_fresh",
-}
+# the folder whose table1/ holds each member's 11 x 5 row
+TABLES = {s: str(Path(c).parents[1]) for s, c in MEMBERS.items()}
 ENSEMBLE = "results/ss800_fresh/models/ss-w-e800-x4.toml"
 
 
@@ -60,6 +56,8 @@ def main() -> None:
     chosen = selection["selected"]
     chosen_seed = next(s for s, c in MEMBERS.items() if c == chosen)
     ensemble_models = load(HERE / "ensemble" / "success.json", "the ensemble's rollouts")["models"]
+    if ENSEMBLE not in ensemble_models:
+        raise SystemExit(f"{HERE / 'ensemble' / 'success.json'}: no row for {ENSEMBLE}")
     ensemble = row(ensemble_models[ENSEMBLE])
     positions = list(ensemble["rates"])
 
