@@ -35,6 +35,20 @@ def source(seed: int, epochs: int) -> str:
     return "results/ss800" if epochs == 800 else "results/ss600"
 
 
+def tables(seed: int, epochs: int) -> tuple[Path, Path]:
+    """This row's success.json and reach_error json. Seeds 5, 6 at 600 and 800 epochs have
+    their own table1_eE/ and reach_error/eE.json (since session 28: an evaluation on another
+    machine re-runs, rather than reads back, rollouts whose trajectories are not on disk, so
+    each length is evaluated alone; README.md)."""
+    folder = ROOT / source(seed, epochs)
+    if seed in FRESH and epochs != 300:
+        return (
+            folder / f"table1_e{epochs}" / "success.json",
+            folder / "reach_error" / f"e{epochs}.json",
+        )
+    return folder / "table1" / "success.json", folder / "reach_error" / "table1.json"
+
+
 def summarise(model: dict) -> dict:
     rates = {p: v["success_rate"] for p, v in model["positions"].items()}
     return {
@@ -50,10 +64,8 @@ def rows() -> dict[tuple[int, int], dict]:
     out = {}
     for s in EARLIER + FRESH:
         for e in EPOCHS:
-            folder = source(s, e)
-            table = ROOT / folder / "table1" / "success.json"
-            reach = ROOT / folder / "reach_error" / "table1.json"
-            key = f"{folder}/models/ss-w-s{s}-e{e}.pt"
+            table, reach = tables(s, e)
+            key = f"{source(s, e)}/models/ss-w-s{s}-e{e}.pt"
             if not table.exists():
                 continue
             models = json.loads(table.read_text())["models"]
@@ -82,7 +94,7 @@ def primary(users: int) -> str:
 def main() -> None:
     table = rows()
     if not any(s in FRESH for s, _ in table):
-        raise SystemExit(f"{HERE / 'table1' / 'success.json'}: no row of seeds 5, 6 yet")
+        raise SystemExit(f"{HERE}: no Table I row of seeds 5, 6 yet")
     positions = list(next(iter(table.values()))["rates"])
     md = ["# CNN+spatial softmax w/, float32 on the AVX2 CPU, 300 / 600 / 800 epochs", ""]
     md += [

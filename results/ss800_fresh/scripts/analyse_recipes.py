@@ -23,8 +23,12 @@ MEMBERS = {
     5: "results/ss800_fresh/models/ss-w-s5-e800.pt",
     6: "results/ss800_fresh/models/ss-w-s6-e800.pt",
 }
-# the folder whose table1/ holds each member's 11 x 5 row
-TABLES = {s: str(Path(c).parents[1]) for s, c in MEMBERS.items()}
+# the folder holding each member's 11 x 5 row: results/ss800's table1/; this folder's
+# 800-epoch rows are in table1_e800/ (per-length tables since session 28, README.md)
+TABLES = {
+    s: str(Path(c).parents[1]) + ("/table1_e800" if s in (5, 6) else "/table1")
+    for s, c in MEMBERS.items()
+}
 ENSEMBLE = "results/ss800_fresh/models/ss-w-e800-x4.toml"
 
 
@@ -48,9 +52,9 @@ def load(path: Path, what: str) -> dict:
 def main() -> None:
     singles = {}
     for seed, ckpt in MEMBERS.items():
-        models = load(ROOT / TABLES[seed] / "table1" / "success.json", "Table I rows")["models"]
+        models = load(ROOT / TABLES[seed] / "success.json", "Table I rows")["models"]
         if ckpt not in models:
-            raise SystemExit(f"{TABLES[seed]}/table1/success.json: no row for {ckpt}")
+            raise SystemExit(f"{TABLES[seed]}/success.json: no row for {ckpt}")
         singles[seed] = row(models[ckpt])
     selection = load(HERE / "select" / "selection.json", "the validation rollouts")
     chosen = selection["selected"]

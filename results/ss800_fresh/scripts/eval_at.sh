@@ -2,8 +2,8 @@
 # results/ss800_fresh (README.md): scripts/eval_at.sh E (300, 600 or 800) waits until both runs
 # keep epoch E, writes their tail averages (epochs E-40..E, the recipe's uniform mean of five
 # kept weights) to models/ss-w-s{5,6}-eE.pt and evaluates them at Table I's 11 x 5, evaluation
-# seed 0, into table1/ (one process beside the trainings; --resume reads back earlier rows),
-# then the failure classes and reach error of every row evaluated so far. Used for no choice:
+# seed 0, into table1_eE/ (table1/ for 300; one process beside the trainings, two at 800;
+# --resume continues a killed evaluation), then their failure classes and reach error. Used for no choice:
 # the trainings go on to 800 epochs whatever it says.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
@@ -19,20 +19,22 @@ for s in 5 6; do
     --out $L/models/ss-w-s$s-e$E.pt
 done
 echo "[$(date -u +%T)] both $E-epoch averages written"
-names=(); policies=()
-for e in 300 600 800; do
-  for s in 5 6; do
-    [ -f $L/models/ss-w-s$s-e$e.pt ] || continue
-    names+=(ss-w-s$s-e$e); policies+=($L/models/ss-w-s$s-e$e.pt)
-  done
-done
+# Each length alone, in its own table (since session 28): --resume reads a rollout back only
+# where its trajectory (.npz, not committed) is on disk, so one table over all lengths would
+# re-run, on another machine, rows already evaluated and reported, and float rounding differs
+# between machines (rerun_e300_s28/). 300: table1/, failure_classes.json, reach_error/table1
+# (session 27); 600, 800: table1_eE/, failure_classes_eE.json, reach_error/eE.
+T=table1; F=failure_classes; X=table1
+[ $E = 300 ] || { T=table1_e$E; F=failure_classes_e$E; X=e$E; }
+names=(ss-w-s5-e$E ss-w-s6-e$E); policies=($L/models/ss-w-s5-e$E.pt $L/models/ss-w-s6-e$E.pt)
 W=1; [ $E = 800 ] && W=2
 bilateral-eval --policy "${policies[@]}" --seed 0 --trials 5 --workers $W --resume \
-  --no-progress --out $L/table1
+  --no-progress --out $L/$T
 echo "[$(date -u +%T)] $E evaluated"
 N=$(mktemp -d)
-for i in "${!names[@]}"; do cp -r "$L/table1/rollouts/model$i" "$N/${names[$i]}"; done
-python tools/failure_classes.py $N/* --json $L/failure_classes.json
-python tools/reach_error.py $N/* --out $L/reach_error/table1 --force
+for i in "${!names[@]}"; do cp -r "$L/$T/rollouts/model$i" "$N/${names[$i]}"; done
+rm -f $L/$F.json  # rewritten (the tool writes only new files)
+python tools/failure_classes.py $N/* --json $L/$F.json
+python tools/reach_error.py $N/* --out $L/reach_error/$X --force
 rm -r "$N"
 echo "[$(date -u +%T)] analysed $E"
