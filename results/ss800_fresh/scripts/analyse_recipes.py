@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from analyse import tables  # this folder's per-length table layout, one place (analyse.py)
+
 ROOT = Path(__file__).resolve().parents[3]
 HERE = ROOT / "results" / "ss800_fresh"
 MEMBERS = {
@@ -22,12 +24,6 @@ MEMBERS = {
     4: "results/ss800/models/ss-w-s4-e800.pt",
     5: "results/ss800_fresh/models/ss-w-s5-e800.pt",
     6: "results/ss800_fresh/models/ss-w-s6-e800.pt",
-}
-# the folder holding each member's 11 x 5 row: results/ss800's table1/; this folder's
-# 800-epoch rows are in table1_e800/ (per-length tables since session 28, README.md)
-TABLES = {
-    s: str(Path(c).parents[1]) + ("/table1_e800" if s in (5, 6) else "/table1")
-    for s, c in MEMBERS.items()
 }
 ENSEMBLE = "results/ss800_fresh/models/ss-w-e800-x4.toml"
 
@@ -52,9 +48,9 @@ def load(path: Path, what: str) -> dict:
 def main() -> None:
     singles = {}
     for seed, ckpt in MEMBERS.items():
-        models = load(ROOT / TABLES[seed] / "success.json", "Table I rows")["models"]
+        models = load(tables(seed, 800)[0], "Table I rows")["models"]
         if ckpt not in models:
-            raise SystemExit(f"{TABLES[seed]}/success.json: no row for {ckpt}")
+            raise SystemExit(f"{tables(seed, 800)[0]}: no row for {ckpt}")
         singles[seed] = row(models[ckpt])
     selection = load(HERE / "select" / "selection.json", "the validation rollouts")
     chosen = selection["selected"]
