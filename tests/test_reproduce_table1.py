@@ -575,3 +575,109 @@ def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(train
         assert sorted(a.files) == sorted(b.files)
         for key in a.files:
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
+    """--recipe recon_800 asks bilateral-train for exactly the configurations of the counted
+    runs (the committed checkpoints of results/ss800_fresh, results/ss800 and
+    results/table1_select, every field), spatial softmax 800 epochs and CNN+MLP 300, on
+    flowing demonstrations with the tail average and no wall budget."""
+    import torch
+
+    from learning.config import Config
+
+    tool = _load_tool()
+    _, proto = tool.parse(["--out", str(tmp_path), "--recipe", "recon_800"])
+    assert proto.flow_through == ("approach",) and proto.detour_probability == 0.0
+    assert proto.checkpoint == "average" and proto.average_last == 5
+    assert proto.train_minutes == {"mlp": None, "spatial-softmax": None}
+    assert proto.recipe == str(ROOT / "tools" / "recipes" / "recon_800.toml")
+    variants = {v.name: v for v in tool.TABLE1}
+    counted = [
+        ("results/ss800_fresh/models/ss-w-s6-e800.pt", "ss-w", 6, 800),
+        ("results/ss800/models/ss-w-s3-e800.pt", "ss-w", 3, 800),
+        ("results/table1_select/models/mlp-w-s4.pt", "mlp-w", 4, 300),
+    ]
+    for path, name, seed, epochs in counted:
+        trained = torch.load(ROOT / path, map_location="cpu", weights_only=False)["config"]
+        trained = json.loads(json.dumps(Config.from_dict(trained, path).to_dict()))
+        asked = tool.expected_config(tmp_path, proto, variants[name], seed)
+        assert asked["train"]["epochs"] == epochs
+        assert asked == trained, path
+    # A flag given beside the recipe wins; the rest of the recipe stays.
+    _, short = tool.parse(
+        ["--out", str(tmp_path), "--recipe", "recon_800", "--epochs", "300", "--seeds", "5"]
+    )
+    assert short.epochs == {"mlp": 300, "spatial-softmax": 300} and short.seeds == (5,)
+    assert short.checkpoint == "average" and short.config == proto.config
+    asked = tool.expected_config(tmp_path, short, variants["ss-w"], 5)
+    assert asked["train"]["epochs"] == 300 and asked["train"]["grad_clip_norm"] == 0.1
+    # Without a recipe: the paper-protocol defaults of results/table1.
+    _, plain = tool.parse(["--out", str(tmp_path)])
+    assert plain.epochs == {} and plain.checkpoint == "last" and plain.flow_through == ()
+    assert plain.train_minutes == {"mlp": None, "spatial-softmax": 55.0}
+    assert tool.expected_config(tmp_path, plain, variants["ss-w"], 0)["train"]["epochs"] == 300
+
+
+def test_epochs_by_encoder_resume_only_the_models_asked_for_more(trained, tmp_path):
+    """A recipe's (or --epochs MLP SS) epochs per encoder: CNN+MLP kept at its 3 epochs (done,
+    untouched), spatial softmax resumed from its last.pt to 4; the recipe's flow_through is
+    applied (data collected without it is refused)."""
+    import shutil
+
+    src, _ = trained
+    out = tmp_path / "by-encoder"
+    shutil.copytree(src, out)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text("train_minutes = 0\n[epochs]\nmlp = 3\nspatial-softmax = 4\n")
+    mlp_log = (out / "runs" / "mlp-w-s0" / "log.csv").read_text()
+    args = ["--out", out, *SMALL, "--variants", "mlp-w", "ss-w", "--stages", "train"]
+    result = _tool(*args, "--recipe", recipe)
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert "ss-w-s0 was trained for 3 epochs; resuming it to 4" in result.stdout
+    assert "mlp-w-s0 was trained" not in result.stdout
+    assert (out / "runs" / "mlp-w-s0" / "log.csv").read_text() == mlp_log
+    assert json.loads((out / "runs" / "ss-w-s0" / "done.json").read_text())["epochs"] == 4
+    manifest = json.loads((out / "manifest.json").read_text())["protocol"]
+    assert manifest["epochs"] == {"mlp": 3, "spatial-softmax": 4}
+    assert manifest["recipe"] == str(recipe.resolve())
+    # The same from flags alone: nothing left to do.
+    again = _tool(*args, "--epochs", "3", "4")
+    assert again.returncode == 0 and "2 of 2 trainings done; 0 to run" in again.stdout
+    flowing = tmp_path / "flow.toml"
+    flowing.write_text('flow_through = ["approach"]\n')
+    refused = _tool(
+        "--out", tmp_path / "flow", "--data", src / "data", *SMALL, "--recipe", flowing,
+    )  # fmt: skip
+    assert refused.returncode == 2 and "flow_through" in refused.stderr, refused.stderr
+
+
+@pytest.mark.parametrize(
+    "text, named",
+    [
+        ("epoch = 800\n", "unknown field 'epoch'"),
+        ("[epochs]\nmlp = 300\nss = 800\n", "epochs = "),
+        ("[train_minutes]\nmlp = 0\n", "a table with the keys mlp and spatial-softmax"),
+        ("epochs = -1\n", "numbers >= 0"),
+        ('checkpoint = "first"\n', "checkpoint = 'first'"),
+        ('flow_through = ["fly"]\n', "flow_through = ['fly']"),
+        ('config = "missing.toml"\n', "missing.toml: no such file"),
+        ("seeds = []\n", "non-empty list"),
+        ("epochs = [300\n", "not valid TOML"),
+    ],
+)
+def test_a_bad_recipe_is_refused_naming_the_file_and_field(tmp_path, text, named):
+    recipe = tmp_path / "bad.toml"
+    recipe.write_text(text)
+    result = _tool("--out", tmp_path / "x", "--recipe", recipe)
+    assert result.returncode == 2
+    assert str(recipe) in result.stderr and named in result.stderr, result.stderr
+    assert not (tmp_path / "x").exists()  # nothing made before the check
+
+
+def test_an_unknown_recipe_name_lists_the_recipes(tmp_path):
+    result = _tool("--out", tmp_path / "x", "--recipe", "recon_900")
+    assert result.returncode == 2
+    assert "recon_900" in result.stderr and "recon_800" in result.stderr
+    bad = _tool("--out", tmp_path / "x", "--epochs", "300", "800", "5")
+    assert bad.returncode == 2 and "--epochs takes one number" in bad.stderr

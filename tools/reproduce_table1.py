@@ -33,7 +33,11 @@ Which checkpoint is evaluated is fixed before the evaluation (``--checkpoint``, 
 ``last``: the paper argues that a low next-step validation loss can mean the model ignores the
 image, so the best-validation checkpoint is not preferred a priori).
 
+``--recipe NAME`` takes the protocol's settings from ``tools/recipes/NAME.toml`` (flags given
+beside it override them); ``recon_800`` is the project's recipe (README: Where the goal stands).
+
     python tools/reproduce_table1.py --out results/table1            # CPU preset `table1`
+    python tools/reproduce_table1.py --out runs/recipe --recipe recon_800
     python tools/reproduce_table1.py --out runs/paper --preset paper  # the paper's sizes, GPU
 """
 
@@ -349,7 +353,11 @@ class Protocol:
     #: Wall-time budget per training [min] by encoder (None: train the preset's epochs).
     #: The committed results/table1 run: CNN+MLP its 300 epochs, spatial softmax 55 minutes.
     train_minutes: dict = field(default_factory=lambda: {"mlp": None, "spatial-softmax": 55.0})
-    epochs: int | None = None  # None: the preset's
+    #: Epochs per training by encoder ("mlp", "spatial-softmax"); an encoder not named (or
+    #: None) trains the preset's.
+    epochs: dict = field(default_factory=dict)
+    #: The recipe file the settings came from (``--recipe``; tools/recipes/), or None.
+    recipe: str | None = None
     config: str | None = None  # TOML overriding the preset for every model
     checkpoint: str = "last"  # last | best | average (of the newest average_last kept)
     average_last: int = 5
@@ -375,6 +383,10 @@ class Protocol:
 
     def variants(self) -> tuple[Variant, ...]:
         return tuple(v for v in STUDIES[self.study] if self.only is None or v.name in self.only)
+
+    def epochs_for(self, encoder: str) -> int | None:
+        """The epochs a training of this encoder is asked for (None: the preset's)."""
+        return (self.epochs or {}).get(encoder) or None
 
     def run_name(self, variant: Variant, seed: int) -> str:
         return f"{variant.name}-s{seed}"
@@ -618,8 +630,8 @@ def _train_command(out: Path, proto: Protocol, variant: Variant, seed: int) -> l
     config = variant_config(out, proto, variant)
     if config is not None:
         cmd += ["--config", str(config)]
-    if proto.epochs:
-        cmd += ["--epochs", str(proto.epochs)]
+    if proto.epochs_for(variant.encoder):
+        cmd += ["--epochs", str(proto.epochs_for(variant.encoder))]
     minutes = (proto.train_minutes or {}).get(variant.encoder)
     if minutes:
         cmd += ["--max-minutes", f"{minutes:g}"]
@@ -638,8 +650,8 @@ def expected_config(out: Path, proto: Protocol, variant: Variant, seed: int) -> 
     if toml is not None:
         config = config.overridden(toml)
     overrides = {"seed": seed, "max_minutes": (proto.train_minutes or {}).get(variant.encoder)}
-    if proto.epochs:
-        overrides["epochs"] = proto.epochs
+    if proto.epochs_for(variant.encoder):
+        overrides["epochs"] = proto.epochs_for(variant.encoder)
     config = Config(config.model, replace(config.train, **overrides))
     return json.loads(json.dumps(config.to_dict()))
 
@@ -1548,7 +1560,113 @@ def _copy_ensembles(out: Path, models: Path) -> None:
 
 
 # --------------------------------------------------------------------------------- CLI
-def main(argv: list[str] | None = None) -> int:
+#: Committed protocol recipes, ``--recipe NAME`` = ``RECIPES_DIR/NAME.toml``.
+RECIPES_DIR = ROOT / "tools" / "recipes"
+ENCODERS = ("mlp", "spatial-softmax")
+
+
+class RecipeError(ValueError):
+    """A recipe file that cannot be used; the message names the file and the field."""
+
+
+def recipe_path(spec: str) -> Path:
+    """The file of ``--recipe SPEC``: a path to a TOML file, or the name of one in
+    RECIPES_DIR."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    named = RECIPES_DIR / f"{spec}.toml"
+    if named.is_file():
+        return named
+    names = sorted(p.stem for p in RECIPES_DIR.glob("*.toml"))
+    raise RecipeError(
+        f"--recipe {spec}: no such file, and no recipe of that name in {RECIPES_DIR} "
+        f"(recipes: {' '.join(names) or 'none'})"
+    )
+
+
+def load_recipe(path: Path) -> dict:
+    """The protocol settings of a recipe file as this tool's flag defaults (``dest`` ->
+    value, typed as the flags parse them), so that a flag given on the command line still
+    overrides its recipe. Keys (all optional): ``flow_through`` (list of segments),
+    ``detour_probability``, ``config`` (a per-model TOML, relative to the recipe file),
+    ``checkpoint``, ``average_last``, ``seeds``, ``epochs`` and ``train_minutes`` (each a
+    number for every model or a table naming both encoders, ``mlp`` and ``spatial-softmax``;
+    epochs 0 = the preset's, minutes 0 = no limit)."""
+    import tomllib
+
+    from bilateral.task import SEGMENTS
+
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise RecipeError(f"{path}: not valid TOML ({exc})") from None
+
+    def fail(key: str, expected: str) -> RecipeError:
+        return RecipeError(f"{path}: {key} = {data[key]!r}: expected {expected}")
+
+    def is_int(v) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    def by_encoder(key: str, number) -> list:
+        value = data[key]
+        if not isinstance(value, dict):
+            value = dict.fromkeys(ENCODERS, value)
+        if set(value) != set(ENCODERS):  # both named: a default left implicit misleads
+            raise fail(key, f"a number or a table with the keys {' and '.join(ENCODERS)}")
+        values = [value[e] for e in ENCODERS]
+        if not all(number(v) and v >= 0 for v in values):
+            raise fail(
+                key, "numbers >= 0 (0: " + ("the preset's" if key == "epochs" else "none") + ")"
+            )
+        return values
+
+    defaults: dict = {}
+    for key in data:
+        if key == "flow_through":
+            flows = data[key]
+            if not (isinstance(flows, list) and set(flows) <= set(SEGMENTS[:-1])):
+                raise fail(key, f"a list of segments out of {' '.join(SEGMENTS[:-1])}")
+            defaults[key] = list(flows)
+        elif key == "detour_probability":
+            if not (isinstance(data[key], (int, float)) and 0.0 <= data[key] <= 1.0):
+                raise fail(key, "a number in [0, 1]")
+            defaults[key] = float(data[key])
+        elif key == "config":
+            config = path.parent / str(data[key])
+            if not isinstance(data[key], str) or not config.is_file():
+                raise fail(key, f"a TOML file relative to {path.parent} ({config}: no such file)")
+            defaults[key] = config
+        elif key == "checkpoint":
+            if data[key] not in ("last", "best", "average"):
+                raise fail(key, "one of last, best, average")
+            defaults[key] = data[key]
+        elif key == "average_last":
+            if not (is_int(data[key]) and data[key] >= 1):
+                raise fail(key, "an integer >= 1")
+            defaults[key] = data[key]
+        elif key == "seeds":
+            if not (isinstance(data[key], list) and data[key] and all(map(is_int, data[key]))):
+                raise fail(key, "a non-empty list of integers")
+            defaults[key] = list(data[key])
+        elif key == "epochs":
+            defaults[key] = by_encoder(key, is_int)
+        elif key == "train_minutes":
+            defaults[key] = [
+                float(v) for v in by_encoder(key, lambda v: isinstance(v, (int, float)))
+            ]
+        else:
+            raise RecipeError(
+                f"{path}: unknown field {key!r}; a recipe sets flow_through, "
+                "detour_probability, config, checkpoint, average_last, seeds, epochs, "
+                "train_minutes"
+            )
+    return defaults
+
+
+def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
+    """The command line (and its ``--recipe``) as flags and the Protocol they ask for; a bad
+    flag or recipe exits with status 2 and a message naming it."""
     from bilateral.collect import add_detour_argument, add_flow_through_argument
     from learning.config import PRESETS
 
@@ -1558,6 +1676,16 @@ def main(argv: list[str] | None = None) -> int:
         "evaluate 11 x 5, attribution, report); resumable.",
     )
     parser.add_argument("--out", type=Path, required=True, help="experiment directory")
+    recipes = " ".join(sorted(p.stem for p in RECIPES_DIR.glob("*.toml")))
+    parser.add_argument(
+        "--recipe",
+        metavar="NAME|FILE",
+        help="take the protocol's settings from a recipe (a TOML file, or the name of one in "
+        f"tools/recipes: {recipes}); a flag given as well overrides the recipe's value. "
+        "recon_800 is the project's recipe (README: Where the goal stands): flowing "
+        "demonstrations, reconstruction loss, gradient clip, float32 encoder, the tail "
+        "average, CNN+MLP 300 epochs and CNN+spatial softmax 800, no wall budget",
+    )
     parser.add_argument(
         "--study",
         choices=tuple(STUDIES),
@@ -1601,9 +1729,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--epochs",
         type=int,
-        help="epochs per training (default: the preset's); raised on an --out whose runs are "
-        "finished, they are resumed from their last.pt to it (the evaluation then reports the "
-        "longer schedule)",
+        nargs="+",
+        metavar="N",
+        help="epochs per training: one number for every model, or two for CNN+MLP and "
+        "CNN+spatial softmax (default: the preset's; 0 = the preset's); raised on an --out "
+        "whose runs are finished, they are resumed from their last.pt to it (the evaluation "
+        "then reports the longer schedule)",
     )
     parser.add_argument(
         "--train-minutes",
@@ -1691,7 +1822,23 @@ def main(argv: list[str] | None = None) -> int:
         "ensemble only with --ensemble)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    # A recipe's values become the flags' defaults, so that a flag given overrides them.
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--recipe")
+    known, _ = pre.parse_known_args(argv)
+    recipe_file = None
+    if known.recipe is not None:
+        try:
+            recipe_file = recipe_path(known.recipe).resolve()
+            parser.set_defaults(**load_recipe(recipe_file))
+        except (RecipeError, OSError) as exc:
+            parser.exit(2, f"reproduce_table1: error: {exc}\n")
     args = parser.parse_args(argv)
+    if args.epochs is not None and (len(args.epochs) not in (1, 2) or min(args.epochs) < 0):
+        parser.error(
+            "--epochs takes one number >= 0 (every model) or two (CNN+MLP, spatial softmax), "
+            f"got {' '.join(map(str, args.epochs))}"
+        )
     if args.trials < 1 or args.workers < 1 or args.parallel < 1 or args.threads < 1:
         parser.error("--trials, --workers, --parallel and --threads must be >= 1")
     if args.average_last < 1:
@@ -1741,7 +1888,10 @@ def main(argv: list[str] | None = None) -> int:
         reuse=str(args.reuse.resolve()) if args.reuse else None,
         preset=args.preset,
         seeds=tuple(args.seeds),
-        epochs=args.epochs,
+        epochs=dict(zip(ENCODERS, [e or None for e in (args.epochs * 2)[:2]], strict=True))
+        if args.epochs
+        else {},
+        recipe=str(recipe_file) if recipe_file else None,
         config=str(args.config.resolve()) if args.config else None,
         checkpoint=args.checkpoint,
         average_last=args.average_last,
@@ -1763,6 +1913,11 @@ def main(argv: list[str] | None = None) -> int:
         proto.positions = tuple(args.positions)
     if args.per_position:
         proto.per_position = args.per_position
+    return args, proto
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, proto = parse(argv)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     lock = out / ".lock"
@@ -1773,7 +1928,8 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, ProcessLookupError, PermissionError):
             other = None
         if other is not None:
-            parser.exit(2, f"reproduce_table1: error: {out} is in use by process {other}\n")
+            print(f"reproduce_table1: error: {out} is in use by process {other}", file=sys.stderr)
+            return 2
     lock.write_text(str(os.getpid()))
     try:
         return _run(args, proto, out)
