@@ -26,7 +26,7 @@ snapshot)
   for s in 5 6; do
     [ -f $R/ss-wo-s$s/last.pt ] || continue
     rm -rf $K/ss-wo-s$s && mkdir -p $K/ss-wo-s$s
-    cp $R/ss-wo-s$s/{last.pt,log.csv,train.log,config.json} $K/ss-wo-s$s/
+    cp $R/ss-wo-s$s/{last.pt,log.csv,train.log} $K/ss-wo-s$s/
     for E in 300 600 800; do
       [ -f $M/ss-wo-s$s-e$E.pt ] && continue
       for e in $(seq $((E - 40)) 10 $E); do
