@@ -512,6 +512,10 @@ def test_more_epochs_resume_finished_runs_and_fewer_are_refused(trained, tmp_pat
     assert result.returncode == 2
     assert str(run) in result.stderr and "trained for 5 epochs" in result.stderr
     assert (run / "log.csv").read_text().splitlines() == after
+    # Collecting alone uses no run, so it is not refused for them (the data are kept).
+    result = _tool("--out", out, *SMALL, "--stages", "collect", "--epochs", "4")
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert (run / "log.csv").read_text().splitlines() == after
 
 
 def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(trained, tmp_path):
@@ -658,11 +662,17 @@ def test_epochs_by_encoder_resume_only_the_models_asked_for_more(trained, tmp_pa
         ("epoch = 800\n", "unknown field 'epoch'"),
         ("[epochs]\nmlp = 300\nss = 800\n", "epochs = "),
         ("[train_minutes]\nmlp = 0\n", "a table with the keys mlp and spatial-softmax"),
-        ("epochs = -1\n", "numbers >= 0"),
+        ("epochs = -1\n", "epochs = -1: --epochs takes one number >= 0"),
+        ("epochs = 300.5\n", "invalid int value: '300.5'"),
+        ("[epochs]\nmlp = 300\nspatial-softmax = -8\n", "got 300 -8"),
+        ("train_minutes = -1\n", "--train-minutes must be >= 0"),
         ('checkpoint = "first"\n', "checkpoint = 'first'"),
         ('flow_through = ["fly"]\n', "flow_through = ['fly']"),
         ('config = "missing.toml"\n', "missing.toml: no such file"),
-        ("seeds = []\n", "non-empty list"),
+        ("seeds = []\n", "seeds = []: argument --seeds: expected at least one argument"),
+        ("average_last = 0\n", "--average-last must be >= 1, got 0"),
+        ("average_last = true\n", "invalid int value: 'True'"),
+        ("detour_probability = 1.5\n", "must be in [0, 1], got 1.5"),
         ("epochs = [300\n", "not valid TOML"),
     ],
 )
@@ -679,5 +689,9 @@ def test_an_unknown_recipe_name_lists_the_recipes(tmp_path):
     result = _tool("--out", tmp_path / "x", "--recipe", "recon_900")
     assert result.returncode == 2
     assert "recon_900" in result.stderr and "recon_800" in result.stderr
-    bad = _tool("--out", tmp_path / "x", "--epochs", "300", "800", "5")
-    assert bad.returncode == 2 and "--epochs takes one number" in bad.stderr
+    for flags in (["--epochs", "300", "800", "5"], ["--epochs", "-300"]):
+        bad = _tool("--out", tmp_path / "x", *flags)
+        assert bad.returncode == 2 and "--epochs takes one number" in bad.stderr, flags
+    bad = _tool("--out", tmp_path / "x", "--train-minutes", "0", "-55")
+    assert bad.returncode == 2 and "--train-minutes must be >= 0" in bad.stderr
+    assert not (tmp_path / "x").exists()

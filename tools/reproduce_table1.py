@@ -1585,92 +1585,107 @@ def recipe_path(spec: str) -> Path:
     )
 
 
-def load_recipe(path: Path) -> dict:
-    """The protocol settings of a recipe file as this tool's flag defaults (``dest`` ->
-    value, typed as the flags parse them), so that a flag given on the command line still
-    overrides its recipe. Keys (all optional): ``flow_through`` (list of segments),
-    ``detour_probability``, ``config`` (a per-model TOML, relative to the recipe file),
-    ``checkpoint``, ``average_last``, ``seeds``, ``epochs`` and ``train_minutes`` (each a
-    number for every model or a table naming both encoders, ``mlp`` and ``spatial-softmax``;
-    epochs 0 = the preset's, minutes 0 = no limit)."""
-    import tomllib
+#: The recipe's fields, each the flag whose value it sets.
+RECIPE_FIELDS = {
+    "flow_through": "--flow-through",
+    "detour_probability": "--detour-probability",
+    "config": "--config",
+    "checkpoint": "--checkpoint",
+    "average_last": "--average-last",
+    "seeds": "--seeds",
+    "epochs": "--epochs",
+    "train_minutes": "--train-minutes",
+}
 
-    from bilateral.task import SEGMENTS
+
+class _RecipeParser(argparse.ArgumentParser):
+    """This tool's parser, raising instead of exiting: it reads a recipe's values."""
+
+    def error(self, message: str):
+        raise RecipeError(message)
+
+
+def load_recipe(path: Path) -> list[str]:
+    """A recipe file as this tool's flags (tokens to place before the command line's, so
+    that a flag given there still overrides its recipe), each value checked by the flag's
+    own parser and :func:`_check_flags`. Fields (all optional; RECIPE_FIELDS): flow_through
+    (list of segments), detour_probability, config (a per-model TOML, relative to the recipe
+    file), checkpoint, average_last, seeds, epochs and train_minutes (each a number for every
+    model or a table naming both encoders, ``mlp`` and ``spatial-softmax``; epochs 0 = the
+    preset's, minutes 0 = no limit)."""
+    import tomllib
 
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise RecipeError(f"{path}: not valid TOML ({exc})") from None
-
-    def fail(key: str, expected: str) -> RecipeError:
-        return RecipeError(f"{path}: {key} = {data[key]!r}: expected {expected}")
-
-    def is_int(v) -> bool:
-        return isinstance(v, int) and not isinstance(v, bool)
-
-    def by_encoder(key: str, number) -> list:
-        value = data[key]
-        if not isinstance(value, dict):
-            value = dict.fromkeys(ENCODERS, value)
-        if set(value) != set(ENCODERS):  # both named: a default left implicit misleads
-            raise fail(key, f"a number or a table with the keys {' and '.join(ENCODERS)}")
-        values = [value[e] for e in ENCODERS]
-        if not all(number(v) and v >= 0 for v in values):
-            raise fail(
-                key, "numbers >= 0 (0: " + ("the preset's" if key == "epochs" else "none") + ")"
-            )
-        return values
-
-    defaults: dict = {}
-    for key in data:
-        if key == "flow_through":
-            flows = data[key]
-            if not (isinstance(flows, list) and set(flows) <= set(SEGMENTS[:-1])):
-                raise fail(key, f"a list of segments out of {' '.join(SEGMENTS[:-1])}")
-            defaults[key] = list(flows)
-        elif key == "detour_probability":
-            if not (isinstance(data[key], (int, float)) and 0.0 <= data[key] <= 1.0):
-                raise fail(key, "a number in [0, 1]")
-            defaults[key] = float(data[key])
-        elif key == "config":
-            config = path.parent / str(data[key])
-            if not isinstance(data[key], str) or not config.is_file():
-                raise fail(key, f"a TOML file relative to {path.parent} ({config}: no such file)")
-            defaults[key] = config
-        elif key == "checkpoint":
-            if data[key] not in ("last", "best", "average"):
-                raise fail(key, "one of last, best, average")
-            defaults[key] = data[key]
-        elif key == "average_last":
-            if not (is_int(data[key]) and data[key] >= 1):
-                raise fail(key, "an integer >= 1")
-            defaults[key] = data[key]
-        elif key == "seeds":
-            if not (isinstance(data[key], list) and data[key] and all(map(is_int, data[key]))):
-                raise fail(key, "a non-empty list of integers")
-            defaults[key] = list(data[key])
-        elif key == "epochs":
-            defaults[key] = by_encoder(key, is_int)
-        elif key == "train_minutes":
-            defaults[key] = [
-                float(v) for v in by_encoder(key, lambda v: isinstance(v, (int, float)))
-            ]
-        else:
+    parser = _build_parser(_RecipeParser)
+    tokens: list[str] = []
+    for key, value in data.items():
+        if key not in RECIPE_FIELDS:
             raise RecipeError(
-                f"{path}: unknown field {key!r}; a recipe sets flow_through, "
-                "detour_probability, config, checkpoint, average_last, seeds, epochs, "
-                "train_minutes"
+                f"{path}: unknown field {key!r}; a recipe sets {', '.join(RECIPE_FIELDS)}"
             )
-    return defaults
+        values = value if isinstance(value, list) else [value]
+        if key in ("epochs", "train_minutes"):
+            if isinstance(value, dict):
+                if set(value) != set(ENCODERS):  # both named: a default left implicit misleads
+                    raise RecipeError(
+                        f"{path}: {key} = {value!r}: expected a number or a table with the "
+                        f"keys {' and '.join(ENCODERS)}"
+                    )
+                values = [value[e] for e in ENCODERS]
+            elif key == "train_minutes":
+                values = [value, value]
+        if key == "config" and isinstance(value, str):
+            values = [path.parent / value]
+        flag = [RECIPE_FIELDS[key], *(str(v) for v in values)]
+        try:  # the flag's own parser and checks, so the recipe cannot pass what they refuse
+            problem = _check_flags(parser.parse_args(["--out", str(path.parent), *flag]))
+        except RecipeError as exc:
+            problem = str(exc)
+        if problem:
+            raise RecipeError(f"{path}: {key} = {value!r}: {problem}")
+        tokens += flag
+    return tokens
 
 
-def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
-    """The command line (and its ``--recipe``) as flags and the Protocol they ask for; a bad
-    flag or recipe exits with status 2 and a message naming it."""
+def _check_flags(args: argparse.Namespace) -> str | None:
+    """What is wrong with flags that parsed (ranges, combinations, files), or None; the same
+    checks for the command line and a recipe."""
+    if args.epochs is not None and (len(args.epochs) not in (1, 2) or min(args.epochs) < 0):
+        return (
+            "--epochs takes one number >= 0 (every model) or two (CNN+MLP, spatial softmax), "
+            f"got {' '.join(map(str, args.epochs))}"
+        )
+    if args.train_minutes is not None and min(args.train_minutes) < 0:
+        return f"--train-minutes must be >= 0 (0: no limit), got {args.train_minutes}"
+    if args.trials < 1 or args.workers < 1 or args.parallel < 1 or args.threads < 1:
+        return "--trials, --workers, --parallel and --threads must be >= 1"
+    if args.average_last < 1:
+        return f"--average-last must be >= 1, got {args.average_last}"
+    if args.validation_trials < 1:
+        return "--validation-trials must be >= 1"
+    if args.validation_seed is not None and args.validation_seed == args.eval_seed:
+        return (
+            f"--validation-seed {args.validation_seed} is the evaluation's seed: the choice "
+            "would see the rollouts it is judged by; pick another (e.g. 1000)"
+        )
+    if not 0.0 <= args.detour_probability <= 1.0:
+        return f"--detour-probability must be in [0, 1], got {args.detour_probability}"
+    if args.per_position is not None and args.per_position < 2:
+        return "--per-position must be >= 2 (one validation demonstration per position)"
+    if args.config is not None and not args.config.is_file():
+        return f"--config {args.config}: no such file"
+    return None
+
+
+def _build_parser(cls: type[argparse.ArgumentParser] = argparse.ArgumentParser):
+    """The command line's parser (of class ``cls``; a recipe's values go through it too)."""
     from bilateral.collect import add_detour_argument, add_flow_through_argument
     from learning.config import PRESETS
 
-    parser = argparse.ArgumentParser(
+    parser = cls(
         prog="reproduce_table1",
         description="The paper's Table I protocol end to end (collect, train 4 models x seeds, "
         "evaluate 11 x 5, attribution, report); resumable.",
@@ -1822,38 +1837,28 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
         "ensemble only with --ensemble)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    # A recipe's values become the flags' defaults, so that a flag given overrides them.
+    return parser
+
+
+def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
+    """The command line (and its ``--recipe``) as flags and the Protocol they ask for; a bad
+    flag or recipe exits with status 2 and a message naming it."""
+    parser = _build_parser()
+    # A recipe's flags go before the command line's, so that a flag given there wins.
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--recipe")
     known, _ = pre.parse_known_args(argv)
-    recipe_file = None
+    recipe_file, recipe_flags = None, []
     if known.recipe is not None:
         try:
             recipe_file = recipe_path(known.recipe).resolve()
-            parser.set_defaults(**load_recipe(recipe_file))
+            recipe_flags = load_recipe(recipe_file)
         except (RecipeError, OSError) as exc:
             parser.exit(2, f"reproduce_table1: error: {exc}\n")
-    args = parser.parse_args(argv)
-    if args.epochs is not None and (len(args.epochs) not in (1, 2) or min(args.epochs) < 0):
-        parser.error(
-            "--epochs takes one number >= 0 (every model) or two (CNN+MLP, spatial softmax), "
-            f"got {' '.join(map(str, args.epochs))}"
-        )
-    if args.trials < 1 or args.workers < 1 or args.parallel < 1 or args.threads < 1:
-        parser.error("--trials, --workers, --parallel and --threads must be >= 1")
-    if args.average_last < 1:
-        parser.error("--average-last must be >= 1")
-    if args.validation_trials < 1:
-        parser.error("--validation-trials must be >= 1")
-    if args.validation_seed is not None and args.validation_seed == args.eval_seed:
-        parser.error(
-            f"--validation-seed {args.validation_seed} is the evaluation's seed: the choice "
-            "would see the rollouts it is judged by; pick another (e.g. 1000)"
-        )
-    if not 0.0 <= args.detour_probability <= 1.0:
-        parser.error(f"--detour-probability must be in [0, 1], got {args.detour_probability}")
-    if args.per_position is not None and args.per_position < 2:
-        parser.error("--per-position must be >= 2 (one validation demonstration per position)")
+    args = parser.parse_args([*recipe_flags, *(sys.argv[1:] if argv is None else argv)])
+    problem = _check_flags(args)
+    if problem:
+        parser.error(problem)
     from sim.scene import PositionError, grid_to_xy
 
     try:
@@ -1861,8 +1866,6 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
             grid_to_xy(p)
     except PositionError as exc:
         parser.error(str(exc))
-    if args.config is not None and not args.config.is_file():
-        parser.exit(2, f"reproduce_table1: error: --config {args.config}: no such file\n")
     names = {v.name for v in STUDIES[args.study]}
     if args.variants and not set(args.variants) <= names:
         parser.error(
@@ -1945,7 +1948,8 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args, proto: Protocol, out: Path) -> int:
     manifest = Manifest(out / "manifest.json", proto)
     budget = Budget(args.budget_minutes)
-    runs = finished_runs(out, proto)
+    # Collecting alone needs no runs (and is not refused for runs longer than asked).
+    runs = finished_runs(out, proto) if set(args.stages) - {"collect"} else []
     if proto.checkpoint == "average" and {"train", "eval"} & set(args.stages):
         for variant in proto.variants():  # before hours of training without kept weights
             if not expected_config(out, proto, variant, proto.seeds[0])["train"]["keep_every"]:
