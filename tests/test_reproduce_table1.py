@@ -619,6 +619,10 @@ def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     # Without a recipe: the paper-protocol defaults of results/table1.
     _, plain = tool.parse(["--out", str(tmp_path)])
     assert plain.epochs == {} and plain.checkpoint == "last" and plain.flow_through == ()
+    still = tmp_path / "still.toml"  # the paper's operator, said explicitly
+    still.write_text("flow_through = []\nseeds = [3]\n")
+    _, paper = tool.parse(["--out", str(tmp_path), "--recipe", str(still)])
+    assert paper.flow_through == () and paper.seeds == (3,)
     assert plain.train_minutes == {"mlp": None, "spatial-softmax": 55.0}
     assert tool.expected_config(tmp_path, plain, variants["ss-w"], 0)["train"]["epochs"] == 300
 

@@ -1639,6 +1639,8 @@ def load_recipe(path: Path) -> list[str]:
                 values = [value, value]
         if key == "config" and isinstance(value, str):
             values = [path.parent / value]
+        if key == "flow_through" and value == []:
+            continue  # none: the flag's default (it takes one segment or more)
         flag = [RECIPE_FIELDS[key], *(str(v) for v in values)]
         try:  # the flag's own parser and checks, so the recipe cannot pass what they refuse
             problem = _check_flags(parser.parse_args(["--out", str(path.parent), *flag]))
