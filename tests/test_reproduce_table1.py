@@ -85,6 +85,21 @@ def test_spent_budget_finishes_a_begun_seed_but_begins_no_new_one(trained):
     assert not (out / "runs" / "mlp-wo-s1").exists()
 
 
+def test_training_progress_names_the_epochs_and_the_time_left(tmp_path):
+    """The train stage's minute line: epochs logged of the asked, and the time left at the
+    median of the newest 10 epochs (older slow epochs do not count)."""
+    tool = _load_tool()
+    run = tmp_path / "ss-wo-s5"
+    run.mkdir()
+    assert tool.training_progress(run, 800) == "ss-wo-s5 epoch 0/800"
+    seconds = [60.0] * 12 + [30.0] * 10  # slow epochs (a compile, a shared core), then 30 s
+    rows = [f"{e},0.01,0.02,{t}" for e, t in enumerate(seconds)]
+    (run / "log.csv").write_text("epoch,train_loss,val_loss,seconds\n" + "\n".join(rows) + "\n")
+    assert tool.training_progress(run, 800) == "ss-wo-s5 epoch 22/800 (~6.5 h left)"  # 778 x 30
+    assert tool.training_progress(run, 30) == "ss-wo-s5 epoch 22/30 (~4 min left)"
+    assert tool.training_progress(run, 22) == "ss-wo-s5 epoch 22/22"
+
+
 def test_trainings_begin_seed_major_and_spatial_softmax_first_within_a_group():
     """The long spatial-softmax trainings begin first within each seed and budget group, so
     with two lanes the CNN+MLP ones fill the other; seeds and groups keep their order."""

@@ -801,7 +801,9 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
             log(f"train: {run.name} done: {info['epochs']} epochs, val {info['last_val']:.4g}")
         if running and int(time.perf_counter() - t_stage) % 60 < 5:
             states = ", ".join(
-                f"{_r(out, proto, j).name} epoch {len(_history(_r(out, proto, j)))}"
+                training_progress(
+                    _r(out, proto, j), expected_config(out, proto, *j)["train"]["epochs"]
+                )
                 for j, _, _ in running
             )
             log(f"train: {states}")
@@ -853,6 +855,19 @@ def _history(run: Path) -> list[dict]:
 
     with path.open() as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def training_progress(run: Path, epochs: int, window: int = 10) -> str:
+    """``NAME epoch N/EPOCHS`` and, once an epoch is logged, the time left at the median
+    seconds per epoch of the newest ``window`` epochs (the first epochs of a process include
+    the encoder's compilation, and another job on the cores slows the newest ones)."""
+    history = _history(run)
+    line = f"{run.name} epoch {len(history)}/{epochs}"
+    if history and len(history) < epochs:
+        per_epoch = float(np.median([r["seconds"] for r in history[-window:]]))
+        left = (epochs - len(history)) * per_epoch / 60.0
+        line += f" (~{left / 60.0:.1f} h left)" if left >= 90 else f" (~{left:.0f} min left)"
+    return line
 
 
 def evaluated_checkpoint(run: Path, proto: Protocol, manifest: Manifest | None = None) -> Path:
