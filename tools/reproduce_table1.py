@@ -859,8 +859,8 @@ def _history(run: Path) -> list[dict]:
 
 def training_progress(run: Path, epochs: int, window: int = 10) -> str:
     """``NAME epoch N/EPOCHS`` and, once an epoch is logged, the time left at the median
-    seconds per epoch of the newest ``window`` epochs (the first epochs of a process include
-    the encoder's compilation, and another job on the cores slows the newest ones)."""
+    seconds per epoch of the newest ``window`` epochs, so that the estimate follows the
+    current speed (a resumed process's first epoch includes the encoder's compilation)."""
     history = _history(run)
     line = f"{run.name} epoch {len(history)}/{epochs}"
     if history and len(history) < epochs:
@@ -1600,17 +1600,17 @@ def recipe_path(spec: str) -> Path:
     )
 
 
-#: The recipe's fields, each the flag whose value it sets.
-RECIPE_FIELDS = {
-    "flow_through": "--flow-through",
-    "detour_probability": "--detour-probability",
-    "config": "--config",
-    "checkpoint": "--checkpoint",
-    "average_last": "--average-last",
-    "seeds": "--seeds",
-    "epochs": "--epochs",
-    "train_minutes": "--train-minutes",
-}
+#: The recipe's fields; each sets the flag of its name (``average_last``: ``--average-last``).
+RECIPE_FIELDS = (
+    "flow_through",
+    "detour_probability",
+    "config",
+    "checkpoint",
+    "average_last",
+    "seeds",
+    "epochs",
+    "train_minutes",
+)
 
 
 class _RecipeParser(argparse.ArgumentParser):
@@ -1656,7 +1656,7 @@ def load_recipe(path: Path) -> list[str]:
             values = [path.parent / value]
         if key == "flow_through" and value == []:
             continue  # none: the flag's default (it takes one segment or more)
-        flag = [RECIPE_FIELDS[key], *(str(v) for v in values)]
+        flag = ["--" + key.replace("_", "-"), *(str(v) for v in values)]
         try:  # the flag's own parser and checks, so the recipe cannot pass what they refuse
             problem = _check_flags(parser.parse_args(["--out", str(path.parent), *flag]))
         except RecipeError as exc:
