@@ -693,6 +693,9 @@ def test_epochs_by_encoder_resume_only_the_models_asked_for_more(trained, tmp_pa
         ("average_last = true\n", "invalid int value: 'True'"),
         ("detour_probability = 1.5\n", "must be in [0, 1], got 1.5"),
         ("epochs = [300\n", "not valid TOML"),
+        ('epochs = "300"\n', "epochs = '300': expected numbers, not strings"),
+        ('[epochs]\nmlp = 300\nspatial-softmax = "800"\n', "expected numbers, not strings"),
+        ('seeds = [5, "6"]\n', "expected numbers, not strings"),
     ],
 )
 def test_a_bad_recipe_is_refused_naming_the_file_and_field(tmp_path, text, named):

@@ -1612,6 +1612,8 @@ RECIPE_FIELDS = (
     "train_minutes",
 )
 
+TEXT_RECIPE_FIELDS = ("flow_through", "config", "checkpoint")  # the rest are numbers
+
 
 class _RecipeParser(argparse.ArgumentParser):
     """This tool's parser, raising instead of exiting: it reads a recipe's values."""
@@ -1652,6 +1654,9 @@ def load_recipe(path: Path) -> list[str]:
                 values = [value[e] for e in ENCODERS]
             elif key == "train_minutes":
                 values = [value, value]
+        if key not in TEXT_RECIPE_FIELDS and any(isinstance(v, str) for v in values):
+            # a quoted number would pass the flag's parser; in TOML it is a typing slip
+            raise RecipeError(f"{path}: {key} = {value!r}: expected numbers, not strings")
         if key == "config" and isinstance(value, str):
             values = [path.parent / value]
         if key == "flow_through" and value == []:
