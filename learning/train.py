@@ -458,6 +458,8 @@ class Trainer:
         start_time = time.perf_counter() - spent_before
         if max_minutes is not None and self.history and spent_before / 60.0 >= max_minutes:
             return self.history
+        if self.history and self.dist.main:
+            self._rewrite_log()
         bar = tqdm(
             range(self.start_epoch, epochs),
             initial=self.start_epoch,
@@ -525,6 +527,22 @@ class Trainer:
             epoch,
             self.extra_state(epoch),
         )
+
+    def _rewrite_log(self) -> None:
+        """log.csv from last.pt's history, so a resumed run's log matches its weights.
+
+        A run killed between saving last.pt and appending its row, or a log.csv copied a
+        moment after last.pt (a snapshot of a running training), would otherwise leave a
+        missing or a repeated epoch in the log.
+        """
+        fields = list(dict.fromkeys(k for row in self.history for k in row))
+        path = self.out / "log.csv"
+        tmp = path.with_name(f".{path.name}.tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(self.history)
+        tmp.replace(path)
 
     def _log(self, row: dict) -> None:
         path = self.out / "log.csv"

@@ -1,5 +1,6 @@
 """The paper's networks, training, checkpoints, autonomous mode, evaluation and attribution."""
 
+import csv
 import json
 import os
 import subprocess
@@ -155,12 +156,19 @@ def test_resume_continues_exactly(data, tmp_path):
     (tmp_path / "b").mkdir()
     first = Trainer(preset("smoke"), data, tmp_path / "b", torch.device("cpu"))
     first.run(epochs=2, progress=False)
+    # A log that does not match last.pt (a row repeated, as a snapshot of a running training
+    # or a kill between the two writes can leave): the resumed log is last.pt's history.
+    log = tmp_path / "b" / "log.csv"
+    log.write_text(log.read_text() + log.read_text().splitlines()[-1] + "\n")
     resumed = Trainer(preset("smoke"), data, tmp_path / "b", torch.device("cpu"), resume=True)
     assert resumed.start_epoch == 2
     resumed.run(epochs=4, progress=False)
     a = [r["val_loss"] for r in straight.history]
     b = [r["val_loss"] for r in resumed.history]
     np.testing.assert_allclose(a, b, rtol=1e-6)
+    rows = list(csv.DictReader(log.open()))
+    assert [int(r["epoch"]) for r in rows] == [0, 1, 2, 3]
+    np.testing.assert_allclose([float(r["val_loss"]) for r in rows], a, rtol=1e-6)
     for pa, pb in zip(straight.policy.parameters(), resumed.policy.parameters(), strict=True):
         torch.testing.assert_close(pa, pb)
 
