@@ -54,8 +54,8 @@ eval)
   800)
     "${TOOL[@]}" --stages eval attribution report
     mkdir -p $L/table1_e800
-    cp $O/success.* $O/report.md $O/manifest.json $L/table1_e800/
-    cp -r $O/attribution $L/table1_e800/
+    cp $O/success.* $O/report.md $O/manifest.json $O/loss.png $L/table1_e800/
+    cp -r $O/attribution $O/rollouts $L/table1_e800/
     for s in 5 6; do cp -r $O/rollouts/ss-wo-s$s $N/ss-wo-s$s-e800; done;;
   *) echo "run.sh: E must be 300, 600 or 800, got $E" >&2; exit 2;;
   esac
