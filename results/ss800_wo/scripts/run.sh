@@ -4,7 +4,8 @@
 #   run.sh train      train (resume from runs/ss800_wo, or restore resume/ first)
 #   run.sh snapshot   copy what an exact resume needs into resume/ (before a session ends)
 #   run.sh eval E     E = 300, 600: tail average E-40..E by hand, 11 x 5 at seed 0;
-#                     E = 800: the tool's own eval, attribution and report stages
+#                     E = 800: the tool's own eval, attribution and report stages;
+#                     E = 800s3: the 800-epoch averages again at evaluation seed 3
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
@@ -37,7 +38,7 @@ snapshot)
     echo "ss-wo-s$s: $(tail -1 $R/ss-wo-s$s/log.csv | cut -d, -f1) epochs finished (0-based last)"
   done;;
 eval)
-  E=${2:?usage: run.sh eval 300|600|800}
+  E=${2:?usage: run.sh eval 300|600|800|800s3}
   names=(ss-wo-s5-e$E ss-wo-s6-e$E); N=$(mktemp -d)
   case $E in
   300|600)
@@ -57,12 +58,16 @@ eval)
     cp $O/success.* $O/report.md $O/manifest.json $O/loss.png $L/table1_e800/
     cp -r $O/attribution $O/rollouts $L/table1_e800/
     for s in 5 6; do cp -r $O/rollouts/ss-wo-s$s $N/ss-wo-s$s-e800; done;;
-  *) echo "run.sh: E must be 300, 600 or 800, got $E" >&2; exit 2;;
+  800s3)  # the same 800-epoch averages at evaluation seed 3 (descriptive, README.md)
+    bilateral-eval --policy $M/ss-wo-s5-e800.pt $M/ss-wo-s6-e800.pt --seed 3 --trials 5 \
+      --workers ${WORKERS:-2} --resume --no-progress --out $L/table1_e800_eval3
+    for i in 0 1; do cp -r $L/table1_e800_eval3/rollouts/model$i $N/${names[$i]}; done;;
+  *) echo "run.sh: E must be 300, 600, 800 or 800s3, got $E" >&2; exit 2;;
   esac
   rm -f $L/failure_classes_e$E.json
   python tools/failure_classes.py $N/* --json $L/failure_classes_e$E.json
   python tools/reach_error.py $N/* --out $L/reach_error/e$E --force
   rm -r "$N"
   echo "[$(date -u +%T)] evaluated $E";;
-*) echo "usage: run.sh train | snapshot | eval 300|600|800" >&2; exit 2;;
+*) echo "usage: run.sh train | snapshot | eval 300|600|800|800s3" >&2; exit 2;;
 esac
