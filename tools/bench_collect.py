@@ -1,6 +1,6 @@
 """Benchmark demonstration collection: simulated seconds per wall-clock second.
 
-    python tools/bench_collect.py --json FILE [--episodes 6]
+    python tools/bench_collect.py --json FILE [--force] [--episodes 6]
 
 Runs ``bilateral.collect.collect`` (teleoperated demonstrations with the 500 Hz logger, the
 50 Hz 64x64 camera and HDF5 writing) into a temporary directory, and, in the same run, the same
@@ -14,7 +14,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -25,6 +24,9 @@ import numpy as np  # noqa: E402
 from bilateral.collect import collect, run_demonstration  # noqa: E402
 from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 POSITIONS = [0.0, 2.0, 4.0]
 
@@ -59,14 +61,13 @@ def bench(episodes: int, repeats: int = 3) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark bilateral-collect.")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    add_output_flags(parser)
     parser.add_argument("--episodes", type=int, default=6, help="demonstrations to collect")
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     result = bench(args.episodes)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2) + "\n")
-    for key, value in result.items():
-        print(f"{key:>36}: {value:.2f}" if isinstance(value, float) else f"{key:>36}: {value}")
+    write_result(args.json, result)
+    print_result(result, 36)
     return 0
 
 

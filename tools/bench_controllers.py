@@ -1,6 +1,6 @@
 """Benchmark the controllers and the whole simulated bilateral loop.
 
-    python tools/bench_controllers.py --json FILE [--seconds 10]
+    python tools/bench_controllers.py --json FILE [--force] [--seconds 10]
 
 ``controller_us_per_tick``: the 4-channel bilateral update of both arms per 2 ms tick
 (pseudo-derivative, DOB, RFOB with one Pinocchio RNEA per arm, the law, safety), fed with
@@ -16,7 +16,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -28,6 +27,9 @@ from bilateral.session import BilateralSession  # noqa: E402
 from controllers.hybrid import FourChannelBilateral  # noqa: E402
 from controllers.params import ControllerParams  # noqa: E402
 from robot_model.kinematics import READY_POSE  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 AMPLITUDE = np.array([0.3, 0.25, 0.0, 0.3, 0.4, 0.3, 0.4, 0.3])
 OMEGA = np.divide(0.5, AMPLITUDE, out=np.zeros(8), where=AMPLITUDE > 0)
@@ -74,14 +76,13 @@ def bench(seconds: float, repeats: int = 5) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark controllers and the bilateral loop.")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    add_output_flags(parser)
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     result = bench(args.seconds)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2) + "\n")
-    for key, value in result.items():
-        print(f"{key:>26}: {value:.2f}" if isinstance(value, float) else f"{key:>26}: {value}")
+    write_result(args.json, result)
+    print_result(result, 26)
     return 0
 
 

@@ -1,6 +1,6 @@
 """Benchmark the leader-follower link and sweep the communication delay.
 
-    python tools/bench_link.py --json FILE [--max-delay-ms 50] [--step-ms 5]
+    python tools/bench_link.py --json FILE [--force] [--max-delay-ms 50] [--step-ms 5]
 
 - ``link_us_per_tick``: the extra cost per 2 ms tick of exchanging both arms' responses over
   CAN-FD on python-can's ``virtual`` bus, against the in-process link, measured on the whole
@@ -23,7 +23,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -38,6 +37,9 @@ from bilateral.operator import JointImpedanceOperator  # noqa: E402
 from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402
 from bilateral.task import START_POSE  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+from tools.bench_output import add_output_flags, check_output, write_result  # noqa: E402
 
 
 def tick_cost(seconds: float = 4.0, repeats: int = 3) -> dict:
@@ -162,17 +164,17 @@ def predicted_margin_ms() -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark the link and sweep the delay.")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    add_output_flags(parser)
     parser.add_argument("--max-delay-ms", type=float, default=50.0)
     parser.add_argument("--step-ms", type=float, default=5.0)
     parser.add_argument(
         "--jitter", action="store_true", help="only the jitter sweep (6 ms delay, 0-10 ms jitter)"
     )
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     if args.jitter:
         rows = jitter_sweep()
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"jitter_sweep": rows}, indent=1) + "\n")
+        write_result(args.json, {"jitter_sweep": rows}, indent=1)
         print("jitter [ms] | stable | lifted | pick RMS [rad] | force RMS [Nm] | stale | age [ms]")
         for r in rows:
             print(
@@ -197,8 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             "analysis_delay_margin_ms": predicted_margin_ms(),
         }
     )
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.json, result, indent=1)
     print(
         f"loop per tick: in-process {result['loop_us_per_tick_in_process']:.1f} us, CAN-FD "
         f"(virtual) {result['loop_us_per_tick_can']:.1f} us -> link cost "

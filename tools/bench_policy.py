@@ -1,6 +1,6 @@
 """Benchmark the policy: one inference step, full-sequence training, and the autonomous loop.
 
-    python tools/bench_policy.py --json FILE [--preset paper]
+    python tools/bench_policy.py --json FILE [--force] [--preset paper]
 
 - ``step_latency_ms``: one 50 Hz policy step (encoder + LSTM, batch 1) with ``Policy.step``
   (concatenated weights, one addmm per layer), against a straightforward step through the six
@@ -21,7 +21,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -30,6 +29,9 @@ import torch  # noqa: E402
 
 from learning.config import preset  # noqa: E402
 from learning.models import Policy  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 
 def _best(fn, repeats: int, inner: int, warmup: int = 3) -> float:
@@ -150,10 +152,11 @@ def bench_autonomous(policy: Policy, steps: int = 475) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark the policy.")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    add_output_flags(parser)
     parser.add_argument("--preset", default="paper", choices=["paper", "cpu", "smoke"])
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -167,10 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     policy = Policy(preset(args.preset, "mlp").model)
     result.update(bench_train(policy))
     result.update(bench_autonomous(Policy(preset(args.preset, "mlp").model).eval()))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2) + "\n")
-    for key, value in result.items():
-        print(f"{key:>44}: {value:.4g}" if isinstance(value, float) else f"{key:>44}: {value}")
+    write_result(args.json, result)
+    print_result(result, 44, ".4g")
     return 0
 
 

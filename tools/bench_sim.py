@@ -1,6 +1,6 @@
 """Benchmark the simulation: physics of both arms per 500 Hz tick, and the 64x64 camera.
 
-    python tools/bench_sim.py --json FILE [--seconds 10]
+    python tools/bench_sim.py --json FILE [--force] [--seconds 10]
 
 Physics: both arms held by Pinocchio gravity-compensation torques, the object resting on the
 table. ``physics_realtime_factor`` is simulated time over wall time for the MuJoCo step alone;
@@ -14,7 +14,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads: headless rendering
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -27,6 +26,9 @@ import sim  # noqa: F401
 from robot_model.dynamics import ArmDynamics  # noqa: E402
 from sim.render import Camera  # noqa: E402
 from sim.scene import CONTROL_PERIOD, Scene  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 
 def bench(seconds: float = 10.0, frames: int = 500, repeats: int = 5) -> dict:
@@ -82,14 +84,13 @@ def bench(seconds: float = 10.0, frames: int = 500, repeats: int = 5) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark physics and rendering.")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    add_output_flags(parser)
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     result = bench(args.seconds)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2) + "\n")
-    for key, value in result.items():
-        print(f"{key:>26}: {value:.3f}" if isinstance(value, float) else f"{key:>26}: {value}")
+    write_result(args.json, result)
+    print_result(result, 26, ".3f")
     return 0
 
 

@@ -1,6 +1,7 @@
 """Benchmark the trainer: seconds per epoch, today's code against a baseline commit, same data.
 
-    python tools/bench_train.py --data DATASET [--baseline COMMIT] [--steps N] [--json FILE]
+    python tools/bench_train.py --data DATASET [--baseline COMMIT] [--steps N]
+        [--json FILE] [--force]
     python tools/bench_train.py --data DATASET --preset paper --device cuda --epochs-total 5000
 
 The baseline trainer is the ``learning`` package of ``--baseline`` (default: the commit before
@@ -37,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import shutil
 import subprocess
 import sys
@@ -51,6 +51,8 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from tools.bench_output import add_output_flags, check_output, write_result  # noqa: E402
 
 DEFAULT_BASELINE = "60b3791"
 
@@ -127,8 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         help="today's cases: float32 encoder at chunks of 16/32/64 compiled, 32 not compiled, "
         "whole batch (instead of the bf16 cases)",
     )
-    parser.add_argument("--json", type=Path, help="write the results here")
+    add_output_flags(parser, required=False)
     args = parser.parse_args(argv)
+    check_output(parser, args.json, args.force)
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
 
@@ -226,8 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
+        write_result(args.json, results, indent=1)
     return 0
 
 
