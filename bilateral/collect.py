@@ -256,12 +256,14 @@ def summarise(directory: Path) -> dict:
     }
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
+def write_json_atomic(path: Path, data: dict, indent: int = 1) -> None:
     """Write, fsync, rename over ``path``, fsync the directory: after a crash ``path`` holds
-    the old or the new content, never a torn one."""
+    the old or the new content, never a torn one. ``data`` is serialised first, so data that
+    is not JSON raises before any file is touched."""
+    text = json.dumps(data, indent=indent) + "\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with tmp.open("w") as f:
-        f.write(json.dumps(data, indent=1) + "\n")
+        f.write(text)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)

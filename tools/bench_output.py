@@ -6,10 +6,9 @@ leaves the old file or the new one, not half of either."""
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import tempfile
 from pathlib import Path
+
+from bilateral.collect import write_json_atomic
 
 
 def add_output_flags(parser: argparse.ArgumentParser, required: bool = True) -> None:
@@ -31,20 +30,14 @@ def check_output(parser: argparse.ArgumentParser, path: Path | None, force: bool
     if path.is_dir():
         parser.exit(2, f"{parser.prog}: error: --json {path} is a folder; give a file name\n")
     if path.exists() and not force:
-        parser.exit(2, f"{parser.prog}: error: --json {path} exists; pass --force to replace it\n")
+        parser.exit(2, f"{parser.prog}: error: --json {path} exists; pass --force to overwrite\n")
 
 
 def write_result(path: Path, result: dict, indent: int = 2) -> None:
-    """``result`` as JSON at ``path``, through a temporary file in the same folder."""
+    """``result`` as JSON at ``path`` (its folder made), written whole
+    (``bilateral.collect.write_json_atomic``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(json.dumps(result, indent=indent) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_json_atomic(path, result, indent)
 
 
 def print_result(result: dict, width: int, float_format: str = ".2f") -> None:
