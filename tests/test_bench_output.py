@@ -19,6 +19,7 @@ BENCHMARKS = [
     ("tools.bench_policy", ["--preset", "smoke"]),
     ("tools.bench_link", ["--max-delay-ms", "0", "--step-ms", "5"]),
     ("tools.bench_train", ["--data", "no-such-dataset", "--no-baseline"]),
+    ("tools.bench_lstm_shape", ["--shapes", "2x3", "--hidden", "96", "--repeats", "1"]),
 ]
 
 
@@ -64,3 +65,20 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
     write_result(out, {"a": 1.5})
     assert json.loads(out.read_text()) == {"a": 1.5}
     assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_lstm_shape_bench_reports_every_case_against_the_first(tmp_path):
+    """Shapes at the preset's width, then the other widths at the first shape; s/epoch is the
+    step's time scaled to --epoch-sequence-steps, the speed-up relative to the first case."""
+    main = importlib.import_module("tools.bench_lstm_shape").main
+    out = tmp_path / "lstm.json"
+    args = ["--shapes", "2x6", "3x4", "--hidden", "96", "8", "--repeats", "1"]
+    assert main([*args, "--epoch-sequence-steps", "120", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    shapes = [(c["hidden"], c["batch"], c["steps"]) for c in result["cases"]]
+    assert shapes == [(96, 2, 6), (96, 3, 4), (8, 2, 6)]
+    for case in result["cases"]:
+        assert case["s_per_epoch"] == pytest.approx(case["s_per_step"] * 120 / 12)
+        first = result["cases"][0]["s_per_epoch"]
+        assert case["speedup"] == pytest.approx(first / case["s_per_epoch"])
+    assert result["lstm_layers"] == 6 and result["torch_threads"] == 1
