@@ -675,6 +675,32 @@ def test_epochs_by_encoder_resume_only_the_models_asked_for_more(trained, tmp_pa
     assert refused.returncode == 2 and "flow_through" in refused.stderr, refused.stderr
 
 
+def test_a_config_by_encoder_reaches_only_its_encoder(tmp_path):
+    """A recipe's config table (or --config MLP SS) gives each encoder its own TOML: CNN+MLP's
+    64-wide LSTM does not reach spatial softmax, which keeps the preset's 96; one file reaches
+    both; three are refused."""
+    tool = _load_tool()
+    narrow, clip = tmp_path / "narrow.toml", tmp_path / "clip.toml"
+    narrow.write_text("[model]\nlstm_hidden = 64\n[train]\ngrad_clip_norm = 0.1\n")
+    clip.write_text("[train]\ngrad_clip_norm = 0.1\n")
+    recipe = tmp_path / "r.toml"
+    recipe.write_text('[config]\nmlp = "narrow.toml"\nspatial-softmax = "clip.toml"\n')
+    variants = {v.name: v for v in tool.TABLE1}
+    by_recipe = tool.parse(["--out", str(tmp_path / "a"), "--recipe", str(recipe)])[1]
+    by_flags = tool.parse(["--out", str(tmp_path / "b"), "--config", str(narrow), str(clip)])[1]
+    for proto in (by_recipe, by_flags):
+        assert proto.config == {"mlp": str(narrow), "spatial-softmax": str(clip)}
+        for name, hidden in (("mlp-w", 64), ("mlp-wo", 64), ("ss-w", 96), ("ss-wo", 96)):
+            asked = tool.expected_config(tmp_path, proto, variants[name], 0)
+            assert asked["model"]["lstm_hidden"] == hidden, name
+            assert asked["train"]["grad_clip_norm"] == 0.1, name
+    one = tool.parse(["--out", str(tmp_path / "c"), "--config", str(narrow)])[1]
+    assert tool.expected_config(tmp_path, one, variants["ss-w"], 0)["model"]["lstm_hidden"] == 64
+    bad = _tool("--out", tmp_path / "x", "--config", narrow, clip, narrow)
+    assert bad.returncode == 2 and "--config takes one TOML" in bad.stderr, bad.stderr
+    assert not (tmp_path / "x").exists()
+
+
 @pytest.mark.parametrize(
     "text, named",
     [
@@ -696,6 +722,8 @@ def test_epochs_by_encoder_resume_only_the_models_asked_for_more(trained, tmp_pa
         ('epochs = "300"\n', "epochs = '300': expected numbers, not strings"),
         ('[epochs]\nmlp = 300\nspatial-softmax = "800"\n', "expected numbers, not strings"),
         ('seeds = [5, "6"]\n', "expected numbers, not strings"),
+        ('[config]\nmlp = "a.toml"\n', "{'mlp': 'a.toml'}: expected a file name or a table"),
+        ("config = 3\n", "config = 3: expected TOML file names"),
     ],
 )
 def test_a_bad_recipe_is_refused_naming_the_file_and_field(tmp_path, text, named):

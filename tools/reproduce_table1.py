@@ -358,7 +358,9 @@ class Protocol:
     epochs: dict = field(default_factory=dict)
     #: The recipe file the settings came from (``--recipe``; tools/recipes/), or None.
     recipe: str | None = None
-    config: str | None = None  # TOML overriding the preset for every model
+    #: TOML overriding the preset, by encoder ("mlp", "spatial-softmax"); an encoder not
+    #: named (or None) trains the preset's own settings.
+    config: dict = field(default_factory=dict)
     checkpoint: str = "last"  # last | best | average (of the newest average_last kept)
     average_last: int = 5
     eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
@@ -387,6 +389,10 @@ class Protocol:
     def epochs_for(self, encoder: str) -> int | None:
         """The epochs a training of this encoder is asked for (None: the preset's)."""
         return (self.epochs or {}).get(encoder) or None
+
+    def config_for(self, encoder: str) -> str | None:
+        """The TOML over the preset for a training of this encoder (None: the preset's)."""
+        return (self.config or {}).get(encoder) or None
 
     def run_name(self, variant: Variant, seed: int) -> str:
         return f"{variant.name}-s{seed}"
@@ -575,9 +581,10 @@ def variant_config(out: Path, proto: Protocol, variant: Variant) -> Path | None:
 
     merged: dict = {}
     config = preset(proto.preset, variant.encoder, variant.each)
-    if proto.config:
-        merged = tomllib.loads(Path(proto.config).read_text())
-        config = config.overridden(proto.config)
+    toml = proto.config_for(variant.encoder)
+    if toml:
+        merged = tomllib.loads(Path(toml).read_text())
+        config = config.overridden(toml)
     for section, values in variant.overrides(config.model.lstm_layers).items():
         merged.setdefault(section, {}).update(values)
     if not merged:
@@ -1626,10 +1633,10 @@ def load_recipe(path: Path) -> list[str]:
     """A recipe file as this tool's flags (tokens to place before the command line's, so
     that a flag given there still overrides its recipe), each value checked by the flag's
     own parser and :func:`_check_flags`. Fields (all optional; RECIPE_FIELDS): flow_through
-    (list of segments), detour_probability, config (a per-model TOML, relative to the recipe
-    file), checkpoint, average_last, seeds, epochs and train_minutes (each a number for every
-    model or a table naming both encoders, ``mlp`` and ``spatial-softmax``; epochs 0 = the
-    preset's, minutes 0 = no limit)."""
+    (list of segments), detour_probability, config (a per-model TOML relative to the recipe
+    file, for every model or a table naming both encoders), checkpoint, average_last, seeds,
+    epochs and train_minutes (each a number for every model or a table naming both encoders,
+    ``mlp`` and ``spatial-softmax``; epochs 0 = the preset's, minutes 0 = no limit)."""
     import tomllib
 
     try:
@@ -1644,21 +1651,24 @@ def load_recipe(path: Path) -> list[str]:
                 f"{path}: unknown field {key!r}; a recipe sets {', '.join(RECIPE_FIELDS)}"
             )
         values = value if isinstance(value, list) else [value]
-        if key in ("epochs", "train_minutes"):
+        if key in ("epochs", "train_minutes", "config"):
             if isinstance(value, dict):
                 if set(value) != set(ENCODERS):  # both named: a default left implicit misleads
                     raise RecipeError(
-                        f"{path}: {key} = {value!r}: expected a number or a table with the "
-                        f"keys {' and '.join(ENCODERS)}"
+                        f"{path}: {key} = {value!r}: expected "
+                        f"{'a file name' if key == 'config' else 'a number'} or a table with "
+                        f"the keys {' and '.join(ENCODERS)}"
                     )
                 values = [value[e] for e in ENCODERS]
-            elif key == "train_minutes":
+            elif key in ("train_minutes", "config"):
                 values = [value, value]
         if key not in TEXT_RECIPE_FIELDS and any(isinstance(v, str) for v in values):
             # a quoted number would pass the flag's parser; in TOML it is a typing slip
             raise RecipeError(f"{path}: {key} = {value!r}: expected numbers, not strings")
-        if key == "config" and isinstance(value, str):
-            values = [path.parent / value]
+        if key == "config":
+            if not all(isinstance(v, str) for v in values):
+                raise RecipeError(f"{path}: config = {value!r}: expected TOML file names")
+            values = [path.parent / v for v in values]
         if key == "flow_through" and value == []:
             continue  # none: the flag's default (it takes one segment or more)
         flag = ["--" + key.replace("_", "-"), *(str(v) for v in values)]
@@ -1697,8 +1707,15 @@ def _check_flags(args: argparse.Namespace) -> str | None:
         return f"--detour-probability must be in [0, 1], got {args.detour_probability}"
     if args.per_position is not None and args.per_position < 2:
         return "--per-position must be >= 2 (one validation demonstration per position)"
-    if args.config is not None and not args.config.is_file():
-        return f"--config {args.config}: no such file"
+    if args.config is not None:
+        if len(args.config) not in (1, 2):
+            return (
+                "--config takes one TOML (every model) or two (CNN+MLP, spatial softmax), "
+                f"got {len(args.config)}"
+            )
+        for toml in args.config:
+            if not toml.is_file():
+                return f"--config {toml}: no such file"
     return None
 
 
@@ -1759,7 +1776,14 @@ def _build_parser(cls: type[argparse.ArgumentParser] = argparse.ArgumentParser):
         default="table1",
         help="model/training sizes: table1 (CPU reproduction, default) or paper (GPU)",
     )
-    parser.add_argument("--config", type=Path, help="TOML overriding the preset for every model")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="TOML overriding the preset: one for every model, or two for CNN+MLP and CNN+spatial "
+        "softmax (default: the preset's own settings)",
+    )
     parser.add_argument(
         "--seeds", type=int, nargs="+", default=[0, 1], help="training seeds (default 0 1)"
     )
@@ -1917,7 +1941,9 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, Protocol]:
         if args.epochs
         else {},
         recipe=str(recipe_file) if recipe_file else None,
-        config=str(args.config.resolve()) if args.config else None,
+        config=dict(zip(ENCODERS, [str(c.resolve()) for c in (args.config * 2)[:2]], strict=True))
+        if args.config
+        else {},
         checkpoint=args.checkpoint,
         average_last=args.average_last,
         eval_positions=tuple(args.eval_positions) if args.eval_positions else None,
