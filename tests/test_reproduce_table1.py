@@ -598,9 +598,9 @@ def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(train
 
 def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     """--recipe recon_800 asks bilateral-train for exactly the configurations of the counted
-    runs (the committed checkpoints of results/ss800_fresh, results/ss800 and
-    results/table1_fresh600, every field), spatial softmax 800 epochs and CNN+MLP 600, on
-    flowing demonstrations with the tail average and no wall budget."""
+    runs (the committed checkpoints of results/ss800_fresh, results/ss800 and results/lstm64,
+    every field), spatial softmax 800 epochs with the preset's 96-wide LSTM and CNN+MLP 600
+    with a 64-wide one, on flowing demonstrations with the tail average and no wall budget."""
     import torch
 
     from learning.config import Config
@@ -615,13 +615,14 @@ def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     counted = [
         ("results/ss800_fresh/models/ss-w-s6-e800.pt", "ss-w", 6, 800),
         ("results/ss800/models/ss-w-s3-e800.pt", "ss-w", 3, 800),
-        ("results/table1_fresh600/models/mlp-w-s6-e600.pt", "mlp-w", 6, 600),
+        ("results/lstm64/models/mlp-w-s6-e600.pt", "mlp-w", 6, 600),
     ]
     for path, name, seed, epochs in counted:
         trained = torch.load(ROOT / path, map_location="cpu", weights_only=False)["config"]
         trained = json.loads(json.dumps(Config.from_dict(trained, path).to_dict()))
         asked = tool.expected_config(tmp_path, proto, variants[name], seed)
         assert asked["train"]["epochs"] == epochs
+        assert asked["model"]["lstm_hidden"] == (64 if name == "mlp-w" else 96)
         assert asked == trained, path
     # A flag given beside the recipe wins; the rest of the recipe stays.
     _, short = tool.parse(

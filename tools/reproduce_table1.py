@@ -1738,7 +1738,8 @@ def _build_parser(cls: type[argparse.ArgumentParser] = argparse.ArgumentParser):
         f"tools/recipes: {recipes}); a flag given as well overrides the recipe's value. "
         "recon_800 is the project's recipe (README: Where the goal stands): flowing "
         "demonstrations, reconstruction loss, gradient clip, float32 encoder, the tail "
-        "average, CNN+MLP 600 epochs and CNN+spatial softmax 800, no wall budget",
+        "average, CNN+MLP 600 epochs with a 64-wide LSTM and CNN+spatial softmax 800 with the "
+        "preset's 96, no wall budget",
     )
     parser.add_argument(
         "--study",
