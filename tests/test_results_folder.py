@@ -152,3 +152,21 @@ def test_eval_is_refused_until_the_models_and_object_ratio_are_committed(repo, c
 def test_bad_flags_are_clear_errors_with_exit_2(repo, capsys, change, message):
     assert main(["snapshot", *ARGS, *change, "--dry-run"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_validate_and_logs_name_the_runs_they_need(repo, capsys):
+    assert main(["validate", *ARGS, "--dry-run"]) == 2
+    assert "mlp-wo-s16-e600.pt missing: run the average stage first" in capsys.readouterr().err
+    assert main(["logs", *ARGS]) == 2
+    assert "runs/wo_test/runs/mlp-wo-s16/log.csv missing" in capsys.readouterr().err
+    for seed in (16, 17):
+        run = repo / "runs" / "wo_test" / "runs" / f"mlp-wo-s{seed}"
+        run.mkdir(parents=True)
+        (run / "log.csv").write_text(f"epoch\n{seed}\n")
+        (run / "train.log").write_text(f"seed {seed}\n")
+    assert main(["logs", *ARGS]) == 0
+    logs = repo / "results" / "wo_test" / "train_logs"
+    assert sorted(p.name for p in logs.iterdir()) == [
+        "mlp-wo-s16-log.csv", "mlp-wo-s16-train.log", "mlp-wo-s17-log.csv", "mlp-wo-s17-train.log"
+    ]  # fmt: skip
+    assert (logs / "mlp-wo-s17-log.csv").read_text() == "epoch\n17\n"
