@@ -41,7 +41,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 STAGES = ("train", "snapshot", "average", "eval", "validate", "logs")
@@ -376,21 +376,9 @@ def main(argv: list[str] | None = None) -> int:
     if errors:
         print("results_folder: " + "; ".join(errors), file=sys.stderr)
         return 2
-    folder = Folder(
-        folder=args.folder,
-        variant=args.variant,
-        seeds=tuple(args.seeds),
-        epochs=args.epochs,
-        recipe=args.recipe,
-        data=args.data,
-        runs_out=args.runs_out,
-        tail=args.tail,
-        every=args.every,
-        parallel=args.parallel,
-        workers=args.workers,
-        eval_seed=args.eval_seed,
-        trials=args.trials,
-    )
+    # The flags are named as the fields: the folder is the parsed flags, seeds as a tuple.
+    values = {field.name: getattr(args, field.name) for field in fields(Folder)}
+    folder = Folder(**(values | {"seeds": tuple(args.seeds)}))
     if not folder.folder.is_dir():
         print(f"results_folder: {folder.folder} does not exist (pre-register it)", file=sys.stderr)
         return 2
