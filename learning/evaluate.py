@@ -20,6 +20,20 @@ import numpy as np
 
 from robot_model import seeds
 
+#: The paper's Table I: success [%] at the 11 evaluation positions (-0.5, 0, ..., 4.5; 5 trials
+#: each), then the total, per (encoder, each-layer input). The one copy the tools compare with.
+#: The totals are the paper's as printed. Three of them are the mean of their row; the CNN+MLP
+#: w/o row's rates average to 27.3 % (15 of 55), not the printed 29.1 % (16 of 55), so one of
+#: its printed cells or its total is off by one trial (tests/test_seed_spread.py checks this).
+PAPER_TABLE1: dict[tuple[str, bool], tuple[float, ...]] = {
+    ("mlp", False): (20, 80, 100, 80, 20, 0, 0, 0, 0, 0, 0, 29.1),
+    ("mlp", True): (100, 60, 100, 100, 100, 80, 100, 100, 80, 60, 0, 80.0),
+    ("spatial-softmax", False): (80, 40, 60, 0, 60, 0, 20, 0, 0, 0, 0, 23.6),
+    ("spatial-softmax", True): (100, 100, 100, 100, 100, 80, 100, 100, 80, 80, 100, 94.5),
+}
+#: The positions of PAPER_TABLE1's columns (sim.GRID_POSITIONS, the paper's grid).
+PAPER_TABLE1_POSITIONS: tuple[float, ...] = (-0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
+
 _POLICIES: dict = {}
 #: Run options of a rollout: held commands, the in-process link (what bilateral-run does by
 #: default). Rollouts cached without options were run with these.

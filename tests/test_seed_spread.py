@@ -153,3 +153,66 @@ def test_the_tool_runs_as_a_script_from_a_checkout(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert "| mlp-w | 0 | 100.0 | 100.0 | - |" in (tmp_path / "s.md").read_text()
+
+
+def test_committed_checkpoint_names_give_model_and_seed():
+    assert seed_spread.run_identity("results/lstm64/models/mlp-w-s6-e600.pt") == ("mlp-w", 6)
+    assert seed_spread.run_identity("runs/x/runs/ss-wo-s5/average.pt") == ("ss-wo", 5)
+    # An ensemble names no training seed: it cannot be pooled as one.
+    with pytest.raises(seed_spread.SpreadError, match="training seed"):
+        seed_spread.run_identity("results/ss800_fresh/models/ss-w-e800-x4.toml")
+
+
+def test_paper_table_matches_the_grid_and_its_own_totals():
+    from learning.evaluate import PAPER_TABLE1, PAPER_TABLE1_POSITIONS
+    from sim import GRID_POSITIONS
+
+    assert PAPER_TABLE1_POSITIONS == GRID_POSITIONS
+    for key, row in PAPER_TABLE1.items():
+        assert len(row) == len(GRID_POSITIONS) + 1, key
+        mean = np.mean(row[:-1])
+        if key == ("mlp", False):
+            # The paper's CNN+MLP w/o cells sum to 15 of 55 (27.3 %); it prints 29.1 (16 of 55).
+            assert mean == pytest.approx(300 / 11) and row[-1] == 29.1
+        else:
+            assert mean == pytest.approx(row[-1], abs=0.05), key
+
+
+def test_paper_rows_sit_beside_the_pooled_models(tmp_path):
+    from learning.evaluate import PAPER_TABLE1, PAPER_TABLE1_POSITIONS
+
+    positions = list(PAPER_TABLE1_POSITIONS)
+    table = write_table(
+        tmp_path / "a/success.json",
+        {
+            "m/mlp-w-s6-e600.pt": [5] * 10 + [0],
+            "m/mlp-w-s7-e600.pt": [4] * 11,
+            "m/other-s1-e10.pt": [1] * 11,
+        },
+        positions=positions,
+    )
+    out = tmp_path / "cells"
+    assert seed_spread.main([str(table), "--paper", "--out", str(out)]) == 0
+    record = json.loads(out.with_suffix(".json").read_text())
+    paper = record["paper"]
+    assert set(paper) == {"mlp-w"}  # "other" has no row in the paper's table
+    assert paper["mlp-w"]["position"] == pytest.approx(
+        [v / 100 for v in PAPER_TABLE1["mlp", True][:-1]]
+    )
+    assert paper["mlp-w"]["total"] == pytest.approx(0.80)
+    text = out.with_suffix(".md").read_text()
+    assert "| mlp-w, paper | 100 | 60 | 100 | 100 | 100 | 80 | 100 | 100 | 80 | 60 | 0 |" in text
+    assert "| 80.0 |" in text and out.with_suffix(".png").stat().st_size > 10_000
+    # The same tables without --paper carry no paper column.
+    plain = tmp_path / "plain"
+    assert seed_spread.main([str(table), "--out", str(plain)]) == 0
+    assert json.loads(plain.with_suffix(".json").read_text())["paper"] is None
+    plain_text = plain.with_suffix(".md").read_text()
+    assert " paper |" not in plain_text and ", paper |" not in plain_text
+
+
+def test_paper_without_a_paper_model_is_refused(tmp_path, capsys):
+    table = write_table(tmp_path / "a/success.json", {"m/other-s1/average.pt": [1, 2, 3, 4]})
+    assert seed_spread.main([str(table), "--paper", "--out", str(tmp_path / "s")]) == 2
+    assert "--paper: no model named mlp-wo" in capsys.readouterr().err
+    assert not (tmp_path / "s.md").exists()

@@ -62,14 +62,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-#: The paper's Table I (success rate [%], 5 trials per position).
-PAPER_TABLE = {
-    ("mlp", False): [20, 80, 100, 80, 20, 0, 0, 0, 0, 0, 0, 29.1],
-    ("mlp", True): [100, 60, 100, 100, 100, 80, 100, 100, 80, 60, 0, 80.0],
-    ("spatial-softmax", False): [80, 40, 60, 0, 60, 0, 20, 0, 0, 0, 0, 23.6],
-    ("spatial-softmax", True): [100, 100, 100, 100, 100, 80, 100, 100, 80, 80, 100, 94.5],
-}
-PAPER_POSITIONS = (-0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
+from learning.evaluate import PAPER_TABLE1 as PAPER_TABLE  # noqa: E402
+from learning.evaluate import PAPER_TABLE1_POSITIONS as PAPER_POSITIONS  # noqa: E402
+
 ENCODER_LABEL = {"mlp": "CNN + MLP", "spatial-softmax": "CNN + spatial softmax"}
 MAX_COMMITTED_MB = 5.0
 

@@ -4,14 +4,18 @@ table.
 
 A model's training seed is read from its run folder's name, ``<model>-s<seed>`` (the names
 ``tools/reproduce_table1.py`` gives), e.g. ``results/table1_recon/runs/mlp-w-s0/average.pt`` is
-model ``mlp-w``, seed 0. Per model: each seed's success, the mean, the sample standard
-deviation and the range over seeds, the per-position mean and minimum over seeds, and the goal
-(Table I issue: mean >= 90 % with every position's mean >= 60 %) judged on the mean and on each
-seed alone. With ``--baseline``, the paired difference (these tables minus the baseline's, same
-model and seed) per model: what a change of recipe did, with the seed's luck taken out.
+model ``mlp-w``, seed 0, or from a committed checkpoint's name ``<model>-s<seed>-e<epochs>``
+(``results/lstm64/models/mlp-w-s6-e600.pt``). Per model: each seed's success, the mean, the
+sample standard deviation and the range over seeds, the per-position mean and minimum over
+seeds, and the goal (Table I issue: mean >= 90 % with every position's mean >= 60 %) judged on
+the mean and on each seed alone. With ``--baseline``, the paired difference (these tables
+minus the baseline's, same model and seed) per model: what a change of recipe did, with the
+seed's luck taken out.
 
 Written: STEM.md (tables), STEM.json, STEM.png (per-position success, the mean over seeds
-with every seed beside it).
+with every seed beside it). ``--paper`` puts the paper's Table I beside the models it has a row
+for (named ``mlp-wo``, ``mlp-w``, ``ss-wo``, ``ss-w``): a column, rows per position, and one
+panel per model with the paper's row dashed.
 
     python tools/seed_spread.py results/table1_recon/success.json \\
         results/table1_seeds/success.json --out results/table1_seeds/spread
@@ -28,7 +32,21 @@ from pathlib import Path
 
 import numpy as np
 
-RUN_NAME = re.compile(r"^(?P<model>.+)-s(?P<seed>\d+)$")
+# <model>-s<seed>, or a committed checkpoint's <model>-s<seed>-e<epochs> (mlp-w-s6-e600.pt)
+RUN_NAME = re.compile(r"^(?P<model>.+)-s(?P<seed>\d+)(?:-e\d+)?$")
+#: Run names (tools/reproduce_table1.py's variants) with a row in the paper's Table I.
+PAPER_ROWS = {
+    "mlp-wo": ("mlp", False),
+    "mlp-w": ("mlp", True),
+    "ss-wo": ("spatial-softmax", False),
+    "ss-w": ("spatial-softmax", True),
+}
+PANEL_TITLES = {
+    "mlp-wo": "CNN + MLP, w/o each-layer input (mlp-wo)",
+    "mlp-w": "CNN + MLP, w/ each-layer input (mlp-w)",
+    "ss-wo": "CNN + spatial softmax, w/o each-layer input (ss-wo)",
+    "ss-w": "CNN + spatial softmax, w/ each-layer input (ss-w)",
+}
 GOAL_TOTAL = 0.90  # Table I issue: each-layer input >= 90 % ...
 GOAL_POSITION = 0.60  # ... with every position >= 60 %
 
@@ -139,6 +157,27 @@ def summarize(pooled: Pooled, goal_total: float, goal_position: float) -> dict:
     return summary
 
 
+def paper_rows(pooled: Pooled, summary: dict) -> dict:
+    """Per model with a row in the paper's Table I (PAPER_ROWS): the paper's success at the
+    pooled positions and its printed total (fractions). Empty unless every pooled position is
+    one of the paper's."""
+    from learning.evaluate import PAPER_TABLE1, PAPER_TABLE1_POSITIONS
+
+    grid = [float(p) for p in PAPER_TABLE1_POSITIONS]
+    if not all(any(abs(p - g) < 1e-9 for g in grid) for p in pooled.positions):
+        return {}
+    rows = {}
+    for model in summary:
+        if model not in PAPER_ROWS:
+            continue
+        row = PAPER_TABLE1[PAPER_ROWS[model]]
+        rows[model] = {
+            "position": [row[grid.index(p)] / 100 for p in pooled.positions],
+            "total": row[-1] / 100,
+        }
+    return rows
+
+
 def paired_differences(pooled: Pooled, baseline: Pooled) -> dict:
     """Per model: success minus the baseline's for each training seed in both."""
     if pooled.positions != baseline.positions or pooled.trials != baseline.trials:
@@ -166,7 +205,10 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f}"
 
 
-def _markdown(pooled: Pooled, summary: dict, paired: dict | None, goals: tuple) -> str:
+def _markdown(
+    pooled: Pooled, summary: dict, paired: dict | None, goals: tuple, paper: dict | None = None
+) -> str:
+    paper = paper or {}
     lines = [
         f"# Success over training seeds ({len(pooled.positions)} positions x {pooled.trials} "
         "trials)",
@@ -175,8 +217,8 @@ def _markdown(pooled: Pooled, summary: dict, paired: dict | None, goals: tuple) 
         f"{100 * goals[1]:.0f} %.",
         "",
         "| model | seeds | success per seed [%] | mean | sd | range | goal on the mean | "
-        "seeds meeting it alone |",
-        "|---|---|---|---|---|---|---|---|",
+        "seeds meeting it alone |" + (" paper |" if paper else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if paper else ""),
     ]
     for model, s in summary.items():
         per_seed = " / ".join(_pct(v) for v in s["success"].values())
@@ -185,6 +227,7 @@ def _markdown(pooled: Pooled, summary: dict, paired: dict | None, goals: tuple) 
             f"| {model} | {', '.join(map(str, s['seeds']))} | {per_seed} | {_pct(s['mean'])} | "
             f"{_pct(s['sd'])} | {_pct(s['min'])}-{_pct(s['max'])} | "
             f"{'met' if s['goal_on_mean'] else 'missed'} | {alone} |"
+            + (f" {_pct(paper[model]['total']) if model in paper else '-'} |" if paper else "")
         )
     header = " | ".join(f"{p:g}" for p in pooled.positions)
     lines += [
@@ -200,6 +243,15 @@ def _markdown(pooled: Pooled, summary: dict, paired: dict | None, goals: tuple) 
             for m, n in zip(s["position_mean"], s["position_min"], strict=True)
         )
         lines.append(f"| {model} | {cells} |")
+        if model in paper:
+            cells = " | ".join(f"{100 * v:.0f}" for v in paper[model]["position"])
+            lines.append(f"| {model}, paper | {cells} |")
+    if paper:
+        lines += [
+            "",
+            "The paper's rows are its Table I as printed (learning.evaluate.PAPER_TABLE1; its "
+            "CNN+MLP w/o rates average to 27.3 %, its printed total is 29.1 %).",
+        ]
     if paired is not None:
         lines += [
             "",
@@ -218,11 +270,15 @@ def _markdown(pooled: Pooled, summary: dict, paired: dict | None, goals: tuple) 
     return "\n".join(lines)
 
 
-def _plot(path: Path, pooled: Pooled, summary: dict) -> None:
+def _plot(path: Path, pooled: Pooled, summary: dict, paper: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    if paper:
+        _plot_beside_paper(path, pooled, summary, paper, plt)
+        return
 
     fig, ax = plt.subplots(figsize=(10.5, 4.5))
     for k, (model, s) in enumerate(summary.items()):
@@ -245,6 +301,52 @@ def _plot(path: Path, pooled: Pooled, summary: dict) -> None:
     ax.set_ylim(-3, 103)
     ax.set_title("Success per position: mean over training seeds (thick), each seed (thin)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_beside_paper(path: Path, pooled: Pooled, summary: dict, paper: dict, plt) -> None:
+    """One panel per model: each seed (thin), their mean (thick), the paper's row (dashed)."""
+    models = list(summary)
+    ncols = 2 if len(models) > 1 else 1
+    nrows = (len(models) + ncols - 1) // ncols
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(6.0 * ncols, 3.4 * nrows), squeeze=False, sharey=True
+    )
+    for k, model in enumerate(models):
+        ax, s, color = axes[k // ncols][k % ncols], summary[model], f"C{k}"
+        for seed in s["seeds"]:
+            ax.plot(
+                pooled.positions, 100 * pooled.runs[model][seed], color=color, lw=0.7, alpha=0.35
+            )
+        ax.plot(
+            pooled.positions,
+            100 * np.array(s["position_mean"]),
+            color=color,
+            lw=2.2,
+            marker="o",
+            label=f"ours: {_pct(s['mean'])} % (mean of {len(s['seeds'])} seeds, thin: each)",
+        )
+        if model in paper:
+            ax.plot(
+                pooled.positions,
+                100 * np.array(paper[model]["position"]),
+                color="k",
+                ls="--",
+                lw=1.4,
+                marker="s",
+                ms=3,
+                label=f"paper: {_pct(paper[model]['total'])} %",
+            )
+        ax.axhline(100 * GOAL_POSITION, color="0.5", ls=":", lw=1)
+        ax.set_title(PANEL_TITLES.get(model, model), fontsize=10)
+        ax.set_ylim(-3, 103)
+        ax.set_xlabel("object position [grid units]")
+        ax.set_ylabel("success [%]")
+        ax.legend(fontsize=7, loc="best")
+    for k in range(len(models), nrows * ncols):
+        axes[k // ncols][k % ncols].set_visible(False)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -273,6 +375,12 @@ def main(argv: list[str] | None = None) -> int:
         default=GOAL_POSITION,
         help="goal on every position's mean (fraction)",
     )
+    parser.add_argument(
+        "--paper",
+        action="store_true",
+        help="beside the paper's Table I: a paper column and rows for the models named "
+        "mlp-wo, mlp-w, ss-wo, ss-w, and one panel per model with the paper's row dashed",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
     args = parser.parse_args(argv)
 
@@ -285,23 +393,30 @@ def main(argv: list[str] | None = None) -> int:
         pooled = pool(args.tables)
         summary = summarize(pooled, args.goal_total, args.goal_position)
         paired = paired_differences(pooled, pool(args.baseline)) if args.baseline else None
+        paper = paper_rows(pooled, summary) if args.paper else None
+        if args.paper and not paper:
+            raise SpreadError(
+                "--paper: no model named mlp-wo, mlp-w, ss-wo or ss-w at the paper's positions "
+                f"(models: {', '.join(summary)}; positions: {pooled.positions})"
+            )
     except SpreadError as err:
         print(f"seed_spread: error: {err}", file=sys.stderr)
         return 2
     args.out.parent.mkdir(parents=True, exist_ok=True)
     goals = (args.goal_total, args.goal_position)
-    outputs[0].write_text(_markdown(pooled, summary, paired, goals))
+    outputs[0].write_text(_markdown(pooled, summary, paired, goals, paper))
     record = {
         "positions": pooled.positions,
         "trials": pooled.trials,
         "goal": {"total": goals[0], "position": goals[1]},
         "models": summary,
         "paired": paired,
+        "paper": paper,
         "tables": [str(t) for t in args.tables],
         "baseline": [str(t) for t in args.baseline] if args.baseline else None,
     }
     outputs[1].write_text(json.dumps(record, indent=1) + "\n")
-    _plot(outputs[2], pooled, summary)
+    _plot(outputs[2], pooled, summary, paper)
     print(f"wrote {', '.join(map(str, outputs))}")
     return 0
 
