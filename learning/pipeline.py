@@ -21,7 +21,13 @@ class PipelineConfig:
     preset: str = "cpu"
     encoder: str = "mlp"
     each_layer_input: bool = True
-    train_minutes: float = 8.0
+    #: Training length in epochs, the same on every CPU. The demo trained for 8 minutes until
+    #: session 41, which gave 156 epochs and 86.4 % on an Intel Xeon (README) but 87 epochs and
+    #: 22.7 % on an AMD EPYC without AVX-512 (runs/demo-20261223-221832): the wall budget made
+    #: the model depend on the machine. 150 is about the documented run's count.
+    train_epochs: int = 150
+    #: Optional wall cap on training [min]; None: the epochs alone decide.
+    train_minutes: float | None = None
     eval_positions: tuple[float, ...] | None = None  # None: the paper's 11
     eval_trials: int = 2
     workers: int = 2
@@ -29,7 +35,7 @@ class PipelineConfig:
     seed: int = 0
     #: Evaluated checkpoint, "best" or "last" (results/table1 evaluates "last": there the
     #: best-validation criterion favours the model class that ignores the image). The tail
-    #: average of results/tail_average needs 300 epochs; eight minutes give about 110.
+    #: average of results/tail_average needs 300 epochs of kept weights; the demo trains 150.
     checkpoint: str = "best"
     #: Segments the simulated operator passes without stopping (bilateral-collect
     #: --flow-through). "approach": no rest above the object before the descent, which took the
@@ -69,14 +75,15 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     times["collect"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    log(f"[2/5] training the {cfg.preset} preset for up to {cfg.train_minutes:g} min ...")
+    cap = f" (at most {cfg.train_minutes:g} min)" if cfg.train_minutes else ""
+    log(f"[2/5] training the {cfg.preset} preset for {cfg.train_epochs} epochs{cap} ...")
     data = build_training_set(out / "data")
     config = preset(cfg.preset, cfg.encoder, cfg.each_layer_input)
     run = out / "run"
     run.mkdir(exist_ok=True)
     torch.manual_seed(config.train.seed)
     trainer = Trainer(config, data, run, torch.device("cpu"))
-    history = trainer.run(max_minutes=cfg.train_minutes)
+    history = trainer.run(epochs=cfg.train_epochs, max_minutes=cfg.train_minutes or None)
     times["train"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -169,7 +176,8 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         "|---|---|",
         *[f"| {k} | {v / 60:.1f} |" for k, v in times.items()],
         "",
-        f"This is the `{cfg.preset}` preset trained for minutes (checkpoint `{cfg.checkpoint}`);"
+        f"This is the `{cfg.preset}` preset trained {len(history)} epochs (checkpoint "
+        f"`{cfg.checkpoint}`);"
         " the paper's models train 5000 epochs "
         "(README: the paper-scale experiment).",
     ]

@@ -3,6 +3,7 @@ DBC files (a non-editable install reads them from the wheel, bilateral.codec.DBC
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -13,6 +14,15 @@ PACKAGES = ("bilateral", "controllers", "learning", "robot_model", "sim")
 
 
 def test_wheel_holds_every_package_and_the_dbc_files(tmp_path):
+    # Built from a copy: setuptools writes build/ and *.egg-info into the tree it builds.
+    source = tmp_path / "source"
+    for package in PACKAGES:
+        shutil.copytree(
+            ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    wheels = tmp_path / "wheels"
     build = subprocess.run(
         [
             sys.executable,
@@ -23,8 +33,8 @@ def test_wheel_holds_every_package_and_the_dbc_files(tmp_path):
             "--no-build-isolation",
             "-q",
             "-w",
-            str(tmp_path),
-            str(ROOT),
+            str(wheels),
+            str(source),
         ],
         capture_output=True,
         text=True,
@@ -34,7 +44,7 @@ def test_wheel_holds_every_package_and_the_dbc_files(tmp_path):
     # setuptools warns when a folder with package data is not a listed package: it may stop
     # shipping such data.
     assert "absent from the `packages` configuration" not in build.stderr
-    (wheel,) = tmp_path.glob("crane_x7_bilateral-*.whl")
+    (wheel,) = wheels.glob("crane_x7_bilateral-*.whl")
     with zipfile.ZipFile(wheel) as archive:
         names = set(archive.namelist())
         for dbc in sorted((ROOT / "bilateral" / "dbc").glob("*.dbc")):

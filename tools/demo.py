@@ -1,9 +1,10 @@
 """``make demo``: the project's main job, end to end on the built-in simulation.
 
 Collects a small teleoperated dataset, trains the ``cpu`` preset with each-layer input for a
-bounded time, evaluates autonomous runs over the paper's 11 positions, computes the attribution
-matrix, records a video, and writes ``report.md`` into a new run directory (about 10 minutes on
-a 2-core machine). ``--quick`` shrinks every stage to a couple of minutes.
+fixed number of epochs, evaluates autonomous runs over the paper's 11 positions, computes the
+attribution matrix, records a video, and writes ``report.md`` into a new run directory (10-17
+minutes on a 2-core machine, depending on the CPU). ``--quick`` shrinks every stage to a
+couple of minutes.
 """
 
 from __future__ import annotations
@@ -52,11 +53,24 @@ def main(argv: list[str] | None = None) -> int:
         default=Path("runs"),
         help="parent directory; each demo gets runs/demo-<UTC time>/",
     )
-    parser.add_argument("--train-minutes", type=float, default=8.0)
+    parser.add_argument(
+        "--epochs",
+        type=int,
+        default=PipelineConfig.train_epochs,
+        help="training epochs (default %(default)s: the same model on every CPU; about 8 min "
+        "on an Intel Xeon with AMX, 14 on an AVX2-only AMD EPYC)",
+    )
+    parser.add_argument(
+        "--train-minutes",
+        type=float,
+        default=None,
+        help="also stop training after this many minutes (default: no cap; with a cap the "
+        "trained model depends on the CPU's speed)",
+    )
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="tiny dataset, 1 min of training, 3 positions (a smoke run)",
+        help="tiny dataset, at most 1 min of training, 3 positions (a smoke run)",
     )
     add_flow_through_argument(
         parser,
@@ -68,11 +82,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     out = args.out / time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime())
     flow = tuple(args.flow_through)
-    cfg = PipelineConfig(train_minutes=args.train_minutes, flow_through=flow)
+    if args.epochs < 1:
+        parser.error(f"--epochs: expected a positive number of epochs, got {args.epochs}")
+    if args.train_minutes is not None and args.train_minutes <= 0:
+        parser.error(f"--train-minutes: expected a positive number, got {args.train_minutes:g}")
+    cfg = PipelineConfig(
+        train_epochs=args.epochs, train_minutes=args.train_minutes, flow_through=flow
+    )
     if args.quick:
         cfg = PipelineConfig(
             positions=(0.0, 2.0, 4.0),
             per_position=2,
+            train_epochs=args.epochs,
             train_minutes=1.0,
             eval_positions=(0.0, 2.0, 4.0),
             eval_trials=1,

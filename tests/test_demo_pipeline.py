@@ -1,0 +1,41 @@
+"""learning/pipeline.py, the stages of ``make demo``, end to end at the smallest size: real
+collection (MuJoCo), training, evaluation rollouts, attribution, video and report."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from learning.pipeline import PipelineConfig, run_pipeline
+
+
+def test_demo_trains_its_epochs_and_reports_every_stage(tmp_path):
+    cfg = PipelineConfig(
+        positions=(2.0,),
+        per_position=3,  # two training demonstrations (20 sequences) and one validation
+        val_per_position=1,
+        preset="smoke",  # its own default is 3 epochs: the demo's count must win
+        train_epochs=2,
+        eval_positions=(2.0,),
+        eval_trials=1,
+        workers=1,
+    )
+    out = tmp_path / "demo"
+    report = run_pipeline(out, cfg, log=lambda *_: None)
+    text = report.read_text()
+    log = (out / "run" / "log.csv").read_text().strip().splitlines()
+    assert len(log) == 1 + 2  # header + the two epochs
+    assert ": 2 epochs in " in text and "trained 2 epochs (checkpoint `best`)" in text
+    summary = json.loads((out / "data" / "summary.json").read_text())
+    assert summary["total"]["episodes"] == 3
+    assert "| CNN + MLP | w/ |" in text and "Total: " in text
+    success = json.loads((out / "eval" / "success.json").read_text())
+    (model,) = success["models"].values()
+    assert len(model["rollouts"]) == 1 and success["positions"] == [2.0]
+    matrix = np.load(out / "attribution.npy")
+    assert matrix.ndim == 2 and matrix.shape[1] >= 56 and np.isfinite(matrix).all()
+    assert (out / "autonomous.mp4").stat().st_size > 1000
+    times = json.loads((out / "timings.json").read_text())
+    assert set(times) == {"collect", "train", "evaluate", "attribution", "video"}
+    assert all(t > 0 for t in times.values())
