@@ -98,6 +98,18 @@ def test_training_progress_names_the_epochs_and_the_time_left(tmp_path):
     assert tool.training_progress(run, 800) == "ss-wo-s5 epoch 22/800 (~6.5 h left)"  # 778 x 30
     assert tool.training_progress(run, 30) == "ss-wo-s5 epoch 22/30 (~4 min left)"
     assert tool.training_progress(run, 22) == "ss-wo-s5 epoch 22/22"
+    # A wall budget that ends the run before its epochs: the budget's time left (22 epochs
+    # have spent 17 min), and the epochs' estimate when they end it first.
+    assert (
+        tool.training_progress(run, 800, budget_minutes=24)
+        == "ss-wo-s5 epoch 22/800 (~7 min left of its 24-min budget)"
+    )
+    assert (
+        tool.training_progress(run, 30, budget_minutes=60) == "ss-wo-s5 epoch 22/30 (~4 min left)"
+    )
+    assert (
+        tool.training_progress(run, 800, budget_minutes=0) == "ss-wo-s5 epoch 22/800 (~6.5 h left)"
+    )
 
 
 def test_trainings_begin_seed_major_and_spatial_softmax_first_within_a_group():

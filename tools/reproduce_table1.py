@@ -804,7 +804,9 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
         if running and int(time.perf_counter() - t_stage) % 60 < 5:
             states = ", ".join(
                 training_progress(
-                    _r(out, proto, j), expected_config(out, proto, *j)["train"]["epochs"]
+                    _r(out, proto, j),
+                    expected_config(out, proto, *j)["train"]["epochs"],
+                    budget_minutes=(proto.train_minutes or {}).get(j[0].encoder) or 0.0,
                 )
                 for j, _, _ in running
             )
@@ -859,15 +861,21 @@ def _history(run: Path) -> list[dict]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def training_progress(run: Path, epochs: int, window: int = 10) -> str:
+def training_progress(run: Path, epochs: int, window: int = 10, budget_minutes: float = 0.0) -> str:
     """``NAME epoch N/EPOCHS`` and, once an epoch is logged, the time left at the median
     seconds per epoch of the newest ``window`` epochs, so that the estimate follows the
-    current speed (a resumed process's first epoch includes the encoder's compilation)."""
+    current speed (a resumed process's first epoch includes the encoder's compilation). With a
+    wall budget per training (``--train-minutes``, 0 = none) that ends the run sooner, the
+    budget's time left instead (the logged epochs' seconds count against it)."""
     history = _history(run)
     line = f"{run.name} epoch {len(history)}/{epochs}"
     if history and len(history) < epochs:
         per_epoch = float(np.median([r["seconds"] for r in history[-window:]]))
         left = (epochs - len(history)) * per_epoch / 60.0
+        spent = sum(r["seconds"] for r in history) / 60.0
+        if budget_minutes > 0 and budget_minutes - spent < left:
+            left = max(budget_minutes - spent, 0.0)
+            return line + f" (~{left:.0f} min left of its {budget_minutes:g}-min budget)"
         line += f" (~{left / 60.0:.1f} h left)" if left >= 90 else f" (~{left:.0f} min left)"
     return line
 
