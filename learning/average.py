@@ -37,9 +37,13 @@ def tail_checkpoints(run: Path, last: int) -> list[Path]:
         raise CheckpointError(f"--last must be >= 1, got {last}")
     kept = kept_checkpoints(run)
     if len(kept) < last:
+        fix = (
+            f"average fewer (at most {len(kept)}) or train longer"
+            if kept
+            else "train with [train] keep_every > 0"
+        )
         raise CheckpointError(
-            f"{run}: {len(kept)} kept checkpoint(s) (epoch_NNNN.pt), {last} needed; train with "
-            "[train] keep_every > 0"
+            f"{run}: {len(kept)} kept checkpoint(s) (epoch_NNNN.pt), {last} needed; {fix}"
         )
     final = run / "last.pt"
     if final.exists():

@@ -758,3 +758,39 @@ def test_an_unknown_recipe_name_lists_the_recipes(tmp_path):
     bad = _tool("--out", tmp_path / "x", "--train-minutes", "0", "-55")
     assert bad.returncode == 2 and "--train-minutes must be >= 0" in bad.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_runs_short_of_the_tail_average_are_named_at_once(tmp_path):
+    """A wall budget can end a run with fewer kept weights than --average-last: every such run
+    is named, with the largest --average-last that all allow (results/table1_60min found it
+    only at the eval stage, after 49 minutes of training)."""
+    from learning.average import tail_checkpoints
+    from learning.checkpoint import CheckpointError
+
+    tool = _load_tool()
+    runs = []
+    for name, kept in (("ss-wo-s0", 4), ("ss-w-s0", 3), ("mlp-w-s0", 14)):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        for k in range(1, kept + 1):
+            (run / f"epoch_{10 * k:04d}.pt").write_bytes(b"")
+        runs.append(run)
+    _, proto = tool.parse(
+        ["--out", str(tmp_path), "--checkpoint", "average", "--average-last", "5"]
+    )
+    message = tool.short_of_tail_average(runs, proto)
+    assert message == (
+        "--checkpoint average --average-last 5: ss-wo-s0 kept 4, ss-w-s0 kept 3 "
+        "(epoch_NNNN.pt); --average-last 3 is the most every run allows"
+    )
+    assert tool.short_of_tail_average(runs[2:], proto) is None
+    _, fewer = tool.parse(
+        ["--out", str(tmp_path), "--checkpoint", "average", "--average-last", "3"]
+    )
+    assert tool.short_of_tail_average(runs, fewer) is None
+    _, last = tool.parse(["--out", str(tmp_path), "--checkpoint", "last"])
+    assert tool.short_of_tail_average(runs, last) is None
+    with pytest.raises(
+        CheckpointError, match=r"3 kept checkpoint\(s\).*average fewer \(at most 3\)"
+    ):
+        tail_checkpoints(runs[1], 5)

@@ -801,6 +801,9 @@ def stage_train(out: Path, proto: Protocol, manifest: Manifest, budget: Budget) 
             }
             (run / "done.json").write_text(json.dumps(info, indent=1) + "\n")
             log(f"train: {run.name} done: {info['epochs']} epochs, val {info['last_val']:.4g}")
+            short = short_of_tail_average([run], proto)
+            if short:  # said now, not after the other trainings, when the eval stage refuses
+                log(f"train: warning: {short}")
         if running and int(time.perf_counter() - t_stage) % 60 < 5:
             states = ", ".join(
                 training_progress(
@@ -897,10 +900,32 @@ def evaluated_checkpoint(run: Path, proto: Protocol, manifest: Manifest | None =
     return path
 
 
+def short_of_tail_average(runs: list[Path], proto: Protocol) -> str | None:
+    """With ``--checkpoint average``: the runs that kept fewer weights than ``--average-last``
+    (a wall budget can end a run after a few kept epochs), all named at once with the largest
+    ``--average-last`` every run allows; None when every run has enough."""
+    if proto.checkpoint != "average" or not runs:
+        return None
+    from learning.average import kept_checkpoints
+
+    kept = {run: len(kept_checkpoints(run)) for run in runs}
+    short = [f"{run.name} kept {n}" for run, n in kept.items() if 0 < n < proto.average_last]
+    if not short:
+        return None
+    return (
+        f"--checkpoint average --average-last {proto.average_last}: "
+        + ", ".join(short)
+        + f" (epoch_NNNN.pt); --average-last {min(kept.values())} is the most every run allows"
+    )
+
+
 def stage_eval(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest, progress: bool):
     from learning.evaluate import evaluate
     from sim import GRID_POSITIONS
 
+    short = short_of_tail_average(runs, proto)
+    if short:
+        raise SystemExit(f"reproduce_table1: error: {short}")
     policies = [evaluated_checkpoint(run, proto, manifest) for run in runs]
     positions = list(proto.eval_positions or GRID_POSITIONS)
     log(
