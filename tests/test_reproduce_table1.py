@@ -462,6 +462,17 @@ def test_the_average_checkpoint_is_made_and_evaluated(trained, tmp_path):
     assert any(c.startswith("bilateral-average --run") for c in manifest["commands"])
     assert "newest 2 kept checkpoints" in (out / "report.md").read_text()
 
+    # More than the run keeps: said when its training ends, refused before any rollout.
+    short = tmp_path / "short"
+    result = _tool(
+        "--out", short, *common, "--average-last", "5", "--config", kept,
+        "--stages", "train", "eval", "--eval-positions", "2", "--trials", "1", "--workers", "1",
+    )  # fmt: skip
+    message = "--average-last 5: mlp-w-s0 kept 3 (epoch_NNNN.pt); --average-last 3 is the most"
+    assert f"train: warning: --checkpoint average {message}" in result.stdout
+    assert result.returncode == 2 and message in result.stderr
+    assert not (short / "rollouts").exists() and not (short / "success.json").exists()
+
 
 def test_select_stage_validates_each_models_seeds_apart_from_the_evaluation(trained, tmp_path):
     """--validation-seed: the seeds of a model are rolled out at the training positions with
@@ -784,6 +795,11 @@ def test_runs_short_of_the_tail_average_are_named_at_once(tmp_path):
         "(epoch_NNNN.pt); --average-last 3 is the most every run allows"
     )
     assert tool.short_of_tail_average(runs[2:], proto) is None
+    empty = tmp_path / "runs" / "mlp-wo-s0"
+    empty.mkdir()
+    assert tool.short_of_tail_average([*runs, empty], proto).endswith(
+        "(epoch_NNNN.pt); a run without kept weights cannot be averaged"
+    )
     _, fewer = tool.parse(
         ["--out", str(tmp_path), "--checkpoint", "average", "--average-last", "3"]
     )

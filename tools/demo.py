@@ -57,8 +57,8 @@ def main(argv: list[str] | None = None) -> int:
         "--epochs",
         type=int,
         default=PipelineConfig.train_epochs,
-        help="training epochs (default %(default)s: the same model on every CPU; about 8 min "
-        "on an Intel Xeon with AMX, 14 on an AVX2-only AMD EPYC)",
+        help="training epochs (default %(default)s: the same model on every CPU; 13.6 min "
+        "measured on an AVX2-only AMD EPYC, about 8 estimated on an Intel Xeon with AMX)",
     )
     parser.add_argument(
         "--train-minutes",

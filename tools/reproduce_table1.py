@@ -912,10 +912,16 @@ def short_of_tail_average(runs: list[Path], proto: Protocol) -> str | None:
     short = [f"{run.name} kept {n}" for run, n in kept.items() if 0 < n < proto.average_last]
     if not short:
         return None
+    allowed = min(kept.values())
+    fix = (
+        f"--average-last {allowed} is the most every run allows"
+        if allowed
+        else "a run without kept weights cannot be averaged"
+    )
     return (
         f"--checkpoint average --average-last {proto.average_last}: "
         + ", ".join(short)
-        + f" (epoch_NNNN.pt); --average-last {min(kept.values())} is the most every run allows"
+        + f" (epoch_NNNN.pt); {fix}"
     )
 
 

@@ -282,19 +282,8 @@ def _plot(path: Path, pooled: Pooled, summary: dict, paper: dict | None = None) 
 
     fig, ax = plt.subplots(figsize=(10.5, 4.5))
     for k, (model, s) in enumerate(summary.items()):
-        color = f"C{k}"
-        for seed in s["seeds"]:
-            ax.plot(
-                pooled.positions, 100 * pooled.runs[model][seed], color=color, lw=0.7, alpha=0.35
-            )
-        ax.plot(
-            pooled.positions,
-            100 * np.array(s["position_mean"]),
-            color=color,
-            lw=2.2,
-            marker="o",
-            label=f"{model}: {_pct(s['mean'])} % (sd {_pct(s['sd'])}, {len(s['seeds'])} seeds)",
-        )
+        label = f"{model}: {_pct(s['mean'])} % (sd {_pct(s['sd'])}, {len(s['seeds'])} seeds)"
+        _draw_seeds(ax, pooled, model, s, f"C{k}", label)
     ax.axhline(100 * GOAL_POSITION, color="0.5", ls=":", lw=1)
     ax.set_xlabel("object position [grid units]")
     ax.set_ylabel("success [%]")
@@ -306,6 +295,20 @@ def _plot(path: Path, pooled: Pooled, summary: dict, paper: dict | None = None) 
     plt.close(fig)
 
 
+def _draw_seeds(ax, pooled: Pooled, model: str, s: dict, color: str, label: str) -> None:
+    """A model's seeds per position (thin) and their mean (thick, labelled)."""
+    for seed in s["seeds"]:
+        ax.plot(pooled.positions, 100 * pooled.runs[model][seed], color=color, lw=0.7, alpha=0.35)
+    ax.plot(
+        pooled.positions,
+        100 * np.array(s["position_mean"]),
+        color=color,
+        lw=2.2,
+        marker="o",
+        label=label,
+    )
+
+
 def _plot_beside_paper(path: Path, pooled: Pooled, summary: dict, paper: dict, plt) -> None:
     """One panel per model: each seed (thin), their mean (thick), the paper's row (dashed)."""
     models = list(summary)
@@ -315,19 +318,9 @@ def _plot_beside_paper(path: Path, pooled: Pooled, summary: dict, paper: dict, p
         nrows, ncols, figsize=(6.0 * ncols, 3.4 * nrows), squeeze=False, sharey=True
     )
     for k, model in enumerate(models):
-        ax, s, color = axes[k // ncols][k % ncols], summary[model], f"C{k}"
-        for seed in s["seeds"]:
-            ax.plot(
-                pooled.positions, 100 * pooled.runs[model][seed], color=color, lw=0.7, alpha=0.35
-            )
-        ax.plot(
-            pooled.positions,
-            100 * np.array(s["position_mean"]),
-            color=color,
-            lw=2.2,
-            marker="o",
-            label=f"ours: {_pct(s['mean'])} % (mean of {len(s['seeds'])} seeds, thin: each)",
-        )
+        ax, s = axes[k // ncols][k % ncols], summary[model]
+        label = f"ours: {_pct(s['mean'])} % (mean of {len(s['seeds'])} seeds, thin: each)"
+        _draw_seeds(ax, pooled, model, s, f"C{k}", label)
         if model in paper:
             ax.plot(
                 pooled.positions,
