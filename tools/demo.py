@@ -2,9 +2,9 @@
 
 Collects a small teleoperated dataset, trains the ``cpu`` preset with each-layer input for a
 fixed number of epochs, evaluates autonomous runs over the paper's 11 positions, computes the
-attribution matrix, records a video, and writes ``report.md`` into a new run directory (10-17
-minutes on a 2-core machine, depending on the CPU). ``--quick`` shrinks every stage to a
-couple of minutes.
+attribution matrix, records a video, and writes ``report.md`` into a new run directory (16.5
+minutes with the install on a 2-core AVX2 AMD EPYC, less on a faster CPU). ``--quick`` shrinks
+every stage to a couple of minutes.
 """
 
 from __future__ import annotations
