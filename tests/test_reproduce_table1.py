@@ -155,6 +155,11 @@ def test_eval_attribution_and_report(trained):
     report = (out / "report.md").read_text()
     assert "| CNN + spatial softmax | w/ | paper | 80 |" in report  # the paper's value at 2
     assert "ours, seed 0" in report and "theta_0 slope" in report
+    manifest = json.loads((out / "manifest.json").read_text())
+    own = manifest["invocations"][-1]["stage_seconds"]
+    assert set(own) == {"eval", "attribution", "report"}  # this invocation's stages only
+    assert "| stage | all invocations |" in report
+    assert f"invocation {len(manifest['invocations'])} (" in report
     for name in ("mlp-wo-s0", "mlp-w-s0", "ss-wo-s0", "ss-w-s0"):
         assert (out / "attribution" / f"{name}.png").exists()
         model = out / "models" / f"{name}.pt"
@@ -810,3 +815,36 @@ def test_runs_short_of_the_tail_average_are_named_at_once(tmp_path):
         CheckpointError, match=r"3 kept checkpoint\(s\).*average fewer \(at most 3\)"
     ):
         tail_checkpoints(runs[1], 5)
+
+
+def test_wall_time_names_each_invocation_of_a_resumed_folder():
+    """A table run over several invocations (results/table1_60min: two for seed 0, one for
+    seed 1) reports the stage sums and each invocation's own minutes; an invocation from
+    before `stage_seconds` was recorded has no column of its own."""
+    tool = _load_tool()
+    one = {
+        "stages": {"collect": {"seconds": 30.0}, "train": {"seconds": 600.0}},
+        "invocations": [{"started": "T1", "stage_seconds": {"collect": 30.0, "train": 600.0}}],
+    }
+    lines = tool._wall_time_lines(one)
+    assert "| stage | minutes |" in lines
+    assert "| train | 10.0 |" in lines and "| total | 10.5 |" in lines
+    three = {
+        "stages": {
+            "collect": {"seconds": 30.0},
+            "train": {"seconds": 1800.0},
+            "eval": {"seconds": 360.0},
+        },
+        "invocations": [
+            {"started": "T1"},  # recorded only the sums
+            {"started": "T2", "stage_seconds": {"collect": 6.0, "train": 600.0}},
+            {"started": "T3", "stage_seconds": {"train": 600.0, "eval": 360.0}},
+        ],
+    }
+    lines = tool._wall_time_lines(three)
+    assert "| stage | all invocations | invocation 2 (T2) | invocation 3 (T3) |" in lines
+    assert "| collect | 0.5 | 0.1 | - |" in lines
+    assert "| train | 30.0 | 10.0 | 10.0 |" in lines
+    assert "| eval | 6.0 | - | 6.0 |" in lines
+    assert "| total | 36.5 | 10.1 | 16.0 |" in lines
+    assert any("by 3 invocations" in line for line in lines)

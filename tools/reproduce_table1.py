@@ -482,9 +482,14 @@ class Manifest:
         }
 
     def stage(self, name: str, seconds: float, **info) -> None:
+        """Add ``seconds`` to the stage's total over every invocation of this folder, and to
+        this invocation's own ``stage_seconds``, so a table resumed over several invocations
+        still says how long each took."""
         entry = self.data["stages"].setdefault(name, {"seconds": 0.0})
         entry["seconds"] = entry.get("seconds", 0.0) + seconds
         entry.update(info)
+        own = self.data["invocations"][-1].setdefault("stage_seconds", {})
+        own[name] = own.get(name, 0.0) + seconds
         self.save()
 
     def command(self, argv: list[str]) -> None:
@@ -1536,16 +1541,44 @@ def _diagnostics_section(out: Path, proto: Protocol, runs: list[Path], by_run: d
     analysis = out / "analysis.md"
     if analysis.exists():
         lines += [analysis.read_text().strip(), ""]
-    stages = json.loads((out / "manifest.json").read_text())["stages"]
-    lines += [
-        "## Wall time per stage",
-        "",
-        "| stage | minutes |",
-        "|---|---|",
-        *[f"| {k} | {v['seconds'] / 60:.1f} |" for k, v in stages.items()],
-        f"| total | {sum(v['seconds'] for v in stages.values()) / 60:.1f} |",
-        "",
-    ]
+    lines += _wall_time_lines(json.loads((out / "manifest.json").read_text()))
+    return lines
+
+
+def _wall_time_lines(manifest: dict) -> list[str]:
+    """The stage times of the folder, summed over its invocations, with a column per
+    invocation that recorded its own (``stage_seconds``; older manifests have only the sum)."""
+    stages = manifest["stages"]
+    invocations = manifest.get("invocations", [])
+    several = len(invocations) > 1
+    columns = [(i, inv) for i, inv in enumerate(invocations, 1) if "stage_seconds" in inv]
+    columns = columns if several else []
+    header = "| stage | all invocations |" if several else "| stage | minutes |"
+    rule = "|---|---|"
+    for i, inv in columns:
+        header += f" invocation {i} ({inv['started']}) |"
+        rule += "---|"
+
+    def cells(name: str | None) -> str:
+        row = ""
+        for _, inv in columns:
+            own = inv["stage_seconds"]
+            seconds = sum(own.values()) if name is None else own.get(name)
+            row += " - |" if seconds is None else f" {seconds / 60:.1f} |"
+        return row
+
+    lines = ["## Wall time per stage", ""]
+    if several:
+        lines += [
+            f"In minutes. The folder was run by {len(invocations)} invocations of the tool"
+            " (`manifest.json`'s `invocations`): the first column sums them; an invocation"
+            " that records its own stage times (`stage_seconds`) has a column of its own.",
+            "",
+        ]
+    lines += [header, rule]
+    lines += [f"| {k} | {v['seconds'] / 60:.1f} |{cells(k)}" for k, v in stages.items()]
+    total = sum(v["seconds"] for v in stages.values()) / 60
+    lines += [f"| total | {total:.1f} |{cells(None)}", ""]
     return lines
 
 
