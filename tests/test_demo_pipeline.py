@@ -39,3 +39,22 @@ def test_demo_trains_its_epochs_and_reports_every_stage(tmp_path):
     times = json.loads((out / "timings.json").read_text())
     assert set(times) == {"collect", "train", "evaluate", "attribution", "video"}
     assert all(t > 0 for t in times.values())
+
+
+def test_demo_refuses_a_bad_length_before_writing_anything(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "demo.py"
+    for flags, message in (
+        (["--epochs", "0"], "--epochs: expected a positive number of epochs, got 0"),
+        (["--train-minutes", "-1"], "--train-minutes: expected a positive number, got -1"),
+    ):
+        result = subprocess.run(
+            [sys.executable, str(tool), "--out", str(tmp_path), *flags],
+            capture_output=True,
+            text=True,
+        )
+        assert result.returncode == 2 and message in result.stderr
+    assert list(tmp_path.iterdir()) == []

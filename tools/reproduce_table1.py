@@ -1551,8 +1551,9 @@ def _wall_time_lines(manifest: dict) -> list[str]:
     stages = manifest["stages"]
     invocations = manifest.get("invocations", [])
     several = len(invocations) > 1
-    columns = [(i, inv) for i, inv in enumerate(invocations, 1) if "stage_seconds" in inv]
-    columns = columns if several else []
+    columns = [
+        (i, inv) for i, inv in enumerate(invocations, 1) if several and "stage_seconds" in inv
+    ]
     header = "| stage | all invocations |" if several else "| stage | minutes |"
     rule = "|---|---|"
     for i, inv in columns:
