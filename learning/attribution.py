@@ -184,10 +184,19 @@ def main(argv: list[str] | None = None) -> int:
             "to overwrite\n",
         )
     try:
-        policy = PolicyRunner.load(args.policy).policy
+        runner = PolicyRunner.load(args.policy)
     except CheckpointError as exc:
         print(f"bilateral-attribution: error: {exc}", file=sys.stderr)
         return 2
+    if not runner.family.attribution:
+        print(
+            f"bilateral-attribution: error: {args.policy}: a policy of the "
+            f"{runner.family.name!r} family; the attribution matrix reads the LSTM's layers "
+            "and states and applies to the 'lstm' family only",
+            file=sys.stderr,
+        )
+        return 2
+    policy = runner.policy
     files = sorted(args.rollouts.rglob("*.npz")) if args.rollouts.is_dir() else [args.rollouts]
     if not files or not files[0].exists():
         print(

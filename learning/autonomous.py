@@ -183,7 +183,7 @@ def run_policy(
 
 def main(argv: list[str] | None = None) -> int:
     from learning.checkpoint import CheckpointError
-    from learning.ensemble import load_policy
+    from learning.runner import load_policy
     from sim.scene import PositionError, grid_to_xy
 
     parser = argparse.ArgumentParser(

@@ -1,4 +1,7 @@
-"""Checkpoints: weights, optimiser, normalisation, configuration and the data they came from."""
+"""Checkpoints: weights, optimiser, normalisation, configuration and the data they came from.
+
+Writing and reading the file only; turning a checkpoint into a policy goes through its family
+(learning.runner.policy_from_checkpoint, the one door)."""
 
 from __future__ import annotations
 
@@ -6,8 +9,7 @@ from pathlib import Path
 
 import torch
 
-from learning.config import Config, ConfigError
-from learning.models import Policy
+from learning.config import DEFAULT_FAMILY, Config
 
 CHECKPOINT_VERSION = 1
 
@@ -17,11 +19,13 @@ class CheckpointError(ValueError):
 
 
 def save_checkpoint(
-    path: Path, policy: Policy, optimizer, config: Config, epoch: int, extra: dict
+    path: Path, policy: torch.nn.Module, optimizer, config: Config, epoch: int, extra: dict
 ) -> None:
-    """Write atomically (temporary file, then rename)."""
+    """Write atomically (temporary file, then rename). ``family`` names the policy family
+    (learning.families); a checkpoint without it is of the each-layer LSTM."""
     state = {
         "version": CHECKPOINT_VERSION,
+        "family": config.family,
         "config": config.to_dict(),
         "model": policy.state_dict(),
         "optimizer": optimizer.state_dict() if optimizer is not None else None,
@@ -59,26 +63,15 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     return state
 
 
-def policy_from_checkpoint(path: str | Path, map_location="cpu") -> tuple[Policy, dict]:
-    """The trained policy (eval mode, fused for stepping) and the checkpoint's contents."""
-    state = load_checkpoint(path, map_location)
-    return policy_from_state(state, path), state
-
-
-def policy_from_state(state: dict, path: str | Path) -> Policy:
-    """The trained policy (eval mode, fused) from a checkpoint's loaded contents; ``path``
-    names it in errors."""
-    try:
-        config = Config.from_dict(state["config"], f"{path}: config")
-    except (ConfigError, TypeError) as exc:
-        raise CheckpointError(str(exc)) from None
-    policy = Policy(config.model)
-    try:
-        policy.load_state_dict(state["model"])
-    except RuntimeError as exc:
-        raise CheckpointError(
-            f"{path}: weights do not match the model in its config ({str(exc).splitlines()[0]})"
-        ) from None
-    policy.eval()
-    policy.fuse()
-    return policy
+def runner_settings(state: dict) -> dict:
+    """What a checkpoint's contents set in the runner (learning.runner.PolicyRunner): the
+    policy family, the episode length [50 Hz steps], the training-set builder's low-pass
+    filter (defaults: the builder's) and the image input. Ensemble members must agree on it."""
+    builder = state.get("builder", {})
+    return {
+        "family": state.get("family", DEFAULT_FAMILY),
+        "seq_len": int(state["seq_len"]),
+        "lowpass_hz": float(builder.get("lowpass_hz", 10.0)),
+        "lowpass_order": int(builder.get("lowpass_order", 2)),
+        "image_frames": state.get("config", {}).get("model", {}).get("image_frames", "live"),
+    }

@@ -14,6 +14,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any, ClassVar
 
 from controllers.hybrid import RESPONSE_SIZE
 
@@ -39,6 +40,10 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class ModelConfig:
+    """The each-layer-input LSTM policy (the paper's; family ``lstm``)."""
+
+    FAMILY: ClassVar[str] = "lstm"
+
     encoder: str = "mlp"
     lstm_layers: int = 6
     lstm_hidden: int = 400
@@ -259,31 +264,73 @@ class TrainConfig:
             raise ConfigError("lr must be > 0 and input_noise_var >= 0")
 
 
+#: The policy family a checkpoint or configuration without a ``family`` key belongs to.
+DEFAULT_FAMILY = "lstm"
+
+
 @dataclass(frozen=True)
 class Config:
-    model: ModelConfig = field(default_factory=ModelConfig)
+    """A policy family's model configuration and the training settings.
+
+    The family is the model configuration's (its class attribute ``FAMILY``); ``to_dict``
+    writes it as a top-level ``family`` key for every family but the each-layer LSTM, so the
+    configurations of every checkpoint written before families existed read back unchanged.
+    """
+
+    model: Any = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
+    @property
+    def family(self) -> str:
+        return getattr(self.model, "FAMILY", DEFAULT_FAMILY)
+
     def to_dict(self) -> dict:
-        return {"model": asdict(self.model), "train": asdict(self.train)}
+        data = {"model": asdict(self.model), "train": asdict(self.train)}
+        if self.family != DEFAULT_FAMILY:
+            data = {"family": self.family, **data}
+        return data
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "config") -> Config:
-        sections = {"model": ModelConfig, "train": TrainConfig}
+    def from_dict(
+        cls,
+        data: dict,
+        source: str = "config",
+        model: type | None = None,
+        train: type | None = None,
+    ) -> Config:
+        """A configuration from ``{"model": {...}, "train": {...}}`` into the dataclasses
+        ``model`` and ``train`` (default: the lstm family's). A top-level ``family`` must be
+        theirs; learning.families.config_from_dict picks the classes from the registry."""
+        data = dict(data)
+        model = model or ModelConfig
+        train = train or TrainConfig
+        name = data.pop("family", DEFAULT_FAMILY)
+        if name != getattr(model, "FAMILY", DEFAULT_FAMILY):
+            raise ConfigError(
+                f"{source}: family {name!r}, but read as a {model.__name__} (family "
+                f"{getattr(model, 'FAMILY', DEFAULT_FAMILY)!r}); load it with "
+                "learning.families.config_from_dict"
+            )
+        sections = {"model": model, "train": train}
         unknown = set(data) - set(sections)
         if unknown:
             raise ConfigError(f"{source}: unknown section(s) {sorted(unknown)}")
         parts = {}
-        for name, kind in sections.items():
-            values = dict(data.get(name, {}))
+        for section, kind in sections.items():
+            values = dict(data.get(section, {}))
+            if not isinstance(values, dict):
+                raise ConfigError(f"{source}: [{section}] must be a table")
             known = {f.name for f in fields(kind)}
             bad = set(values) - known
             if bad:
-                raise ConfigError(f"{source}: [{name}] unknown field(s) {sorted(bad)}")
+                raise ConfigError(f"{source}: [{section}] unknown field(s) {sorted(bad)}")
             for key, value in values.items():
                 if isinstance(value, list):
                     values[key] = tuple(value)
-            parts[name] = kind(**values)
+            try:
+                parts[section] = kind(**values)
+            except TypeError as exc:
+                raise ConfigError(f"{source}: [{section}] {exc}") from None
         config = cls(**parts)
         config.validate()
         return config
@@ -295,20 +342,28 @@ class Config:
     @classmethod
     def load(cls, path: str | Path) -> Config:
         """A configuration from TOML alone (missing fields keep the dataclass defaults)."""
-        return cls.from_dict(_read_toml(path), str(path))
+        return cls.from_dict(read_toml(path), str(path))
 
     def overridden(self, path: str | Path) -> Config:
         """This configuration with the fields a TOML file sets replaced, validated once as a
-        whole (so ``feature_mask`` is checked against this preset's number of layers)."""
+        whole (so ``feature_mask`` is checked against this preset's number of layers). A
+        top-level ``family`` must name this configuration's family."""
         merged = self.to_dict()
-        for section, values in _read_toml(path).items():
+        for section, values in read_toml(path).items():
+            if section == "family":
+                if values != self.family:
+                    raise ConfigError(
+                        f"{path}: family = {values!r}, but the preset is of family "
+                        f"{self.family!r}; pass --family {values} to bilateral-train"
+                    )
+                continue
             if not isinstance(values, dict):
                 raise ConfigError(f"{path}: [{section}] must be a table")
             merged.setdefault(section, {}).update(values)
-        return Config.from_dict(merged, str(path))
+        return Config.from_dict(merged, str(path), type(self.model), type(self.train))
 
 
-def _read_toml(path: str | Path) -> dict:
+def read_toml(path: str | Path) -> dict:
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())

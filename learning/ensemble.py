@@ -10,14 +10,16 @@ An ensemble file (TOML) names member checkpoints, paths relative to the file::
 
 At each 50 Hz step every member gets the same filtered joint features and camera frame and
 keeps its own LSTM state; the command is the uniform mean of the members' denormalised
-predictions (theta, omega, tau^res). Seeds of one configuration land in different basins, so
+predictions (theta, omega, tau^res). Members must be of one policy family; a chunked
+ensemble averages the members' chunks before temporal ensembling
+(learning.chunked.ChunkStepper). Seeds of one configuration land in different basins, so
 their weights cannot be averaged (``bilateral-average`` averages epochs of *one* run); their
 predictions can. Each member normalises and denormalises with its own buffers, so members
 trained on different data are allowed; what the runner needs must agree: the episode length,
 the training-set builder's low-pass filter and the image input mode.
 
-:func:`load_policy` loads either a checkpoint or an ensemble file; ``bilateral-eval`` and
-``bilateral-run`` take both.
+:func:`learning.runner.load_policy` loads either a checkpoint or an ensemble file;
+``bilateral-eval`` and ``bilateral-run`` take both.
 """
 
 from __future__ import annotations
@@ -29,24 +31,19 @@ from pathlib import Path
 
 import torch
 
-from learning.checkpoint import (
-    CheckpointError,
-    load_checkpoint,
-    policy_from_checkpoint,
-    policy_from_state,
-)
+from learning.checkpoint import CheckpointError, load_checkpoint, runner_settings
 from learning.config import IMAGE_FEATURES
-from learning.models import Policy
-from learning.runner import runner_settings
 
 ENSEMBLE_SUFFIX = ".toml"
 
 
 class EnsemblePolicy:
-    """The members' mean prediction, with the :class:`learning.models.Policy` step interface
-    that :class:`learning.runner.PolicyRunner` uses (``encode``, ``initial_state``, ``step``)."""
+    """The members of an ensemble file. For the ``lstm`` family it is also the members' mean
+    prediction, with the :class:`learning.models.Policy` step interface that
+    :class:`learning.runner.LSTMStepper` uses (``encode``, ``initial_state``, ``step``); other
+    families combine ``members`` in their own stepper (learning.families)."""
 
-    def __init__(self, members: list[Policy]) -> None:
+    def __init__(self, members: list) -> None:
         if not members:
             raise ValueError("an ensemble needs at least one member")
         self.members = list(members)
@@ -131,7 +128,7 @@ def ensemble_members(path: str | Path) -> list[Path]:
     return resolved
 
 
-def _member_states(path: str | Path) -> tuple[list[Path], list[dict]]:
+def member_states(path: str | Path) -> tuple[list[Path], list[dict]]:
     """The members' paths and loaded contents; :class:`CheckpointError` naming the ensemble
     file and the member when one is unusable or disagrees with the first on what the runner
     reads (:func:`learning.runner.runner_settings`)."""
@@ -153,25 +150,15 @@ def _member_states(path: str | Path) -> tuple[list[Path], list[dict]]:
     return members, states
 
 
-def _stand_in(members: list[Path], states: list[dict]) -> dict:
+def stand_in(members: list[Path], states: list[dict]) -> dict:
     # The first member's contents label the row; ``ensemble`` lists the members.
     return {**states[0], "model": None, "ensemble": [str(m) for m in members]}
 
 
 def ensemble_state(path: str | Path) -> dict:
     """An ensemble's stand-in for a checkpoint's contents: the first member's (its config
-    labels the row), with ``ensemble`` = the member paths (see :func:`_member_states`)."""
-    return _stand_in(*_member_states(path))
-
-
-def load_policy(path: str | Path) -> tuple[Policy | EnsemblePolicy, dict]:
-    """A checkpoint (``*.pt``) or an ensemble file (``*.toml``) -> (policy, state) for
-    :class:`learning.runner.PolicyRunner`."""
-    if not is_ensemble_file(path):
-        return policy_from_checkpoint(path)
-    members, states = _member_states(path)  # each member file read once
-    policy = EnsemblePolicy([policy_from_state(s, m) for m, s in zip(members, states, strict=True)])
-    return policy, _stand_in(members, states)
+    labels the row), with ``ensemble`` = the member paths (see :func:`member_states`)."""
+    return stand_in(*member_states(path))
 
 
 def policy_state(path: str | Path) -> dict:

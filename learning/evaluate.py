@@ -51,30 +51,23 @@ def _ignore_sigint() -> None:
 
 
 def model_label(state: dict, path: Path) -> dict:
-    """Table I's row header: the encoder and whether the image enters each layer."""
-    from learning.config import ModelConfig
+    """Table I's row header: the encoder and whether the image enters each layer, as the
+    policy's family words them (learning.families), and the family."""
+    from learning.families import get_family
+    from learning.runner import checkpoint_config
 
-    model = state["config"]["model"]
-    encoder = "CNN + MLP" if model["encoder"] == "mlp" else "CNN + spatial softmax"
-    mask = ModelConfig(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in model.items()}
-    ).mask()
-    if all(mask):
-        each = "w/"
-    elif not any(mask[1:]):
-        each = "w/o"
-    else:  # a partial mask: which layers (LSTM 1..L, then the output layer) get the image
-        each = "layers " + "".join("1" if m else "0" for m in mask)
+    config = checkpoint_config(state, path)
+    label = dict(get_family(config.family).label(config.model))
     if state.get("ensemble"):  # learning.ensemble: the mean of several trained policies
-        encoder = f"{encoder} (ensemble of {len(state['ensemble'])})"
-    return {"encoder": encoder, "each_layer_input": each, "path": str(path)}
+        label["encoder"] = f"{label['encoder']} (ensemble of {len(state['ensemble'])})"
+    return {**label, "family": config.family, "path": str(path)}
 
 
 def _rollout(job: tuple) -> dict:
     import torch
 
     from learning.autonomous import run_policy
-    from learning.ensemble import load_policy
+    from learning.runner import load_policy
 
     torch.set_num_threads(1)
     policy_path, position, trial, seed, rollout_dir, digest, options = job

@@ -67,6 +67,14 @@ def _compile_stack_step():
 _stack_step = _compile_stack_step()
 
 
+def gather_rows(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``table[index]`` for an (N, F) table and an integer index of any shape -> (*index, F),
+    with a deterministic backward pass. Advanced indexing's backward (index_put_ with
+    accumulation) adds with atomics on a CPU, so a training's gradients, and so its weights,
+    differed between two runs on one machine; index_select's backward (index_add_) does not."""
+    return table.index_select(0, index.reshape(-1)).reshape(*index.shape, table.shape[-1])
+
+
 def shift_images(images: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
     """(N, H, W, C) images moved down by ``dy`` and right by ``dx`` pixels (negative: up, left),
     the uncovered border filled by replicating the edge pixels (pad-and-crop)."""
@@ -107,7 +115,9 @@ def _conv_layers(layers: nn.Sequential, x: torch.Tensor, rounded: bool) -> torch
 
 
 class CNNMLPEncoder(nn.Module):
-    def __init__(self, channels=(32, 64, 128), hidden: int = 1024) -> None:
+    def __init__(self, channels=(32, 64, 128), hidden: int = 1024, head: bool = True) -> None:
+        """``head`` False: the convolutions only, for a policy that reads the (C, 8, 8) map
+        itself (learning.chunked's image tokens); ``forward`` then needs the head."""
         super().__init__()
         layers, c_in = [], 3
         for c in channels:  # 4x4, stride 2, padding 1: each halves the image
@@ -115,12 +125,14 @@ class CNNMLPEncoder(nn.Module):
             c_in = c
         self.conv = nn.Sequential(*layers)
         self.round_bf16 = False  # Policy.set_training_encoder; a plain attribute, not state
-        self.mlp = nn.Sequential(
-            nn.Flatten(),
-            nn.Linear(c_in * 8 * 8, hidden),
-            nn.ReLU(),
-            nn.Linear(hidden, IMAGE_FEATURES),
-        )
+        self.mlp = None
+        if head:
+            self.mlp = nn.Sequential(
+                nn.Flatten(),
+                nn.Linear(c_in * 8 * 8, hidden),
+                nn.ReLU(),
+                nn.Linear(hidden, IMAGE_FEATURES),
+            )
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         maps = _conv_layers(self.conv, image, self.round_bf16)
@@ -428,7 +440,7 @@ class Policy(nn.Module):
                 images = frames[frame_ids]
             noise = None if extras.frame_noise is None else extras.frame_noise(frame_ids)
             z_unique = self.encode(images, bf16, noise)
-            z = z_unique[inverse]
+            z = gather_rows(z_unique, inverse)
             if training is not None and self.decoder is not None:
                 reconstruction = self.reconstruction_mse(z_unique, images)
         else:

@@ -2,9 +2,11 @@
 
 :class:`PolicyRunner` owns the live low-pass filter with the checkpoint's builder settings (the
 filter the training-set builder applied, primed at the first sample as the builder does), the
-24-value feature layout (theta, omega, tau^res of the follower), the LSTM state and the episode
-length the policy was trained for; normalisation and denormalisation live in the policy's
-buffers. Autonomous mode, evaluation and the demo go through it::
+24-value feature layout (theta, omega, tau^res of the follower) and the episode length the
+policy was trained for, for every policy family; what a family keeps between steps (the LSTM
+state, the chunk history) lives in its stepper (learning.families.PolicyStepper), and
+normalisation and denormalisation in the policy's buffers. Autonomous mode, evaluation and the
+demo go through it::
 
     runner = PolicyRunner.load("runs/x/best.pt")
     runner.reset()
@@ -20,45 +22,87 @@ import numpy as np
 import torch
 
 from controllers.filters import SignalLowPass
+from learning.checkpoint import CheckpointError, load_checkpoint, runner_settings
+from learning.config import Config, ConfigError
 from learning.dataset import N_FEATURES, joint_features
-from robot_model.timing import CAMERA_RATE_HZ
+from learning.families import config_from_dict, family_of_state, get_family
+from learning.lstm_stepper import LSTMStepper, check_image_lowpass_hz
+
+__all__ = [
+    "LSTMStepper",
+    "PolicyRunner",
+    "check_image_lowpass_hz",
+    "checkpoint_config",
+    "load_policy",
+    "policy_from_checkpoint",
+    "policy_from_state",
+    "runner_settings",
+]
 
 
-def check_image_lowpass_hz(hz: float) -> float:
-    """The run-time image-feature cutoff [Hz]: 0 (off) or below the policy's Nyquist rate."""
-    if not (hz == 0 or 0 < hz < CAMERA_RATE_HZ / 2):
-        raise ValueError(
-            f"image_lowpass_hz must be 0 (off) or in (0, {CAMERA_RATE_HZ / 2:g}) Hz, got {hz}"
+def checkpoint_config(state: dict, path: str | Path) -> Config:
+    """The configuration a checkpoint's contents hold, of the family its ``family`` key names
+    (absent: ``lstm``); :class:`CheckpointError` naming ``path`` when unusable."""
+    try:
+        return config_from_dict(
+            {**state["config"], "family": state.get("family", "lstm")}, f"{path}: config"
         )
-    return float(hz)
+    except ConfigError as exc:
+        raise CheckpointError(str(exc)) from None
 
 
-def runner_settings(state: dict) -> dict:
-    """What a checkpoint's contents set in the runner: the episode length [50 Hz steps], the
-    training-set builder's low-pass filter (defaults: the builder's) and the image input."""
-    builder = state.get("builder", {})
-    return {
-        "seq_len": int(state["seq_len"]),
-        "lowpass_hz": float(builder.get("lowpass_hz", 10.0)),
-        "lowpass_order": int(builder.get("lowpass_order", 2)),
-        "image_frames": state.get("config", {}).get("model", {}).get("image_frames", "live"),
-    }
+def policy_from_state(state: dict, path: str | Path) -> torch.nn.Module:
+    """The trained policy (eval mode, prepared by its family) from a checkpoint's loaded
+    contents; ``path`` names it in errors. The family's builder makes the module."""
+    config = checkpoint_config(state, path)
+    family = get_family(config.family)
+    policy = family.build(config.model)
+    try:
+        policy.load_state_dict(state["model"])
+    except RuntimeError as exc:
+        raise CheckpointError(
+            f"{path}: weights do not match the model in its config ({str(exc).splitlines()[0]})"
+        ) from None
+    policy.eval()
+    family.prepare(policy)
+    return policy
+
+
+def policy_from_checkpoint(path: str | Path, map_location="cpu") -> tuple[torch.nn.Module, dict]:
+    """The trained policy (eval mode, prepared for stepping) and the checkpoint's contents."""
+    state = load_checkpoint(path, map_location)
+    return policy_from_state(state, path), state
+
+
+def load_policy(path: str | Path) -> tuple:
+    """A checkpoint (``*.pt``) or an ensemble file (``*.toml``) -> (policy, state), each file
+    read once: the one door through which ``bilateral-run``, ``-eval``, ``-select`` and the
+    demo load a policy of any family (:class:`PolicyRunner` takes the pair)."""
+    from learning.ensemble import EnsemblePolicy, is_ensemble_file, member_states, stand_in
+
+    if not is_ensemble_file(path):
+        return policy_from_checkpoint(path)
+    members, states = member_states(path)
+    policy = EnsemblePolicy([policy_from_state(s, m) for m, s in zip(members, states, strict=True)])
+    return policy, stand_in(members, states)
 
 
 class PolicyRunner:
-    """A trained policy stepping at 50 Hz on features observed at 500 Hz."""
+    """A trained policy of any family stepping at 50 Hz on features observed at 500 Hz."""
 
-    def __init__(self, policy, state: dict, image_lowpass_hz: float = 0.0) -> None:
-        """``image_lowpass_hz`` > 0 low-passes the image features at run time (1st-order
-        Butterworth at 50 Hz, primed at the first frame; 0 = off, as in training): a run-time
-        guard against a spatial-softmax keypoint that flips between frames
-        (results/table1_flow/analysis.md). The policy was trained on unfiltered features."""
+    def __init__(
+        self, policy, state: dict, image_lowpass_hz: float = 0.0, members: list | None = None
+    ) -> None:
+        """``policy`` is the loaded module (or ensemble) and ``state`` its checkpoint contents
+        (an ensemble's stand-in); ``members`` the ensemble's member modules (default: the
+        ensemble's ``members``, or ``[policy]``). ``image_lowpass_hz``: see
+        :class:`LSTMStepper` (the ``lstm`` family only)."""
         settings = runner_settings(state)
-        self.image_lowpass_hz = check_image_lowpass_hz(image_lowpass_hz)
-        self._image_lowpass: SignalLowPass | None = None
-        #: The filtered image features of the last step (only with ``image_lowpass_hz`` > 0).
-        self.image_features: np.ndarray | None = None
         self.policy, self.state = policy, state
+        self.family = family_of_state(state)
+        if members is None:
+            members = list(getattr(policy, "members", [policy]))
+        self.stepper = self.family.stepper(members, state, image_lowpass_hz)
         #: Filter settings the training data was built with (defaults: the builder's).
         self.lowpass_hz = settings["lowpass_hz"]
         self.lowpass_order = settings["lowpass_order"]
@@ -67,22 +111,22 @@ class PolicyRunner:
         self._lowpass = SignalLowPass(N_FEATURES, self.lowpass_hz, self.lowpass_order)
         self.features = np.zeros(N_FEATURES)
         self._primed = False
-        self._lstm = None
-        self._held_features = None  # image_frames = "first": the episode's first image encoded
+
+    @property
+    def image_features(self) -> np.ndarray | None:
+        return getattr(self.stepper, "image_features", None)
 
     @classmethod
     def load(cls, path: str | Path) -> PolicyRunner:
-        """From a checkpoint file (:class:`learning.checkpoint.CheckpointError` if unusable)."""
-        from learning.checkpoint import policy_from_checkpoint
-
-        return cls(*policy_from_checkpoint(path))
+        """From a checkpoint or ensemble file (:class:`learning.checkpoint.CheckpointError`
+        if unusable)."""
+        return cls(*load_policy(path))
 
     def reset(self) -> None:
-        """A new episode: the filter is primed by the next observation, the LSTM starts at 0."""
+        """A new episode: the filter is primed by the next observation, the policy's own
+        episode state (LSTM state, chunk history) starts afresh."""
         self._primed = False
-        self._lstm = self.policy.initial_state(1)
-        self._held_features = None
-        self._image_lowpass = None  # primed by the episode's first frame
+        self.stepper.reset()
 
     def observe(self, theta: np.ndarray, omega: np.ndarray, tau_res: np.ndarray) -> np.ndarray:
         """One 500 Hz sample of the follower's response -> the filtered features (24,)."""
@@ -96,29 +140,4 @@ class PolicyRunner:
     def act(self, frame: np.ndarray) -> np.ndarray:
         """One 50 Hz policy step on the latest filtered features and the 64x64x3 uint8 frame
         -> the predicted leader (theta, omega, tau^res) (24,), denormalised [rad, rad/s, Nm]."""
-        if self._lstm is None:
-            self.reset()
-        image, held = torch.as_tensor(frame)[None], None
-        if self.policy.cfg.image_frames == "first":
-            if self._held_features is None:
-                with torch.no_grad():
-                    self._held_features = self.policy.encode(image)
-            image, held = None, self._held_features
-        elif self.image_lowpass_hz > 0:
-            with torch.no_grad():
-                z = self.policy.encode(image)[0].numpy().astype(float)
-            if self._image_lowpass is None:
-                self._image_lowpass = SignalLowPass(
-                    z.size, self.image_lowpass_hz, 1, CAMERA_RATE_HZ
-                )
-                self._image_lowpass.reset(z)
-            z = self.image_features = self._image_lowpass.step(z)
-            image, held = None, torch.as_tensor(z, dtype=torch.float32)[None]
-        with torch.no_grad():
-            pred, self._lstm = self.policy.step(
-                torch.as_tensor(self.features, dtype=torch.float32)[None],
-                image,
-                self._lstm,
-                features=held,
-            )
-        return pred[0].numpy().astype(float)
+        return self.stepper.act(self.features, frame)

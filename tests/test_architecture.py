@@ -88,7 +88,7 @@ def test_the_graph_sees_function_level_imports():
 @pytest.mark.parametrize("rollout", ["p+1.0_t1", "p+0.5_t1", "p+4.5_t4"])
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
-    from learning.checkpoint import policy_from_checkpoint
+    from learning.runner import policy_from_checkpoint
     from tools.reproduce_table1 import cpu_model
 
     results = ROOT / "results" / "table1_flow"

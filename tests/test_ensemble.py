@@ -9,9 +9,9 @@ import torch
 
 from learning.checkpoint import CheckpointError, save_checkpoint
 from learning.config import preset
-from learning.ensemble import load_policy, policy_digest, policy_state
+from learning.ensemble import policy_digest, policy_state
 from learning.models import Policy
-from learning.runner import PolicyRunner
+from learning.runner import PolicyRunner, load_policy
 
 SEQ_LEN = 40  # 0.8 s rollouts: the tests check equalities, not the task
 

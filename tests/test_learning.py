@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from learning.checkpoint import CheckpointError, policy_from_checkpoint, save_checkpoint
+from learning.checkpoint import CheckpointError, save_checkpoint
 from learning.config import IMAGE_FEATURES, Config, ConfigError, preset
 from learning.dataset import build_training_set
 from learning.models import CNNMLPEncoder, Policy, SpatialSoftmaxEncoder, TrainingInputs
+from learning.runner import policy_from_checkpoint
 from learning.train import Trainer, masked_mse
 
 

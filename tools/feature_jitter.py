@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--json", type=Path, help="also write the figures here")
     args = parser.parse_args(argv)
-    from learning.checkpoint import CheckpointError, policy_from_checkpoint
+    from learning.checkpoint import CheckpointError
+    from learning.runner import policy_from_checkpoint
 
     report = {}
     for run in args.runs:

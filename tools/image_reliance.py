@@ -41,8 +41,9 @@ import numpy as np
 import torch
 
 from learning.average import KEPT_NAME, kept_checkpoints
-from learning.checkpoint import CheckpointError, policy_from_checkpoint
+from learning.checkpoint import CheckpointError
 from learning.dataset import DatasetError, build_training_set
+from learning.runner import policy_from_checkpoint
 from learning.train import LOSS_FEATURES
 
 STEP_S = 0.02  # one 50 Hz step

@@ -176,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
     args = parser.parse_args(argv)
-    from learning.checkpoint import CheckpointError, policy_from_checkpoint
+    from learning.checkpoint import CheckpointError
+    from learning.runner import policy_from_checkpoint
 
     outputs = [args.out.with_suffix(s) for s in (".png", ".md", ".json")]
     existing = [str(p) for p in outputs if p.exists()]

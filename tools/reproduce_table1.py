@@ -1187,7 +1187,7 @@ def _selection_section(out: Path, proto: Protocol, positions: list, by_run: dict
 
 def stage_attribution(out: Path, proto: Protocol, runs: list[Path], manifest: Manifest) -> None:
     from learning.attribution import attribution_matrix, plot_matrix
-    from learning.checkpoint import policy_from_checkpoint
+    from learning.runner import policy_from_checkpoint
 
     t0 = time.perf_counter()
     adir = out / "attribution"

@@ -1,0 +1,207 @@
+"""Training of the chunked transformer (family ``chunked``): independent windows, in parallel.
+
+A training sample is one (sequence, step t) of the training set that learning.dataset builds
+for every family (the same low-pass filter, 10 phase offsets, normalisation and padding): the
+follower's features at t with the paper's input noise (variance ``input_noise_var`` before
+normalisation), the camera frame of t, and the chunk target = the leader at t+1 .. t+k, i.e.
+``targets[t : t+k]`` (``targets[t]`` is the leader at t+1), masked where t+j lies past the
+sequence's real length (the padding is not imitated). The loss is the L1 (ACT's; or the MSE,
+``command_loss``) of the normalised chunk over the loss features (joint 2 excluded, as for the
+LSTM), averaged over the unmasked entries.
+
+Deterministic for a seed and thread count: the epoch's samples come from
+``seeds.stream(seed, epoch)``, each step's input noise from ``seeds.noise_seed``, there is no
+dropout by default, and frames are gathered with index_select (learning.models.gather_rows).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from learning.config import ConfigError
+from learning.dataset import TrainingSet
+from learning.trainer import LOSS_FEATURES, Distributed, Trainer, normalisation
+from robot_model import seeds
+
+
+def valid_samples(data: TrainingSet, split: str) -> np.ndarray:
+    """(N, 2) (row, step) of every step of ``split``'s sequences inside its real length."""
+    rows = data.subset(split)
+    pairs = [
+        np.stack([np.full(m, r), np.arange(m)], 1)
+        for r in rows
+        for m in [min(int(data.lengths[r]), data.seq_len)]
+    ]
+    return np.concatenate(pairs) if pairs else np.zeros((0, 2), np.int64)
+
+
+def chunk_targets(
+    targets: torch.Tensor, lengths: torch.Tensor, rows: torch.Tensor, steps: torch.Tensor, k: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The chunk targets of samples (rows[b], steps[b]): ``targets[rows[b], steps[b] + j]`` for
+    j < k -> (B, k, 24), and the mask (B, k), 1 where steps[b] + j < lengths[rows[b]] (inside
+    the real sequence; the index is clamped into the padded length where it is not)."""
+    seq_len = targets.shape[1]
+    t = steps[:, None] + torch.arange(k, device=targets.device)
+    mask = (t < lengths[rows][:, None].clamp(max=seq_len)).float()
+    return targets[rows[:, None], t.clamp(max=seq_len - 1)], mask
+
+
+def masked_chunk_loss(
+    pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, kind: str = "l1"
+) -> torch.Tensor:
+    """L1 (or MSE) of normalised chunks (B, k, 24) over the loss features and unmasked steps."""
+    idx = torch.tensor(LOSS_FEATURES, device=pred.device)
+    diff = pred.index_select(-1, idx) - target.index_select(-1, idx)
+    err = (diff.abs() if kind == "l1" else diff**2).mean(-1)
+    return (err * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+class ChunkTrainer(Trainer):
+    """One training run of the chunked family in ``out``; saving, logging, the wall budget and
+    ``--resume`` are the base :class:`learning.train.Trainer`'s."""
+
+    def __init__(
+        self,
+        config,
+        data: TrainingSet,
+        out,
+        device: torch.device,
+        dist: Distributed | None = None,
+        resume: bool = False,
+    ) -> None:
+        from learning.chunked import ChunkedTransformer
+
+        self.config, self.data, self.out, self.device = config, data, out, device
+        self.dist = dist or Distributed()
+        if self.dist.world > 1:
+            raise ConfigError("the chunked family trains in one process (no torchrun)")
+        torch.manual_seed(config.train.seed)
+        self.policy = ChunkedTransformer(config.model).to(device)
+        self.model = self.policy
+        self.start_epoch, self.best_val, self.history = 0, math.inf, []
+        self.last_future_loss = self.epoch_future_loss = 0.0
+        self.last_reconstruction_loss = self.epoch_reconstruction_loss = 0.0
+        self.last_grad_norm, self.epoch_grad_norms = 0.0, []
+        self.norm = normalisation(data, config.train.std_floor)
+        if resume:
+            self._resume()
+        else:
+            for key, value in self.norm.items():
+                getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+        cfg = config.train
+        # fused: one kernel for every parameter, about 1.6x the steps/s of the per-tensor loop
+        # on 2 CPU cores (BENCHMARKS.md); the same update rule.
+        self.optimizer = torch.optim.AdamW(
+            self.policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True
+        )
+        if resume:
+            self.optimizer.load_state_dict(self._resume_state["optimizer"])
+        self.frames = torch.as_tensor(data.frames, device=device)
+        self.inputs = torch.as_tensor(data.inputs, device=device)
+        self.targets = torch.as_tensor(data.targets, device=device)
+        self.image_index = torch.as_tensor(data.image_index, device=device)
+        self.lengths = torch.as_tensor(data.lengths, device=device)
+        self.train_samples = valid_samples(data, "train")
+        val = valid_samples(data, "val")
+        if len(self.train_samples) < cfg.batch_size:
+            raise ConfigError(
+                f"{len(self.train_samples)} training samples are fewer than one batch "
+                f"({cfg.batch_size}); collect more demonstrations or lower the batch size"
+            )
+        val = val if len(val) else self.train_samples
+        pick = seeds.stream(cfg.seed, 1 << 20).permutation(len(val))[: cfg.val_samples]
+        self.val_samples = val[np.sort(pick)]
+
+    # ------------------------------------------------------------------------------ steps
+    def steps_per_epoch(self) -> int:
+        cfg = self.config.train
+        n = cfg.samples_per_epoch or len(self.train_samples)
+        return max(1, n // cfg.batch_size)
+
+    def learning_rate(self, epoch: int, step: int) -> float:
+        """Linear warm-up over ``warmup_steps``, then cosine to 0 at the run's last step
+        (``lr_schedule = "cosine"``) or constant; a function of the global step only, so
+        ``--resume`` continues the schedule exactly."""
+        cfg = self.config.train
+        total = cfg.epochs * self.steps_per_epoch()
+        k = epoch * self.steps_per_epoch() + step
+        scale = 1.0
+        if cfg.lr_schedule == "cosine":
+            scale = 0.5 * (1.0 + math.cos(math.pi * min(k, total) / max(total, 1)))
+        if cfg.warmup_steps and k < cfg.warmup_steps:
+            scale *= (k + 1) / cfg.warmup_steps
+        return cfg.lr * scale
+
+    def epoch_order(self, epoch: int) -> np.ndarray:
+        """The epoch's samples, (steps x batch, 2) rows of (sequence, step), without
+        replacement within an epoch (``samples_per_epoch`` larger than the set repeats it)."""
+        cfg = self.config.train
+        gen = seeds.stream(cfg.seed, epoch)
+        n = self.steps_per_epoch() * cfg.batch_size
+        reps = -(-n // len(self.train_samples))
+        order = np.concatenate([gen.permutation(len(self.train_samples)) for _ in range(reps)])
+        return self.train_samples[order[:n]]
+
+    def _predict(self, samples: np.ndarray, noise: torch.Tensor | None):
+        rows = torch.as_tensor(samples[:, 0], device=self.device)
+        steps = torch.as_tensor(samples[:, 1], device=self.device)
+        x = self.inputs[rows, steps]
+        if noise is not None:
+            x = x + noise
+        frame_ids, inverse = torch.unique(self.image_index[rows, steps], return_inverse=True)
+        from learning.models import gather_rows
+
+        image_in = self.policy.image_input(self.frames[frame_ids])
+        image_in = gather_rows(image_in.flatten(1), inverse).reshape(
+            len(samples), *image_in.shape[1:]
+        )
+        pred = self.policy.forward_normalised(self.policy.normalise(x), image_in)
+        y, mask = chunk_targets(self.targets, self.lengths, rows, steps, self.config.model.chunk)
+        return pred, (y - self.policy.out_mean) / self.policy.out_std, mask
+
+    def train_step(self, epoch: int, step: int, order: np.ndarray | None = None) -> float:
+        """One optimiser step on the epoch's ``step``-th batch; returns its loss."""
+        cfg = self.config.train
+        order = self.epoch_order(epoch) if order is None else order
+        samples = order[step * cfg.batch_size : (step + 1) * cfg.batch_size]
+        gen = torch.Generator().manual_seed(seeds.noise_seed(cfg.seed, epoch, step))
+        noise = torch.randn((len(samples), 24), generator=gen) * math.sqrt(cfg.input_noise_var)
+        self.policy.train()
+        pred, target, mask = self._predict(samples, noise.to(self.device))
+        loss = masked_chunk_loss(pred, target, mask, cfg.command_loss)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate(epoch, step)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        limit = cfg.grad_clip_norm if cfg.grad_clip_norm > 0 else math.inf
+        self.last_grad_norm = float(torch.nn.utils.clip_grad_norm_(self.policy.parameters(), limit))
+        self.optimizer.step()
+        return float(loss.detach())
+
+    def train_epoch(self, epoch: int) -> float:
+        order = self.epoch_order(epoch)
+        steps = self.steps_per_epoch()
+        total, norms = 0.0, []
+        for s in range(steps):
+            total += self.train_step(epoch, s, order)
+            norms.append(self.last_grad_norm)
+        self.epoch_grad_norms = norms
+        return total / steps
+
+    @torch.no_grad()
+    def validation_loss(self) -> float:
+        """The chunk loss (``command_loss``, normalised) over the fixed validation draw."""
+        self.policy.eval()
+        losses, weights = [], []
+        for start in range(0, len(self.val_samples), 256):
+            part = self.val_samples[start : start + 256]
+            pred, target, mask = self._predict(part, None)
+            losses.append(
+                float(masked_chunk_loss(pred, target, mask, self.config.train.command_loss))
+            )
+            weights.append(float(mask.sum()))
+        return float(np.average(losses, weights=weights))
