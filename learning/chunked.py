@@ -41,7 +41,7 @@ from learning.config import ENCODERS, IMAGE_FEATURES, JOINT_FEATURES, Config, Co
 from learning.config import TrainConfig as _BaseTrainConfig
 
 IMAGE_ENTRIES = ("tokens", "first")
-CHUNKED_PRESETS = ("cpu", "gpu", "smoke")
+CHUNKED_PRESETS = ("cpu", "table", "gpu", "smoke")
 
 
 @dataclass(frozen=True)
@@ -148,12 +148,22 @@ class ChunkedTrainConfig(_BaseTrainConfig):
 
 
 def chunked_preset(name: str, encoder: str = "mlp", each_layer_input: bool = True) -> Config:
-    """``cpu``: sized for 2 cores (README: the chunked policy); ``gpu``: wider and longer;
-    ``smoke``: for tests. ``each_layer_input`` False gives ``image_entry = "first"``."""
+    """Sizes (BENCHMARKS.md: the chunked trainer, samples/s on 2 cores):
+
+    - ``cpu``: the demo's, 10 epochs x 20,000 samples (about 2 min for CNN+MLP on 2 cores);
+    - ``table``: Table I's scale, 20 epochs x 20,000 (about 4 min CNN+MLP, 8 min spatial
+      softmax on 2 cores, the 10-minute goal's margin against the machine's +-40 %);
+    - ``gpu``: wider and deeper, 40 epochs x 50,000 at batch 256;
+    - ``smoke``: for tests.
+
+    Channels of the image encoders are half the LSTM presets' (8, 16, 16): the transformer,
+    not the convolutions, carries the model, and the narrower CNN is 1.3x the samples/s.
+    ``each_layer_input`` False gives ``image_entry = "first"``."""
     entry = "tokens" if each_layer_input else "first"
-    if name == "cpu":
+    if name in ("cpu", "table"):
         model = ChunkedConfig(mlp_channels=(8, 16, 16), ss_channels=(8, 8, 8, 16))
-        train = ChunkedTrainConfig(epochs=8, batch_size=64, samples_per_epoch=20000)
+        epochs = 10 if name == "cpu" else 20
+        train = ChunkedTrainConfig(epochs=epochs, batch_size=64, samples_per_epoch=20000)
     elif name == "gpu":
         model = ChunkedConfig(d_model=256, encoder_layers=4, decoder_layers=2, feedforward=1024)
         train = ChunkedTrainConfig(epochs=40, batch_size=256, samples_per_epoch=50000)
