@@ -1,4 +1,7 @@
-"""The end-to-end pipeline behind ``make demo``: collect, train, evaluate, attribute, report."""
+"""The end-to-end pipeline behind ``make demo``: collect, train the paper's each-layer LSTM
+and the chunked transformer on the same demonstrations, evaluate both into one table,
+attribute (LSTM), record videos, report. Training is bit-reproducible for a seed and thread
+count (learning.models.gather_rows), so two demos on one machine give the same table."""
 
 from __future__ import annotations
 
@@ -42,6 +45,13 @@ class PipelineConfig:
     #: every-layer CNN+MLP from 63.6 / 45.5 % to 90.9 / 81.8 % at Table I's scale under a
     #: checkpoint rule fixed beforehand (results/tail_average); () = the default operator.
     flow_through: tuple[str, ...] = ("approach",)
+    #: Also train the chunked transformer (family ``chunked``, learning/chunked.py) on the same
+    #: demonstrations and evaluate it beside the LSTM (one table).
+    chunked: bool = True
+    #: Its preset: ``cpu`` = 10 epochs x 20,000 samples, about 2 min on 2 cores.
+    chunked_preset: str = "cpu"
+    #: Its epochs (None: the preset's); its final weights are evaluated (results/chunked).
+    chunked_epochs: int | None = None
 
 
 def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
@@ -55,7 +65,8 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     from learning.config import preset
     from learning.dataset import build_training_set
     from learning.evaluate import evaluate
-    from learning.runner import PolicyRunner
+    from learning.families import get_family
+    from learning.runner import PolicyRunner, load_policy
     from learning.train import Trainer
     from sim import GRID_POSITIONS
 
@@ -74,9 +85,13 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     )
     times["collect"] = time.perf_counter() - t0
 
+    stages = 6 if cfg.chunked else 5
     t0 = time.perf_counter()
     cap = f" (at most {cfg.train_minutes:g} min)" if cfg.train_minutes else ""
-    log(f"[2/5] training the {cfg.preset} preset for {cfg.train_epochs} epochs{cap} ...")
+    log(
+        f"[2/{stages}] training the LSTM ({cfg.preset} preset) for {cfg.train_epochs} "
+        f"epochs{cap} ..."
+    )
     data = build_training_set(out / "data")
     config = preset(cfg.preset, cfg.encoder, cfg.each_layer_input)
     run = out / "run"
@@ -85,24 +100,36 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     trainer = Trainer(config, data, run, torch.device("cpu"))
     history = trainer.run(epochs=cfg.train_epochs, max_minutes=cfg.train_minutes or None)
     times["train"] = time.perf_counter() - t0
+    policies = [run / f"{cfg.checkpoint}.pt"]
+
+    chunked_history = None
+    if cfg.chunked:
+        t0 = time.perf_counter()
+        family = get_family("chunked")
+        chunked_config = family.preset(cfg.chunked_preset, cfg.encoder, cfg.each_layer_input)
+        epochs = cfg.chunked_epochs or chunked_config.train.epochs
+        log(f"[3/{stages}] training the chunked transformer ({cfg.chunked_preset} preset) "
+            f"for {epochs} epochs{cap} ...")  # fmt: skip
+        chunked_run = out / "run_chunked"
+        chunked_run.mkdir(exist_ok=True)
+        chunked_trainer = family.trainer(chunked_config, data, chunked_run, torch.device("cpu"))
+        chunked_history = chunked_trainer.run(
+            epochs=epochs, max_minutes=cfg.train_minutes or None, progress=True
+        )
+        times["train_chunked"] = time.perf_counter() - t0
+        policies.append(chunked_run / "last.pt")
 
     t0 = time.perf_counter()
     positions = list(cfg.eval_positions or GRID_POSITIONS)
-    log(f"[3/5] evaluating {len(positions)} positions x {cfg.eval_trials} trials ...")
-    report = evaluate(
-        [run / f"{cfg.checkpoint}.pt"],
-        positions,
-        cfg.eval_trials,
-        out / "eval",
-        cfg.workers,
-        cfg.seed,
-    )
+    log(f"[{stages - 2}/{stages}] evaluating {len(policies)} policies at {len(positions)} "
+        f"positions x {cfg.eval_trials} trials ...")  # fmt: skip
+    report = evaluate(policies, positions, cfg.eval_trials, out / "eval", cfg.workers, cfg.seed)
     times["evaluate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    log("[4/5] attribution matrix ...")
+    log(f"[{stages - 1}/{stages}] attribution matrix (LSTM) ...")
     runner = PolicyRunner.load(run / f"{cfg.checkpoint}.pt")
-    policy, state = runner.policy, runner.state
+    policy = runner.policy
     rollouts = sorted((out / "eval" / "rollouts" / "model0").glob("*.npz"))
     matrix = attribution_matrix(policy, rollouts)
     np.save(out / "attribution.npy", matrix)
@@ -116,13 +143,33 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     times["attribution"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    log(f"[5/5] video of an autonomous run at position {cfg.video_position:g} ...")
-    video = EpisodeVideo(out / "autonomous.mp4", overwrite=True)
-    run_result = run_policy(policy, state, cfg.video_position, seed=cfg.seed, video=video)
-    video.finish()
+    log(f"[{stages}/{stages}] videos of autonomous runs at position {cfg.video_position:g} ...")
+    lifted = {}
+    for name, path in zip(("autonomous.mp4", "autonomous_chunked.mp4"), policies, strict=False):
+        video = EpisodeVideo(out / name, overwrite=True)
+        video_policy, video_state = load_policy(path)
+        result = run_policy(video_policy, video_state, cfg.video_position, cfg.seed, video=video)
+        video.finish()
+        lifted[name] = result.lifted
     times["video"] = time.perf_counter() - t0
 
-    model = next(iter(report["models"].values()))
+    models = list(report["models"].values())
+    totals = "; ".join(
+        f"{m['label']['encoder']} {m['label']['each_layer_input']}: {100 * m['total']:.1f} %"
+        for m in models
+    )
+    chunked_lines = []
+    if chunked_history:
+        chunked_lines = [
+            "",
+            f"Chunked transformer (`{cfg.chunked_preset}` preset, learning/chunked.py): "
+            f"{len(chunked_history)} epochs x {chunked_config.train.samples_per_epoch} samples "
+            f"in {times['train_chunked'] / 60:.1f} min; validation chunk loss (L1, normalised) "
+            f"{chunked_history[0]['val_loss']:.4g} -> {chunked_history[-1]['val_loss']:.4g}; "
+            "its final weights are evaluated.",
+            "",
+            "![chunked loss curve](run_chunked/loss.png)",
+        ]
     lines = [
         "# make demo: bilateral imitation learning, end to end",
         "",
@@ -150,15 +197,16 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         f"sequences of {data.seq_len} steps at 50 Hz.",
         "",
         "![loss curve](run/loss.png)",
+        *chunked_lines,
         "",
         "## 3. Autonomous success rate",
         "",
         (out / "eval" / "success.md").read_text(),
         "![success per position](eval/success.png)",
         "",
-        f"Total: {100 * model['total']:.1f} % lifted over {len(model['rollouts'])} rollouts.",
+        f"Lifted, over {len(models[0]['rollouts'])} rollouts each: {totals}.",
         "",
-        "## 4. Attribution matrix",
+        "## 4. Attribution matrix (LSTM)",
         "",
         "![attribution](attribution.png)",
         "",
@@ -167,8 +215,11 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         "",
         "## 5. Video",
         "",
-        f"`autonomous.mp4`: the policy at position {cfg.video_position:g} "
-        f"(lifted: {run_result.lifted}).",
+        *[
+            f"`{name}`: the {'LSTM' if name == 'autonomous.mp4' else 'chunked'} policy at "
+            f"position {cfg.video_position:g} (lifted: {was_lifted})."
+            for name, was_lifted in lifted.items()
+        ],
         "",
         "## Time per stage",
         "",

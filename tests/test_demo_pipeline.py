@@ -20,6 +20,8 @@ def test_demo_trains_its_epochs_and_reports_every_stage(tmp_path):
         eval_positions=(2.0,),
         eval_trials=1,
         workers=1,
+        chunked_preset="smoke",
+        chunked_epochs=2,
     )
     out = tmp_path / "demo"
     report = run_pipeline(out, cfg, log=lambda *_: None)
@@ -29,15 +31,21 @@ def test_demo_trains_its_epochs_and_reports_every_stage(tmp_path):
     assert ": 2 epochs in " in text and "trained 2 epochs (checkpoint `best`)" in text
     summary = json.loads((out / "data" / "summary.json").read_text())
     assert summary["total"]["episodes"] == 3
-    assert "| CNN + MLP | w/ |" in text and "Total: " in text
+    assert "| CNN + MLP | w/ |" in text and "Lifted, over 1 rollouts each: " in text
+    assert "| chunked transformer, CNN + MLP | w/ |" in text  # both families in one table
+    assert "Chunked transformer (`smoke` preset" in text and ": 2 epochs x 64 samples" in text
+    chunked_log = (out / "run_chunked" / "log.csv").read_text().strip().splitlines()
+    assert len(chunked_log) == 1 + 2
     success = json.loads((out / "eval" / "success.json").read_text())
-    (model,) = success["models"].values()
-    assert len(model["rollouts"]) == 1 and success["positions"] == [2.0]
+    lstm, chunked = success["models"].values()
+    assert lstm["label"]["family"] == "lstm" and chunked["label"]["family"] == "chunked"
+    assert len(lstm["rollouts"]) == len(chunked["rollouts"]) == 1 and success["positions"] == [2.0]
     matrix = np.load(out / "attribution.npy")
     assert matrix.ndim == 2 and matrix.shape[1] >= 56 and np.isfinite(matrix).all()
     assert (out / "autonomous.mp4").stat().st_size > 1000
+    assert (out / "autonomous_chunked.mp4").stat().st_size > 1000
     times = json.loads((out / "timings.json").read_text())
-    assert set(times) == {"collect", "train", "evaluate", "attribution", "video"}
+    assert set(times) == {"collect", "train", "train_chunked", "evaluate", "attribution", "video"}
     assert all(t > 0 for t in times.values())
 
 
