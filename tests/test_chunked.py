@@ -3,6 +3,7 @@ target, its mask, temporal ensembling, denormalisation, training, save and load,
 MuJoCo rollout through the runner."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +23,8 @@ from learning.config import Config, ConfigError
 from learning.dataset import build_training_set
 from learning.families import config_from_dict
 from learning.runner import PolicyRunner, load_policy, policy_from_checkpoint
+
+ROOT_MODELS = Path(__file__).resolve().parents[1] / "results" / "table1_flow" / "models"
 
 
 @pytest.fixture(scope="module")
@@ -271,3 +274,41 @@ def test_runner_drives_a_real_rollout_through_the_chunk_stepper(tmp_path):
     assert isinstance(runner.stepper, ChunkStepper) and runner.steps == 30
     with pytest.raises(ValueError, match="lstm family only"):
         PolicyRunner(loaded, state, image_lowpass_hz=5.0)
+
+
+def _save_random(path, seed: int, seq_len: int = 30) -> None:
+    policy = _random_policy(seed, ensemble_decay=0.3)
+    norm = {k: getattr(policy, k).tolist() for k in ("in_mean", "in_std", "out_mean", "out_std")}
+    extra = {"seq_len": seq_len, "normalisation": norm, "builder": {"lowpass_hz": 10.0}}
+    save_checkpoint(path, policy, None, _smoke(ensemble_decay=0.3), 0, extra)
+
+
+def test_a_chunked_ensemble_commands_the_mean_of_its_members_and_refuses_another_family(tmp_path):
+    """Members' chunks are averaged before the (linear) temporal ensembling, so the ensemble's
+    command is the mean of the members' commands run alone; a member of the lstm family in a
+    chunked ensemble is refused, naming the file."""
+    from learning.checkpoint import CheckpointError
+
+    for seed in (5, 6):
+        _save_random(tmp_path / f"m{seed}.pt", seed)
+    (tmp_path / "e.toml").write_text('members = ["m5.pt", "m6.pt"]\n')
+    rng = np.random.default_rng(4)
+    joints = rng.normal(0, 0.3, (8, 24))
+    frames = rng.integers(0, 256, (8, 64, 64, 3), dtype=np.uint8)
+
+    def drive(path):
+        runner = PolicyRunner(*load_policy(path))
+        runner.reset()
+        out = []
+        for q, frame in zip(joints, frames, strict=True):
+            runner.observe(q[:8], q[8:16], q[16:])
+            out.append(runner.act(frame))
+        return np.array(out)
+
+    alone = [drive(tmp_path / f"m{s}.pt") for s in (5, 6)]
+    np.testing.assert_allclose(drive(tmp_path / "e.toml"), (alone[0] + alone[1]) / 2, atol=1e-5)
+    assert np.abs(alone[0] - alone[1]).max() > 1e-3
+    lstm = ROOT_MODELS / "mlp-w-s0.pt"
+    (tmp_path / "mixed.toml").write_text(f'members = ["m5.pt", "{lstm}"]\n')
+    with pytest.raises(CheckpointError, match="family = 'lstm'"):
+        load_policy(tmp_path / "mixed.toml")
