@@ -65,6 +65,12 @@ class ChunkedConfig:
     encoder_layers: int = 2
     decoder_layers: int = 1
     feedforward: int = 512
+    #: An affine skip from the step's features to every chunk entry, per feature:
+    #: ``gain * x_norm + bias``, fitted by least squares on the training set before training
+    #: (the follower's theta and omega at t predict the leader's at t + j to a correlation of
+    #: about 1, its tau^res the leader's with the opposite sign), so the transformer learns
+    #: the chunk's departure from the present instead of the identity. False: ACT's plain head.
+    residual: bool = False
     #: Dropout in the transformer layers. 0: the short CPU schedules here stop long before
     #: overfitting the 10 phase offsets; the input noise is the regulariser (paper, Training).
     dropout: float = 0.0
@@ -228,6 +234,9 @@ class ChunkedTransformer(nn.Module):
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             init = torch.zeros if "mean" in name else torch.ones
             self.register_buffer(name, init(JOINT_FEATURES))
+        #: ``residual``: the fitted skip (normalised input -> normalised output), zero if off.
+        self.register_buffer("skip_gain", torch.zeros(JOINT_FEATURES))
+        self.register_buffer("skip_bias", torch.zeros(JOINT_FEATURES))
 
     def image_input(self, images: torch.Tensor) -> torch.Tensor:
         """(N, 64, 64, 3) uint8 -> (N, 16, d_model) image tokens (``tokens``) or the (N, 32)
@@ -254,7 +263,10 @@ class ChunkedTransformer(nn.Module):
             tokens = torch.cat([self.state_token(x_norm)[:, None], image_in], dim=1)
         memory = self.encoder(tokens + self.position)
         queries = self.queries.expand(x_norm.shape[0], -1, -1)
-        return self.head(self.norm(self.decoder(queries, memory)))
+        chunk = self.head(self.norm(self.decoder(queries, memory)))
+        if self.cfg.residual:
+            chunk = chunk + (self.skip_gain * x_norm + self.skip_bias)[:, None]
+        return chunk
 
     def normalise(self, joints_raw: torch.Tensor) -> torch.Tensor:
         return (joints_raw - self.in_mean) / self.in_std

@@ -38,6 +38,18 @@ def valid_samples(data: TrainingSet, split: str) -> np.ndarray:
     return np.concatenate(pairs) if pairs else np.zeros((0, 2), np.int64)
 
 
+def fit_skip(data: TrainingSet, norm: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per feature, the least-squares line from the normalised input at step t to the
+    normalised target at t (the leader at t + 1) over the valid training steps: (gain, bias)
+    of ChunkedConfig.residual's skip."""
+    pairs = valid_samples(data, "train")
+    x = (data.inputs[pairs[:, 0], pairs[:, 1]] - norm["in_mean"]) / norm["in_std"]
+    y = (data.targets[pairs[:, 0], pairs[:, 1]] - norm["out_mean"]) / norm["out_std"]
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    gain = (xc * yc).mean(0) / np.maximum((xc**2).mean(0), 1e-12)
+    return gain, y.mean(0) - gain * x.mean(0)
+
+
 def chunk_targets(
     targets: torch.Tensor, lengths: torch.Tensor, rows: torch.Tensor, steps: torch.Tensor, k: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -92,6 +104,10 @@ class ChunkTrainer(Trainer):
         else:
             for key, value in self.norm.items():
                 getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+            if config.model.residual:
+                gain, bias = fit_skip(data, self.norm)
+                self.policy.skip_gain.copy_(torch.as_tensor(gain, dtype=torch.float32))
+                self.policy.skip_bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
         cfg = config.train
         # fused: one kernel for every parameter, about 1.6x the steps/s of the per-tensor loop
         # on 2 CPU cores (BENCHMARKS.md); the same update rule.

@@ -1,6 +1,13 @@
 """Benchmark the policy: one inference step, full-sequence training, and the autonomous loop.
 
     python tools/bench_policy.py --json FILE [--force] [--preset paper]
+    python tools/bench_policy.py --family chunked --threads 2 --json FILE
+
+The chunked family (``--family chunked``, its ``cpu`` preset): ``step_latency_ms`` of one 50 Hz
+step through :class:`learning.chunked.ChunkStepper` (a chunk predicted and blended, batch 1)
+per encoder and image entry, ``train_samples_per_s`` of its trainer on a synthetic training set
+of the demo's shape, and ``autonomous_realtime_factor``; the LSTM's step at its ``cpu`` preset
+is measured in the same run as the baseline (``lstm_cpu_step_latency_ms``).
 
 - ``step_latency_ms``: one 50 Hz policy step (encoder + LSTM, batch 1) with ``Policy.step``
   (concatenated weights, one addmm per layer), against a straightforward step through the six
@@ -150,16 +157,100 @@ def bench_autonomous(policy: Policy, steps: int = 475) -> dict:
     }
 
 
+def bench_chunked(preset_name: str = "cpu") -> dict:
+    """The chunked family's step, training throughput and autonomous loop (module docstring)."""
+    import numpy as np
+
+    from learning.chunked import ChunkedTransformer, ChunkStepper, chunked_preset
+
+    result = {}
+    features = np.random.default_rng(0).normal(0, 1, 24)
+    frame = np.random.default_rng(1).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    for encoder, key in (("mlp", "mlp"), ("spatial-softmax", "ss")):
+        for each, entry in ((True, "tokens"), (False, "first")):
+            policy = ChunkedTransformer(chunked_preset(preset_name, encoder, each).model).eval()
+            stepper = ChunkStepper([policy])
+            with torch.inference_mode():
+                latency = _best(lambda s=stepper: s.act(features, frame), 5, 40)
+            result[f"{key}_{entry}_step_latency_ms"] = latency * 1e3
+    lstm = Policy(preset("cpu", "mlp").model).eval()
+    lstm.fuse()
+    result["lstm_cpu_step_latency_ms"] = bench_step(lstm)["step_latency_ms"]
+    result.update(_chunked_train_rate(preset_name))
+    from learning.autonomous import run_policy
+
+    policy = ChunkedTransformer(chunked_preset(preset_name).model).eval()
+    state = {"seq_len": 475, "builder": {}, "family": "chunked", "config": {}}
+    run_policy(policy, state | {"seq_len": 10}, 2.0)  # warm-up (GL context, caches)
+    t0 = time.perf_counter()
+    run = run_policy(policy, state, 2.0)
+    result["autonomous_realtime_factor"] = run.report["duration_s"] / (time.perf_counter() - t0)
+    return result
+
+
+def _chunked_train_rate(preset_name: str, steps: int = 20) -> dict:
+    """Training samples/s of the chunked trainer per encoder on a synthetic training set of
+    the demo's shape (120 sequences of 475 steps, a frame per step)."""
+    import tempfile
+
+    import numpy as np
+
+    from learning.chunked import chunked_preset
+    from learning.chunked_train import ChunkTrainer
+    from learning.dataset import TrainingSet
+
+    rng = np.random.default_rng(0)
+    n, t = 120, 475
+    frames = rng.integers(0, 256, (n * t // 10, 64, 64, 3), dtype=np.uint8)
+    data = TrainingSet(
+        inputs=rng.normal(0, 1, (n, t, 24)).astype(np.float32),
+        targets=rng.normal(0, 1, (n, t, 24)).astype(np.float32),
+        image_index=rng.integers(0, len(frames), (n, t)),
+        frames=frames,
+        lengths=np.full(n, t),
+        split=np.array(["train"] * (n - 10) + ["val"] * 10),
+        episode=np.arange(n) // 10,
+        offset=np.arange(n) % 10,
+        seq_len=t,
+    )
+    out = {}
+    for encoder, key in (("mlp", "mlp"), ("spatial-softmax", "ss")):
+        config = chunked_preset(preset_name, encoder)
+        with tempfile.TemporaryDirectory() as tmp:
+            trainer = ChunkTrainer(config, data, Path(tmp), torch.device("cpu"))
+            order = trainer.epoch_order(0)
+            for s in range(3):
+                trainer.train_step(0, s, order)
+            t0 = time.perf_counter()
+            for s in range(3, 3 + steps):
+                trainer.train_step(0, s, order)
+            seconds = (time.perf_counter() - t0) / steps
+        out[f"{key}_train_samples_per_s"] = config.train.batch_size / seconds
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Benchmark the policy.")
     add_output_flags(parser)
-    parser.add_argument("--preset", default="paper", choices=["paper", "cpu", "smoke"])
+    parser.add_argument("--preset", default=None, help="lstm: paper (default), cpu or smoke; "
+                        "chunked: cpu (default), table, gpu or smoke")  # fmt: skip
+    parser.add_argument("--family", default="lstm", choices=["lstm", "chunked"])
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
     args = parser.parse_args(argv)
     check_output(parser, args.json, args.force)
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.family == "chunked":
+        name = args.preset or "cpu"
+        result = {"family": "chunked", "preset": name, "torch_threads": torch.get_num_threads()}
+        result.update(bench_chunked(name))
+        write_result(args.json, result)
+        print_result(result, 44, ".4g")
+        return 0
+    args.preset = args.preset or "paper"
+    if args.preset not in ("paper", "cpu", "smoke"):
+        parser.error(f"--preset: the lstm family's are paper, cpu, smoke; got {args.preset!r}")
     result = {"preset": args.preset, "torch_threads": torch.get_num_threads()}
     for encoder in ("mlp", "spatial-softmax"):
         policy = Policy(preset(args.preset, encoder).model).eval()
