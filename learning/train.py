@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     import sys
 
     from bilateral.storage import EpisodeError
-    from learning.config import ENCODERS, PRESETS
+    from learning.config import ENCODERS
     from learning.dataset import DatasetError
     from learning.families import family_names, get_family
 
@@ -69,11 +69,12 @@ def main(argv: list[str] | None = None) -> int:
         "only the first layer; chunked: image tokens in every transformer layer (default), or "
         "the image fused into the state token only",
     )
+    presets = "; ".join(f"{n}: {'/'.join(get_family(n).presets)}" for n in family_names())
     parser.add_argument(
         "--preset",
         default="cpu",
-        help=f"sizes: lstm {'/'.join(PRESETS)} (paper: 6x400, 5000 epochs; cpu: minutes on 2 "
-        "cores); chunked cpu/gpu/smoke (default cpu)",
+        help=f"the family's sizes (default cpu) - {presets}. lstm paper: 6x400, 5000 epochs; "
+        "cpu: minutes on 2 cores (docs/policy_families.md for the chunked family's)",
     )
     parser.add_argument(
         "--config", type=Path, help="TOML overriding the preset ([model] and [train] tables)"
