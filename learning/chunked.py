@@ -109,7 +109,7 @@ class ChunkedConfig:
 
 #: TrainConfig fields the chunked trainer does not implement: they must keep their defaults.
 _LSTM_ONLY = (
-    "offsets_per_batch", "input_noise_space", "encoder_bf16", "encoder_bf16_emulated",
+    "offsets_per_batch", "encoder_bf16", "encoder_bf16_emulated",
     "encoder_chunk_frames", "encoder_compile", "clip_min_steps", "image_shift_px",
     "image_noise_var", "image_feature_noise_var", "skip_decoy_leg",
 )  # fmt: skip

@@ -3,7 +3,7 @@
 A training sample is one (sequence, step t) of the training set that learning.dataset builds
 for every family (the same low-pass filter, 10 phase offsets, normalisation and padding): the
 follower's features at t with the paper's input noise (variance ``input_noise_var`` before
-normalisation), the camera frame of t, and the chunk target = the leader at t+1 .. t+k, i.e.
+normalisation; ``input_noise_space = "normalised"``: after it), the camera frame of t, and the chunk target = the leader at t+1 .. t+k, i.e.
 ``targets[t : t+k]`` (``targets[t]`` is the leader at t+1), masked where t+j lies past the
 sequence's real length (the padding is not imitated). The loss is the L1 (ACT's; or the MSE,
 ``command_loss``) of the normalised chunk over the loss features (joint 2 excluded, as for the
@@ -186,6 +186,8 @@ class ChunkTrainer(Trainer):
         samples = order[step * cfg.batch_size : (step + 1) * cfg.batch_size]
         gen = torch.Generator().manual_seed(seeds.noise_seed(cfg.seed, epoch, step))
         noise = torch.randn((len(samples), 24), generator=gen) * math.sqrt(cfg.input_noise_var)
+        if cfg.input_noise_space == "normalised":  # the variance holds after normalisation
+            noise = noise * self.policy.in_std.cpu()
         self.policy.train()
         pred, target, mask = self._predict(samples, noise.to(self.device))
         loss = masked_chunk_loss(pred, target, mask, cfg.command_loss)
