@@ -3,8 +3,8 @@
 A training sample is one (sequence, step t) of the training set that learning.dataset builds
 for every family (the same low-pass filter, 10 phase offsets, normalisation and padding): the
 follower's features at t with the paper's input noise (variance ``input_noise_var`` before
-normalisation; ``input_noise_space = "normalised"``: after it), the camera frame of t, and the chunk target = the leader at t+1 .. t+k, i.e.
-``targets[t : t+k]`` (``targets[t]`` is the leader at t+1), masked where t+j lies past the
+normalisation; ``input_noise_space = "normalised"``: after it), the camera frame of t, and the
+chunk target = the leader at t+1 .. t+k, i.e. ``targets[t : t+k]`` (``targets[t]`` is the leader at t+1), masked where t+j lies past the
 sequence's real length (the padding is not imitated). The loss is the L1 (ACT's; or the MSE,
 ``command_loss``) of the normalised chunk over the loss features (joint 2 excluded, as for the
 LSTM), averaged over the unmasked entries.
@@ -179,17 +179,24 @@ class ChunkTrainer(Trainer):
         y, mask = chunk_targets(self.targets, self.lengths, rows, steps, self.config.model.chunk)
         return pred, (y - self.policy.out_mean) / self.policy.out_std, mask
 
+    def input_noise(self, epoch: int, step: int, n: int) -> torch.Tensor:
+        """The step's (n, 24) input noise [the features' units], from (seed, epoch, step):
+        variance ``input_noise_var`` before normalisation, or after it
+        (``input_noise_space = "normalised"``: each feature's std times 0.1 at 0.01)."""
+        cfg = self.config.train
+        gen = torch.Generator().manual_seed(seeds.noise_seed(cfg.seed, epoch, step))
+        noise = torch.randn((n, 24), generator=gen) * math.sqrt(cfg.input_noise_var)
+        if cfg.input_noise_space == "normalised":
+            noise = noise * self.policy.in_std.cpu()
+        return noise.to(self.device)
+
     def train_step(self, epoch: int, step: int, order: np.ndarray | None = None) -> float:
         """One optimiser step on the epoch's ``step``-th batch; returns its loss."""
         cfg = self.config.train
         order = self.epoch_order(epoch) if order is None else order
         samples = order[step * cfg.batch_size : (step + 1) * cfg.batch_size]
-        gen = torch.Generator().manual_seed(seeds.noise_seed(cfg.seed, epoch, step))
-        noise = torch.randn((len(samples), 24), generator=gen) * math.sqrt(cfg.input_noise_var)
-        if cfg.input_noise_space == "normalised":  # the variance holds after normalisation
-            noise = noise * self.policy.in_std.cpu()
         self.policy.train()
-        pred, target, mask = self._predict(samples, noise.to(self.device))
+        pred, target, mask = self._predict(samples, self.input_noise(epoch, step, len(samples)))
         loss = masked_chunk_loss(pred, target, mask, cfg.command_loss)
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate(epoch, step)

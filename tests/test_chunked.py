@@ -312,3 +312,15 @@ def test_a_chunked_ensemble_commands_the_mean_of_its_members_and_refuses_another
     (tmp_path / "mixed.toml").write_text(f'members = ["m5.pt", "{lstm}"]\n')
     with pytest.raises(CheckpointError, match="family = 'lstm'"):
         load_policy(tmp_path / "mixed.toml")
+
+
+@pytest.mark.parametrize("space", ["raw", "normalised"])
+def test_input_noise_has_the_configured_variance_in_its_space(data, tmp_path, space):
+    train = ChunkedTrainConfig(batch_size=8, samples_per_epoch=64, input_noise_space=space)
+    trainer = ChunkTrainer(Config(_smoke().model, train), data, tmp_path, torch.device("cpu"))
+    noise = torch.cat([trainer.input_noise(0, s, 4000) for s in range(3)])
+    scale = trainer.policy.in_std if space == "normalised" else torch.ones(24)
+    std = (noise / scale).std(0)
+    np.testing.assert_allclose(std.numpy(), 0.1, rtol=0.05)  # variance 0.01 in its space
+    assert torch.equal(trainer.input_noise(2, 1, 5), trainer.input_noise(2, 1, 5))
+    assert not torch.equal(trainer.input_noise(2, 1, 5), trainer.input_noise(2, 2, 5))
