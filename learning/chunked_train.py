@@ -5,9 +5,10 @@ for every family (the same low-pass filter, 10 phase offsets, normalisation and 
 follower's features at t with the paper's input noise (variance ``input_noise_var`` before
 normalisation; ``input_noise_space = "normalised"``: after it), the camera frame of t, and the
 chunk target = the leader at t+1 .. t+k, i.e. ``targets[t : t+k]`` (``targets[t]`` is the
-leader at t+1), masked where t+j lies past the sequence's real length (the padding is not imitated). The loss is the L1 (ACT's; or the MSE,
-``command_loss``) of the normalised chunk over the loss features (joint 2 excluded, as for the
-LSTM), averaged over the unmasked entries.
+leader at t+1), masked where t+j lies past the sequence's real length (the padding is not
+imitated). The loss is the L1 (ACT's; or the MSE, ``command_loss``) of the normalised chunk
+over the loss features (joint 2 excluded, as for the LSTM), averaged over the unmasked
+entries.
 
 Deterministic for a seed and thread count: the epoch's samples come from
 ``seeds.stream(seed, epoch)``, each step's input noise from ``seeds.noise_seed``, there is no
