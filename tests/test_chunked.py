@@ -324,3 +324,26 @@ def test_input_noise_has_the_configured_variance_in_its_space(data, tmp_path, sp
     np.testing.assert_allclose(std.numpy(), 0.1, rtol=0.05)  # variance 0.01 in its space
     assert torch.equal(trainer.input_noise(2, 1, 5), trainer.input_noise(2, 1, 5))
     assert not torch.equal(trainer.input_noise(2, 1, 5), trainer.input_noise(2, 2, 5))
+
+
+def test_residual_skip_is_fitted_on_the_training_set_and_added_to_every_chunk_entry(data, tmp_path):
+    """``residual``: gain and bias are the per-feature least-squares line from the normalised
+    input to the normalised next target (theta about +1, the torques negative: the leader
+    pushes back), and the skip adds the same line to each of the k entries."""
+    from learning.chunked_train import fit_skip
+
+    config = _smoke(residual=True)
+    trainer = ChunkTrainer(config, data, tmp_path, torch.device("cpu"))
+    gain, bias = fit_skip(data, trainer.norm)
+    np.testing.assert_allclose(trainer.policy.skip_gain, gain, rtol=1e-6)
+    moving = [0, 1, 3, 5, 6]  # joint 2 is locked, joint 4 and the gripper barely move here
+    assert np.all(gain[moving] > 0.9) and np.mean(gain[16:24] < 0) >= 0.5
+    policy = trainer.policy.eval()
+    x = torch.randn(2, 24)
+    images = torch.randint(0, 256, (2, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        with_skip = policy.forward_normalised(x, policy.image_input(images))
+        policy.cfg = ChunkedConfig(**{**policy.cfg.__dict__, "residual": False})
+        without = policy.forward_normalised(x, policy.image_input(images))
+    skip = policy.skip_gain * x + policy.skip_bias
+    np.testing.assert_allclose(with_skip - without, skip[:, None].expand_as(without), atol=1e-5)
