@@ -238,6 +238,13 @@ class ChunkedTransformer(nn.Module):
         self.register_buffer("skip_gain", torch.zeros(JOINT_FEATURES))
         self.register_buffer("skip_bias", torch.zeros(JOINT_FEATURES))
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # Checkpoints written before ``residual`` existed hold no skip: it is zero (off).
+        if not self.cfg.residual:
+            for name in ("skip_gain", "skip_bias"):
+                state_dict.setdefault(prefix + name, torch.zeros(JOINT_FEATURES))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def image_input(self, images: torch.Tensor) -> torch.Tensor:
         """(N, 64, 64, 3) uint8 -> (N, 16, d_model) image tokens (``tokens``) or the (N, 32)
         image features (``first``)."""

@@ -347,3 +347,14 @@ def test_residual_skip_is_fitted_on_the_training_set_and_added_to_every_chunk_en
         without = policy.forward_normalised(x, policy.image_input(images))
     skip = policy.skip_gain * x + policy.skip_bias
     np.testing.assert_allclose(with_skip - without, skip[:, None].expand_as(without), atol=1e-5)
+
+
+def test_a_checkpoint_without_the_skip_buffers_loads_with_the_skip_off(tmp_path):
+    policy = _random_policy(7)
+    state = {k: v for k, v in policy.state_dict().items() if not k.startswith("skip_")}
+    again = ChunkedTransformer(policy.cfg)
+    again.load_state_dict(state)
+    assert float(again.skip_gain.abs().sum() + again.skip_bias.abs().sum()) == 0.0
+    with_skip = ChunkedTransformer(_smoke(residual=True).model)
+    with pytest.raises(RuntimeError, match="skip_gain"):
+        with_skip.load_state_dict(state)  # a skip model must carry its fitted skip
