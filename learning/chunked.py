@@ -133,6 +133,10 @@ class ChunkedTrainConfig(_BaseTrainConfig):
     samples_per_epoch: int = 0
     #: Validation samples (a fixed draw from the validation sequences).
     val_samples: int = 2048
+    #: The paper's variance 0.01 after normalisation: before it (``raw``, the lstm's default)
+    #: its std of 0.1 exceeds the spread of several features, which a policy that sees one
+    #: step cannot average away as the LSTM does (results/chunked: F, 75 % against 50 %).
+    input_noise_space: str = "normalised"
 
     def validate(self) -> None:
         super().validate()
