@@ -1,10 +1,10 @@
 """``make demo``: the project's main job, end to end on the built-in simulation.
 
-Collects a small teleoperated dataset, trains the ``cpu`` preset with each-layer input for a
-fixed number of epochs, evaluates autonomous runs over the paper's 11 positions, computes the
-attribution matrix, records a video, and writes ``report.md`` into a new run directory (16.5
-minutes with the install on a 2-core AVX2 AMD EPYC, less on a faster CPU). ``--quick`` shrinks
-every stage to a couple of minutes.
+Collects a small teleoperated dataset, trains the paper's each-layer LSTM (``cpu`` preset,
+a fixed number of epochs) and the chunked transformer (family ``chunked``) on it, evaluates
+both over the paper's 11 positions in one table, computes the LSTM's attribution matrix,
+records a video of each, and writes ``report.md`` into a new run directory (README: the
+measured time). ``--quick`` shrinks every stage to a couple of minutes.
 """
 
 from __future__ import annotations
@@ -72,6 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="tiny dataset, at most 1 min of training, 3 positions (a smoke run)",
     )
+    parser.add_argument(
+        "--no-chunked",
+        action="store_true",
+        help="train and evaluate the paper's LSTM only (no chunked-transformer row)",
+    )
     add_flow_through_argument(
         parser,
         "the simulated operator passes the end of these segments without stopping (default "
@@ -87,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.train_minutes is not None and args.train_minutes <= 0:
         parser.error(f"--train-minutes: expected a positive number, got {args.train_minutes:g}")
     cfg = PipelineConfig(
-        train_epochs=args.epochs, train_minutes=args.train_minutes, flow_through=flow
+        train_epochs=args.epochs,
+        train_minutes=args.train_minutes,
+        flow_through=flow,
+        chunked=not args.no_chunked,
     )
     if args.quick:
         cfg = PipelineConfig(
@@ -98,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
             eval_positions=(0.0, 2.0, 4.0),
             eval_trials=1,
             flow_through=flow,
+            chunked=not args.no_chunked,
+            chunked_epochs=2,
         )
     print(model_summary())
     print(f"run directory: {out}")
