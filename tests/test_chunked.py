@@ -358,3 +358,27 @@ def test_a_checkpoint_without_the_skip_buffers_loads_with_the_skip_off(tmp_path)
     with_skip = ChunkedTransformer(_smoke(residual=True).model)
     with pytest.raises(RuntimeError, match="skip_gain"):
         with_skip.load_state_dict(state)  # a skip model must carry its fitted skip
+
+
+def test_bilateral_run_and_select_take_chunked_checkpoints(tmp_path):
+    """The commands through the one loading door: bilateral-run writes its report for a
+    chunked checkpoint, bilateral-select ranks two of them (short 30-step rollouts)."""
+    import json
+
+    from learning import autonomous, selection
+
+    for seed in (8, 9):
+        _save_random(tmp_path / f"c{seed}.pt", seed)
+    report = tmp_path / "run.json"
+    args = ["--policy", str(tmp_path / "c8.pt"), "--position", "2", "--json", str(report)]
+    assert autonomous.main(args) == 0
+    assert json.loads(report.read_text())["policy_steps"] == 30
+    out = tmp_path / "select"
+    args = ["--policy", str(tmp_path / "c8.pt"), str(tmp_path / "c9.pt"), "--positions", "2"]
+    args += ["--trials", "1", "--out", str(out), "--no-progress", "--workers", "1"]
+    assert selection.main(args) == 0
+    chosen = json.loads((out / "selection.json").read_text())
+    assert [r["rank"] for r in chosen["ranking"]] == [1, 2]
+    assert chosen["selected"] == chosen["ranking"][0]["path"]  # a tie: the first listed
+    success = json.loads((out / "success.json").read_text())
+    assert all(m["label"]["family"] == "chunked" for m in success["models"].values())
