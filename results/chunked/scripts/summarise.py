@@ -22,6 +22,10 @@ PARTS = {
     "B": ("Table I scale, table preset, image tokens", r"table-(mlp|ss)-w-s\d"),
     "C": ("Table I scale, CNN+MLP, image fused into the state token only", r"table-mlp-wo-s\d"),
     "D": ("demo scale, the demo's LSTM (cpu preset, 150 epochs, best)", r"demo-lstm-mlp-w-s\d"),
+    "G": (
+        "Table I scale, spatial softmax at 40 epochs (twice the table preset)",
+        r"table-ss-w-e40-s\d",
+    ),
 }
 
 
