@@ -18,11 +18,9 @@ PY
   cp "$tmp/orig" "$1"
 }
 run learning/models.py "return y * self.out_std + self.out_mean, new_state" "return y, new_state" "denormalised"
-run learning/models.py "        return y * self.out_std + self.out_mean
-
-    # ---" "        return y
-
-    # ---" "denormalised"
+run learning/models.py "            out = y * self.out_std + self.out_mean
+" "            out = y
+" "denormalised"
 run learning/runner.py "self.features = self._lowpass.step(raw)" "self.features = raw" "low_pass"
 run learning/trainer.py "            x = x + noise
 " "            x = x + noise * self.policy.in_std
