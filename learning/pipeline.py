@@ -163,7 +163,8 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
         chunked_lines = [
             "",
             f"Chunked transformer (`{cfg.chunked_preset}` preset, learning/chunked.py): "
-            f"{len(chunked_history)} epochs x {chunked_config.train.samples_per_epoch} samples "
+            f"{len(chunked_history)} epoch{'s' if len(chunked_history) != 1 else ''} x "
+            f"{chunked_config.train.samples_per_epoch} samples "
             f"in {times['train_chunked'] / 60:.1f} min; validation chunk loss (L1, normalised) "
             f"{chunked_history[0]['val_loss']:.4g} -> {chunked_history[-1]['val_loss']:.4g}; "
             "its final weights are evaluated.",
