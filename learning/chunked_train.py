@@ -24,7 +24,7 @@ import torch
 
 from learning.config import ConfigError
 from learning.dataset import TrainingSet
-from learning.trainer import LOSS_FEATURES, Distributed, Trainer, normalisation
+from learning.trainer import LOSS_FEATURES, Distributed, Trainer
 from robot_model import seeds
 
 
@@ -88,27 +88,15 @@ class ChunkTrainer(Trainer):
     ) -> None:
         from learning.chunked import ChunkedTransformer
 
-        self.config, self.data, self.out, self.device = config, data, out, device
-        self.dist = dist or Distributed()
-        if self.dist.world > 1:
+        if dist is not None and dist.world > 1:
             raise ConfigError("the chunked family trains in one process (no torchrun)")
-        torch.manual_seed(config.train.seed)
-        self.policy = ChunkedTransformer(config.model).to(device)
-        self.model = self.policy
-        self.start_epoch, self.best_val, self.history = 0, math.inf, []
-        self.last_future_loss = self.epoch_future_loss = 0.0
-        self.last_reconstruction_loss = self.epoch_reconstruction_loss = 0.0
-        self.last_grad_norm, self.epoch_grad_norms = 0.0, []
-        self.norm = normalisation(data, config.train.std_floor)
-        if resume:
-            self._resume()
-        else:
-            for key, value in self.norm.items():
-                getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
-            if config.model.residual:
-                gain, bias = fit_skip(data, self.norm)
-                self.policy.skip_gain.copy_(torch.as_tensor(gain, dtype=torch.float32))
-                self.policy.skip_bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
+        self._setup(
+            config, data, out, device, dist, resume, lambda: ChunkedTransformer(config.model)
+        )
+        if config.model.residual and not resume:
+            gain, bias = fit_skip(data, self.norm)
+            self.policy.skip_gain.copy_(torch.as_tensor(gain, dtype=torch.float32))
+            self.policy.skip_bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
         cfg = config.train
         # fused: one kernel for every parameter, about 1.6x the steps/s of the per-tensor loop
         # on 2 CPU cores (BENCHMARKS.md); the same update rule.
@@ -117,10 +105,6 @@ class ChunkTrainer(Trainer):
         )
         if resume:
             self.optimizer.load_state_dict(self._resume_state["optimizer"])
-        self.frames = torch.as_tensor(data.frames, device=device)
-        self.inputs = torch.as_tensor(data.inputs, device=device)
-        self.targets = torch.as_tensor(data.targets, device=device)
-        self.image_index = torch.as_tensor(data.image_index, device=device)
         self.lengths = torch.as_tensor(data.lengths, device=device)
         self.train_samples = valid_samples(data, "train")
         val = valid_samples(data, "val")

@@ -161,21 +161,7 @@ class Trainer:
         dist: Distributed | None = None,
         resume: bool = False,
     ) -> None:
-        self.config, self.data, self.out, self.device = config, data, out, device
-        self.dist = dist or Distributed()
-        torch.manual_seed(config.train.seed)
-        self.policy = Policy(config.model).to(device)
-        self.start_epoch, self.best_val, self.history = 0, math.inf, []
-        self.last_future_loss = self.epoch_future_loss = 0.0
-        self.last_reconstruction_loss = self.epoch_reconstruction_loss = 0.0
-        self.last_grad_norm = 0.0
-        self.epoch_grad_norms: list[float] = []
-        self.norm = normalisation(data, config.train.std_floor)
-        if resume:
-            self._resume()
-        else:
-            for key, value in self.norm.items():
-                getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+        self._setup(config, data, out, device, dist, resume, lambda: Policy(config.model))
         if config.train.encoder_compile:
             require_compiler()
         self.policy.set_training_encoder(
@@ -183,7 +169,6 @@ class Trainer:
             config.train.encoder_compile,
             round_bf16=config.train.encoder_bf16_emulated,
         )
-        self.model = self.policy
         if self.dist.world > 1:
             from torch.nn.parallel import DistributedDataParallel
 
@@ -193,10 +178,6 @@ class Trainer:
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.train.lr)
         if resume:
             self.optimizer.load_state_dict(self._resume_state["optimizer"])
-        self.frames = torch.as_tensor(data.frames, device=device)
-        self.inputs = torch.as_tensor(data.inputs, device=device)
-        self.targets = torch.as_tensor(data.targets, device=device)
-        self.image_index = torch.as_tensor(data.image_index, device=device)
         self.step_weight = None
         if config.train.skip_decoy_leg:
             if data.decoy_steps is None or not data.decoy_steps.any():
@@ -215,6 +196,31 @@ class Trainer:
                 f"global batch ({config.train.batch_size} x {self.dist.world} "
                 "ranks); collect more demonstrations or lower the batch size"
             )
+
+    def _setup(self, config, data, out, device, dist, resume: bool, build) -> None:
+        """What every family's trainer starts with: the seeded ``build()`` of its policy, the
+        training set's normalisation in the policy's buffers (or ``RUN/last.pt`` restored on
+        ``resume``), and the training set as tensors on ``device``."""
+        self.config, self.data, self.out, self.device = config, data, out, device
+        self.dist = dist or Distributed()
+        torch.manual_seed(config.train.seed)
+        self.policy = build().to(device)
+        self.model = self.policy
+        self.start_epoch, self.best_val, self.history = 0, math.inf, []
+        self.last_future_loss = self.epoch_future_loss = 0.0
+        self.last_reconstruction_loss = self.epoch_reconstruction_loss = 0.0
+        self.last_grad_norm = 0.0
+        self.epoch_grad_norms: list[float] = []
+        self.norm = normalisation(data, config.train.std_floor)
+        if resume:
+            self._resume()
+        else:
+            for key, value in self.norm.items():
+                getattr(self.policy, key).copy_(torch.as_tensor(value, dtype=torch.float32))
+        self.frames = torch.as_tensor(data.frames, device=device)
+        self.inputs = torch.as_tensor(data.inputs, device=device)
+        self.targets = torch.as_tensor(data.targets, device=device)
+        self.image_index = torch.as_tensor(data.image_index, device=device)
 
     # ----------------------------------------------------------------------------- resume
     def _resume(self) -> None:
