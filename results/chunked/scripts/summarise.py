@@ -19,7 +19,8 @@ HERE = Path(__file__).resolve().parents[1]
 PARTS = {
     "A": ("demo scale, cpu preset, noise before normalisation (as registered)", r"demo-mlp-w-s\d"),
     "A'": ("demo scale, cpu preset, noise after normalisation", r"demo-norm-mlp-w-s\d"),
-    "B": ("Table I scale, table preset, image tokens", r"table-(mlp|ss)-w-s\d"),
+    "B, CNN+MLP": ("Table I scale, table preset, image tokens", r"table-mlp-w-s\d"),
+    "B, spatial softmax": ("Table I scale, table preset, image tokens", r"table-ss-w-s\d"),
     "C": ("Table I scale, CNN+MLP, image fused into the state token only", r"table-mlp-wo-s\d"),
     "D": ("demo scale, the demo's LSTM (cpu preset, 150 epochs, best)", r"demo-lstm-mlp-w-s\d"),
     "G": (
