@@ -2,6 +2,7 @@
 target, its mask, temporal ensembling, denormalisation, training, save and load, and a real
 MuJoCo rollout through the runner."""
 
+import json
 import math
 from pathlib import Path
 
@@ -382,3 +383,18 @@ def test_bilateral_run_and_select_take_chunked_checkpoints(tmp_path):
     assert chosen["selected"] == chosen["ranking"][0]["path"]  # a tie: the first listed
     success = json.loads((out / "success.json").read_text())
     assert all(m["label"]["family"] == "chunked" for m in success["models"].values())
+
+
+@pytest.mark.parametrize("rollout", ["p+4.5_t0", "p+4.5_t3"])
+def test_the_committed_chunked_checkpoint_reproduces_its_committed_rollouts(rollout):
+    """results/chunked's CNN+MLP seed-0 model (the final weights, optimiser stripped) at the
+    position where it lifted 4 of 5 at evaluation seed 1: one lifted trial, one failed."""
+    from learning.autonomous import run_policy
+
+    results = Path(__file__).resolve().parents[1] / "results" / "chunked"
+    committed_path = results / "eval" / "table-mlp-w-s0-e1" / "rollouts" / f"{rollout}.json"
+    committed = json.loads(committed_path.read_text())
+    policy, state = load_policy(results / "models" / "table-mlp-w-s0.pt")
+    result = run_policy(policy, state, committed["position"], committed["seed"])
+    assert result.lifted == committed["lifted"]
+    assert result.placed == committed["placed"]
