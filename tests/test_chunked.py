@@ -24,6 +24,7 @@ from learning.config import Config, ConfigError
 from learning.dataset import build_training_set
 from learning.families import config_from_dict
 from learning.runner import PolicyRunner, load_policy, policy_from_checkpoint
+from tests.test_ensemble import _drive  # one episode of a runner on given inputs
 
 ROOT_MODELS = Path(__file__).resolve().parents[1] / "results" / "table1_flow" / "models"
 
@@ -298,13 +299,7 @@ def test_a_chunked_ensemble_commands_the_mean_of_its_members_and_refuses_another
     frames = rng.integers(0, 256, (8, 64, 64, 3), dtype=np.uint8)
 
     def drive(path):
-        runner = PolicyRunner(*load_policy(path))
-        runner.reset()
-        out = []
-        for q, frame in zip(joints, frames, strict=True):
-            runner.observe(q[:8], q[8:16], q[16:])
-            out.append(runner.act(frame))
-        return np.array(out)
+        return _drive(PolicyRunner(*load_policy(path)), joints, frames)
 
     alone = [drive(tmp_path / f"m{s}.pt") for s in (5, 6)]
     np.testing.assert_allclose(drive(tmp_path / "e.toml"), (alone[0] + alone[1]) / 2, atol=1e-5)
