@@ -75,8 +75,8 @@ def test_the_graph_sees_function_level_imports():
     assert "bilateral.session" in graph["bilateral.link_cli"]
 
 
-# Rollouts of results/table1_flow, made under the releases pinned in constraints.txt (MuJoCo
-# 4.1.0) on the CPU its manifest names (an AMD EPYC): two lifted with command-guard
+# Rollouts of the fixture LSTM (tests/fixtures.py), made under the releases pinned in
+# constraints.txt (MuJoCo 4.1.0) on the CPU it names (an AMD EPYC): two lifted with command-guard
 # interventions, one failed (extrapolation, 4.5). Results made before 2026-12-16 (MuJoCo 4.0.1)
 # differ under 4.1.0 in their guard-event counts. On that CPU the rollout is reproduced exactly.
 # Another CPU takes other float32 kernels in torch (another vector width), and the closed loop
@@ -91,14 +91,15 @@ def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.runner import policy_from_checkpoint
     from tools.reproduce_table1 import cpu_model
 
-    results = ROOT / "results" / "table1_flow"
-    committed = json.loads((results / "rollouts" / "mlp-w-s0" / f"{rollout}.json").read_text())
-    policy, state = policy_from_checkpoint(results / "models" / "mlp-w-s0.pt")
+    from tests.fixtures import LSTM_CHECKPOINT, LSTM_MADE_ON
+    from tests.fixtures import rollout as committed_rollout
+
+    committed = committed_rollout("lstm-ss-wo-s1", rollout)
+    policy, state = policy_from_checkpoint(LSTM_CHECKPOINT)
     result = run_policy(policy, state, committed["position"], committed["seed"])
     assert result.lifted == committed["lifted"]
     assert result.placed == committed["placed"]
-    made_on = json.loads((results / "manifest.json").read_text())["machine"]["cpu_model"]
-    if cpu_model() == made_on:
+    if cpu_model() == LSTM_MADE_ON:
         assert result.report["guard_events"] == committed["guard_events"]
         assert result.report["max_torque_over_clip"] == pytest.approx(
             committed["max_torque_over_clip"], rel=1e-9

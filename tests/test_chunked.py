@@ -24,9 +24,9 @@ from learning.config import Config, ConfigError
 from learning.dataset import build_training_set
 from learning.families import config_from_dict
 from learning.runner import PolicyRunner, load_policy, policy_from_checkpoint
+from tests.fixtures import CHUNKED_CHECKPOINT, LSTM_CHECKPOINT
+from tests.fixtures import rollout as committed_rollout
 from tests.test_ensemble import _drive  # one episode of a runner on given inputs
-
-ROOT_MODELS = Path(__file__).resolve().parents[1] / "results" / "table1_flow" / "models"
 
 
 @pytest.fixture(scope="module")
@@ -304,7 +304,7 @@ def test_a_chunked_ensemble_commands_the_mean_of_its_members_and_refuses_another
     alone = [drive(tmp_path / f"m{s}.pt") for s in (5, 6)]
     np.testing.assert_allclose(drive(tmp_path / "e.toml"), (alone[0] + alone[1]) / 2, atol=1e-5)
     assert np.abs(alone[0] - alone[1]).max() > 1e-3
-    lstm = ROOT_MODELS / "mlp-w-s0.pt"
+    lstm = LSTM_CHECKPOINT
     (tmp_path / "mixed.toml").write_text(f'members = ["m5.pt", "{lstm}"]\n')
     with pytest.raises(CheckpointError, match="family = 'lstm'"):
         load_policy(tmp_path / "mixed.toml")
@@ -386,10 +386,8 @@ def test_the_committed_chunked_checkpoint_reproduces_its_committed_rollouts(roll
     position where it lifted 4 of 5 at evaluation seed 1: one lifted trial, one failed."""
     from learning.autonomous import run_policy
 
-    results = Path(__file__).resolve().parents[1] / "results" / "chunked"
-    committed_path = results / "eval" / "table-mlp-w-s0-e1" / "rollouts" / f"{rollout}.json"
-    committed = json.loads(committed_path.read_text())
-    policy, state = load_policy(results / "models" / "table-mlp-w-s0.pt")
+    committed = committed_rollout("chunked-mlp-w-s0", rollout)
+    policy, state = load_policy(CHUNKED_CHECKPOINT)
     result = run_policy(policy, state, committed["position"], committed["seed"])
     assert result.lifted == committed["lifted"]
     assert result.placed == committed["placed"]

@@ -47,11 +47,13 @@ def test_config_round_trips_per_family_and_the_lstm_writes_no_family_key(tmp_pat
 
 
 def test_committed_lstm_checkpoints_give_the_commands_they_gave_before_families():
-    """Commands of two committed checkpoints (no ``family`` key) on fixed inputs, recorded
-    with the code before the family registry existed (tests/data): bit for bit the same."""
+    """Commands of a committed checkpoint (no ``family`` key) on fixed inputs, recorded with
+    the code before the family registry existed (tests/data): bit for bit the same. (The file
+    also holds a CNN+MLP checkpoint's commands; that checkpoint is no longer a fixture.)"""
+    from tests.fixtures import LSTM_CHECKPOINT
+
     golden = np.load(ROOT / "tests" / "data" / "lstm_commands_before_families.npz")
-    for name in ("mlp-w-s0", "ss-wo-s1"):
-        path = ROOT / "results" / "table1_flow" / "models" / f"{name}.pt"
+    for name, path in (("ss-wo-s1", LSTM_CHECKPOINT),):
         runner = PolicyRunner.load(path)
         assert "family" not in runner.state and runner.family.name == "lstm"
         runner.reset()
@@ -65,8 +67,9 @@ def test_committed_lstm_checkpoints_give_the_commands_they_gave_before_families(
 def test_checkpoint_with_an_unknown_family_is_refused_with_its_path(tmp_path):
     from learning.checkpoint import CheckpointError
 
-    src = ROOT / "results" / "table1_flow" / "models" / "mlp-w-s0.pt"
-    state = torch.load(src, weights_only=False)
+    from tests.fixtures import LSTM_CHECKPOINT
+
+    state = torch.load(LSTM_CHECKPOINT, weights_only=False)
     state["family"] = "diffusion"
     torch.save(state, tmp_path / "odd.pt")
     with pytest.raises(CheckpointError, match=r"odd\.pt: config: family: unknown policy family"):

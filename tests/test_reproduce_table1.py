@@ -626,12 +626,11 @@ def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(train
 
 def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     """--recipe recon_800 asks bilateral-train for exactly the configurations of the counted
-    runs (the committed checkpoints of results/ss800_fresh, results/ss800 and results/lstm64,
-    every field), spatial softmax 800 epochs with the preset's 96-wide LSTM and CNN+MLP 600
+    runs (the configurations of the checkpoints of results/ss800_fresh, results/ss800 and
+    results/lstm64, kept in tests/data; every field), spatial softmax 800 epochs with the preset's 96-wide LSTM and CNN+MLP 600
     with a 64-wide one, on flowing demonstrations with the tail average and no wall budget."""
-    import torch
-
     from learning.config import Config
+    from tests.fixtures import recipe_configs
 
     tool = _load_tool()
     _, proto = tool.parse(["--out", str(tmp_path), "--recipe", "recon_800"])
@@ -645,9 +644,9 @@ def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
         ("results/ss800/models/ss-w-s3-e800.pt", "ss-w", 3, 800),
         ("results/lstm64/models/mlp-w-s6-e600.pt", "mlp-w", 6, 600),
     ]
+    configs = recipe_configs()
     for path, name, seed, epochs in counted:
-        trained = torch.load(ROOT / path, map_location="cpu", weights_only=False)["config"]
-        trained = json.loads(json.dumps(Config.from_dict(trained, path).to_dict()))
+        trained = json.loads(json.dumps(Config.from_dict(configs[path], path).to_dict()))
         asked = tool.expected_config(tmp_path, proto, variants[name], seed)
         assert asked["train"]["epochs"] == epochs
         assert asked["model"]["lstm_hidden"] == (64 if name == "mlp-w" else 96)

@@ -7,15 +7,15 @@ from pathlib import Path
 import numpy as np
 
 from robot_model import seeds
+from tests.fixtures import rollout_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_rollout_seeds_are_those_of_the_committed_evaluations():
     checked = 0
-    for meta in sorted((ROOT / "results/table1/rollouts").glob("*/p*_t*.json"))[:200]:
-        r = json.loads(meta.read_text())
-        assert r["seed"] == seeds.rollout_seed(0, r["trial"], r["position"]), meta
+    for r in rollout_seeds():
+        assert r["seed"] == seeds.rollout_seed(0, r["trial"], r["position"]), r["rollout"]
         checked += 1
     assert checked >= 55
 

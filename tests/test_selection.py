@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from learning.selection import procedure_expectation, rank_candidates, rollout_names
+from tests.fixtures import LSTM_CHECKPOINT, rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,28 +79,39 @@ def test_rollout_folder_names_are_distinct():
     assert rollout_names(same) == ["0_r_average", "1_r_average"]
 
 
+def _zero_weight_copy(path: Path) -> Path:
+    """The checkpoint with every weight zeroed: its command is the demonstrations' mean."""
+    import torch
+
+    state = torch.load(LSTM_CHECKPOINT, weights_only=False)
+    state["model"] = {k: torch.zeros_like(v) for k, v in state["model"].items()}
+    torch.save(state, path)
+    return path
+
+
 def test_select_picks_the_checkpoint_that_lifts_in_real_rollouts(tmp_path):
-    """Two committed checkpoints of one recipe: at position 2, Table I's evaluation (seed 0)
-    lifted the object in all 5 trials of mlp-w-s0 and in none of mlp-w-s1. Validation there
-    (real MuJoCo rollouts of the committed weights) must pick s0, whatever the order."""
-    models = ROOT / "results" / "table1_recon" / "models"
-    table = json.loads((ROOT / "results" / "table1_recon" / "success.json").read_text())
-    rates = {Path(p).parent.name: m["positions"]["2"]["success_rate"] for p, m in
-             table["models"].items()}  # fmt: skip
-    assert rates["mlp-w-s0"] == 1.0 and rates["mlp-w-s1"] == 0.0  # the premise, committed
+    """The fixture checkpoint lifted the object at position 1 in every trial of its committed
+    evaluation (seed 0); a copy of it with zeroed weights cannot. Validation there (real MuJoCo
+    rollouts) must pick the trained one, whatever the order."""
+    assert rollout("lstm-ss-wo-s1", "p+1.0_t1")["lifted"]  # the premise, committed
+    models = tmp_path / "models"
+    models.mkdir()
+    trained = models / "trained.pt"
+    trained.write_bytes(LSTM_CHECKPOINT.read_bytes())
+    zeroed = _zero_weight_copy(models / "zeroed.pt")
     out = tmp_path / "select"
-    args = [sys.executable, "-m", "learning.selection", "--policy", str(models / "mlp-w-s1.pt"),
-            str(models / "mlp-w-s0.pt"), "--positions", "2", "--trials", "1", "--seed", "0",
+    args = [sys.executable, "-m", "learning.selection", "--policy", str(zeroed),
+            str(trained), "--positions", "1", "--trials", "1", "--seed", "0",
             "--out", str(out), "--no-progress"]  # fmt: skip
     done = subprocess.run(args, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     selection = json.loads((out / "selection.json").read_text())
-    assert Path(selection["selected"]).name == "mlp-w-s0.pt"
+    assert Path(selection["selected"]).name == "trained.pt"
     assert done.stdout.strip().splitlines()[-1] == selection["selected"]
     ranking = {Path(r["path"]).name: r for r in selection["ranking"]}
-    assert ranking["mlp-w-s0.pt"]["lifted"] == 1 and ranking["mlp-w-s1.pt"]["lifted"] == 0
-    assert ranking["mlp-w-s0.pt"]["seed"] == 0 and ranking["mlp-w-s1.pt"]["seed"] == 1
-    assert (out / "success.json").exists() and (out / "rollouts" / "mlp-w-s0").is_dir()
+    assert ranking["trained.pt"]["lifted"] == 1 and ranking["zeroed.pt"]["lifted"] == 0
+    assert ranking["trained.pt"]["seed"] == 1  # the training seed, from the checkpoint
+    assert (out / "success.json").exists() and (out / "rollouts" / "trained").is_dir()
     # Nothing on disk is overwritten without --force; --resume reuses the rollouts.
     before = (out / "selection.json").read_bytes()
     refused = subprocess.run(args, capture_output=True, text=True)
@@ -121,8 +133,7 @@ def test_select_picks_the_checkpoint_that_lifts_in_real_rollouts(tmp_path):
 def test_select_bad_input_exits_2_and_names_it(tmp_path, capsys, extra, message):
     from learning.selection import main
 
-    models = ROOT / "results" / "table1_recon" / "models"
-    names = {"a": models / "mlp-w-s0.pt", "b": models / "mlp-w-s1.pt",
+    names = {"a": LSTM_CHECKPOINT, "b": _zero_weight_copy(tmp_path / "zeroed.pt"),
              "missing": tmp_path / "missing.pt"}  # fmt: skip
     argv = [a.format(**{k: str(v) for k, v in names.items()}) for a in extra]
     try:
