@@ -23,7 +23,7 @@ format: setup
 	$(VENV)/bin/ruff check --fix .
 
 bench: setup
-	$(PY) tools/bench_sim.py --json runs/bench/sim.json --force
+	$(PY) tools/bench/bench_sim.py --json runs/bench/sim.json --force
 
 clean:
 	rm -rf runs .pytest_cache

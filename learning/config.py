@@ -75,7 +75,7 @@ class ModelConfig:
     #: TrainConfig.reconstruction_loss_weight: the spatial autoencoder of Finn et al. 2016,
     #: which the paper cites for spatial softmax. Not in the paper's training (it states the
     #: next-step MSE only): with the next-step loss alone, spatial-softmax keypoints can settle
-    #: on the arm and none on the object (tools/keypoints.py; results/image_noise), and a
+    #: on the arm and none on the object (tools/research/keypoints.py; results/image_noise), and a
     #: reconstruction needs the object's place. 0 = off (the paper). Not used at run time.
     reconstruction_size: int = 0
 

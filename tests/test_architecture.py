@@ -89,7 +89,7 @@ def test_the_graph_sees_function_level_imports():
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
     from learning.runner import policy_from_checkpoint
-    from tools.reproduce_table1 import cpu_model
+    from tools.research.reproduce_table1 import cpu_model
 
     from tests.fixtures import LSTM_CHECKPOINT, LSTM_MADE_ON
     from tests.fixtures import rollout as committed_rollout

@@ -8,18 +8,18 @@ import json
 
 import pytest
 
-from tools.bench_output import write_result
+from tools.bench.bench_output import write_result
 
 # Each benchmark with the cheapest arguments it accepts; bench_train's data need not exist,
 # since the check comes before anything is loaded.
 BENCHMARKS = [
-    ("tools.bench_sim", ["--seconds", "0.01"]),
-    ("tools.bench_controllers", ["--seconds", "0.01"]),
-    ("tools.bench_collect", ["--episodes", "1"]),
-    ("tools.bench_policy", ["--preset", "smoke"]),
-    ("tools.bench_link", ["--max-delay-ms", "0", "--step-ms", "5"]),
-    ("tools.bench_train", ["--data", "no-such-dataset", "--no-baseline"]),
-    ("tools.bench_lstm_shape", ["--shapes", "2x3", "--hidden", "96", "--repeats", "1"]),
+    ("tools.bench.bench_sim", ["--seconds", "0.01"]),
+    ("tools.bench.bench_controllers", ["--seconds", "0.01"]),
+    ("tools.bench.bench_collect", ["--episodes", "1"]),
+    ("tools.bench.bench_policy", ["--preset", "smoke"]),
+    ("tools.bench.bench_link", ["--max-delay-ms", "0", "--step-ms", "5"]),
+    ("tools.bench.bench_train", ["--data", "no-such-dataset", "--no-baseline"]),
+    ("tools.bench.bench_lstm_shape", ["--shapes", "2x3", "--hidden", "96", "--repeats", "1"]),
 ]
 
 
@@ -37,7 +37,7 @@ def test_existing_result_is_refused_before_the_benchmark(tmp_path, capsys, modul
 
 
 def test_a_folder_is_refused_even_with_force(tmp_path, capsys):
-    main = importlib.import_module("tools.bench_sim").main
+    main = importlib.import_module("tools.bench.bench_sim").main
     with pytest.raises(SystemExit) as exc:
         main(["--seconds", "0.01", "--json", str(tmp_path), "--force"])
     assert exc.value.code == 2
@@ -45,7 +45,7 @@ def test_a_folder_is_refused_even_with_force(tmp_path, capsys):
 
 
 def test_force_replaces_with_a_measured_result(tmp_path):
-    main = importlib.import_module("tools.bench_controllers").main
+    main = importlib.import_module("tools.bench.bench_controllers").main
     out = tmp_path / "nested" / "controllers.json"
     out.parent.mkdir()
     out.write_text("{}\n")
@@ -70,7 +70,7 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
 def test_lstm_shape_bench_reports_every_case_against_the_first(tmp_path):
     """Shapes at the preset's width, then the other widths at the first shape; s/epoch is the
     step's time scaled to --epoch-sequence-steps, the speed-up relative to the first case."""
-    main = importlib.import_module("tools.bench_lstm_shape").main
+    main = importlib.import_module("tools.bench.bench_lstm_shape").main
     out = tmp_path / "lstm.json"
     args = ["--shapes", "2x6", "3x4", "--hidden", "96", "8", "--repeats", "1"]
     assert main([*args, "--epoch-sequence-steps", "120", "--json", str(out)]) == 0

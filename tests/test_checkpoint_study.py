@@ -1,4 +1,4 @@
-"""tools/checkpoint_study.py on two real smoke trainings: every kept checkpoint, their average
+"""tools/research/checkpoint_study.py on two real smoke trainings: every kept checkpoint, their average
 and best are evaluated in MuJoCo at the same seeded perturbations, and tabulated per run."""
 
 import json
@@ -14,7 +14,7 @@ from learning.config import Config, preset
 from learning.dataset import build_training_set
 from learning.train import Trainer
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "checkpoint_study.py"
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "research" / "checkpoint_study.py"
 
 
 def _tool(*args):

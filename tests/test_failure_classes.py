@@ -1,4 +1,4 @@
-"""tools/failure_classes.py on rollout files written here (Pinocchio forward kinematics of the
+"""tools/research/failure_classes.py on rollout files written here (Pinocchio forward kinematics of the
 CRANE-X7): a stall above the table is told apart from a descent, and a stalled command from a
 follower that did not follow it."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "failure_classes.py"
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "research" / "failure_classes.py"
 #: Shoulder and elbow [rad] with the tool point 0.70 m (upright) and 0.006 m above the table.
 HIGH = {}
 LOW = {1: -0.9, 3: -1.5}

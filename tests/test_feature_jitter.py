@@ -1,4 +1,4 @@
-"""tools/feature_jitter.py: the per-step jump of a policy's image feature on real frames."""
+"""tools/research/feature_jitter.py: the per-step jump of a policy's image feature on real frames."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import torch
 
 from learning.config import preset
 from learning.models import Policy
-from tools.feature_jitter import main, step_jumps
+from tools.research.feature_jitter import main, step_jumps
 
 
 def test_a_still_image_gives_no_jump_and_a_moving_spot_does():

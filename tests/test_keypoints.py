@@ -1,4 +1,4 @@
-"""tools/keypoints.py: where a spatial-softmax policy's keypoints sit and what they follow."""
+"""tools/research/keypoints.py: where a spatial-softmax policy's keypoints sit and what they follow."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from learning.config import preset
 from learning.dataset import build_training_set
 from learning.models import Policy
 from learning.train import Trainer
-from tools.keypoints import KEYPOINTS, encode_keypoints, keypoint_table, main
+from tools.research.keypoints import KEYPOINTS, encode_keypoints, keypoint_table, main
 
 
 def test_the_table_tells_an_object_keypoint_from_an_arm_keypoint():

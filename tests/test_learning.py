@@ -847,12 +847,12 @@ def test_image_frames_is_checked_and_old_checkpoints_resume(data, tmp_path):
 
 
 def test_image_reliance_conditions(smoke_run, tmp_path):
-    """tools/image_reliance.py on real demonstrations (validation at 0 and 4): the copy
+    """tools/research/image_reliance.py on real demonstrations (validation at 0 and 4): the copy
     baseline is the follower's angle against the leader's next one; a live policy's loss moves
     when its images are held, a first-frame policy's does not (it already sees the first frame
     only); without validation pairs the CLI fails with exit 2 and keeps an existing file."""
     from bilateral.collect import collect
-    from tools import image_reliance
+    from tools.research import image_reliance
 
     data_dir = tmp_path / "val"
     collect(data_dir, [0.0, 4.0], 1, 1, seed=21, progress=False)
@@ -898,7 +898,7 @@ def test_object_ratio_reads_the_objects_place(smoke_run, tmp_path):
     kept epoch_NNNN.pt of a run and ``--plot`` draws them; bad input exits 2, nothing
     overwritten."""
     from bilateral.collect import collect
-    from tools import image_reliance
+    from tools.research import image_reliance
 
     data_dir = tmp_path / "val"
     collect(data_dir, [0.0, 4.0], 1, 1, seed=21, progress=False)

@@ -1,4 +1,4 @@
-"""tools/reach_error.py on rollout files written here (Pinocchio forward kinematics of the
+"""tools/research/reach_error.py on rollout files written here (Pinocchio forward kinematics of the
 CRANE-X7): the reach point is where the hand closes, the object is where the MuJoCo scene puts
 it, and a hand that follows the object has slope 1 and no error."""
 
@@ -13,7 +13,7 @@ import pytest
 
 from robot_model.dynamics import ArmDynamics
 from sim.scene import GRID_CENTER, GRID_SPACING, Scene, object_xy
-from tools.reach_error import closing_step, main, rollout_reach
+from tools.research.reach_error import closing_step, main, rollout_reach
 
 #: Shoulder and elbow [rad] with the tool point 0.006 m above the table (failure_classes test).
 LOW = {1: -0.9, 3: -1.5}
@@ -124,7 +124,7 @@ def test_slope_one_for_a_hand_that_follows_the_object_zero_for_one_motion(tmp_pa
 
 
 def test_the_tool_runs_as_a_script_from_a_checkout():
-    tool = Path(__file__).resolve().parents[1] / "tools" / "reach_error.py"
+    tool = Path(__file__).resolve().parents[1] / "tools" / "research" / "reach_error.py"
     result = subprocess.run([sys.executable, str(tool), "--help"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert "--out" in result.stdout

@@ -1,4 +1,4 @@
-"""tools/reproduce_table1.py end to end at smoke size: every stage, resume, errors."""
+"""tools/research/reproduce_table1.py end to end at smoke size: every stage, resume, errors."""
 
 import json
 import subprocess
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TOOL = ROOT / "tools" / "reproduce_table1.py"
+TOOL = ROOT / "tools" / "research" / "reproduce_table1.py"
 SMALL = ["--preset", "smoke", "--positions", "0", "4", "--per-position", "2", "--seeds", "0"]
 
 
@@ -115,7 +115,7 @@ def test_training_progress_names_the_epochs_and_the_time_left(tmp_path):
 def test_trainings_begin_seed_major_and_spatial_softmax_first_within_a_group():
     """The long spatial-softmax trainings begin first within each seed and budget group, so
     with two lanes the CNN+MLP ones fill the other; seeds and groups keep their order."""
-    from tools import reproduce_table1 as tool
+    from tools.research import reproduce_table1 as tool
 
     t1 = tool.Protocol(study="table1", seeds=(0, 1))
     names = [t1.run_name(v, s) for v, s in tool.training_jobs(t1)]
@@ -637,7 +637,7 @@ def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     assert proto.flow_through == ("approach",) and proto.detour_probability == 0.0
     assert proto.checkpoint == "average" and proto.average_last == 5
     assert proto.train_minutes == {"mlp": None, "spatial-softmax": None}
-    assert proto.recipe == str(ROOT / "tools" / "recipes" / "recon_800.toml")
+    assert proto.recipe == str(ROOT / "tools" / "research" / "recipes" / "recon_800.toml")
     variants = {v.name: v for v in tool.TABLE1}
     counted = [
         ("results/ss800_fresh/models/ss-w-s6-e800.pt", "ss-w", 6, 800),

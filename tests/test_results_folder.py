@@ -1,4 +1,4 @@
-"""tools/results_folder.py, the stages of a pre-registered results folder, in a scratch git
+"""tools/research/results_folder.py, the stages of a pre-registered results folder, in a scratch git
 repository: the pre-registration and the rollout-free figures must be committed before the
 stages that come after them, the snapshot keeps exactly what an exact resume needs and a
 restore puts it back, and the tail average is the mean of exactly the tail checkpoints (real
@@ -13,7 +13,7 @@ import torch
 from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import preset
 from learning.models import Policy
-from tools.results_folder import Folder, main, restore, snapshot
+from tools.research.results_folder import Folder, main, restore, snapshot
 
 ARGS = ["--folder", "results/wo_test", "--variant", "mlp-wo", "--seeds", "16", "17"]
 ARGS += ["--epochs", "600"]
@@ -59,7 +59,7 @@ def test_train_is_refused_until_the_pre_registration_is_committed(repo, capsys):
     assert main(["train", *ARGS, "--dry-run"]) == 0
     command = next(line for line in capsys.readouterr().out.splitlines() if line[:2] == "+ ")
     expected = (
-        "tools/reproduce_table1.py --out runs/wo_test --data runs/table1_flow/data "
+        "tools/research/reproduce_table1.py --out runs/wo_test --data runs/table1_flow/data "
         "--recipe recon_800 --variants mlp-wo --seeds 16 17 --parallel 2 --threads 1 "
         "--stages train --no-progress"
     )

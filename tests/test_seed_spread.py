@@ -1,4 +1,4 @@
-"""tools/seed_spread.py: success pooled over training seeds from bilateral-eval tables."""
+"""tools/research/seed_spread.py: success pooled over training seeds from bilateral-eval tables."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tools import seed_spread
+from tools.research import seed_spread
 
 ROOT = Path(__file__).resolve().parents[1]
 POSITIONS = [-0.5, 0.0, 0.5, 1.0]
@@ -142,7 +142,7 @@ def test_the_tool_runs_as_a_script_from_a_checkout(tmp_path):
     done = subprocess.run(
         [
             sys.executable,
-            str(ROOT / "tools/seed_spread.py"),
+            str(ROOT / "tools/research/seed_spread.py"),
             str(table),
             "--out",
             str(tmp_path / "s"),

@@ -1,4 +1,4 @@
-"""The result file of a benchmark (``tools/bench_*.py --json FILE``): checked before the
+"""The result file of a benchmark (``tools/bench/bench_*.py --json FILE``): checked before the
 benchmark runs, so a finished result is never overwritten by accident (``--force`` to
 replace it) and a refused run costs no benchmark time; written whole, so a killed write
 leaves the old file or the new one, not half of either."""

@@ -16,7 +16,7 @@ the least-squares slope of reached against object position (1 = the hand follows
 0 = one motion whatever the image) and the RMS error of the lifted and of the failed rollouts.
 Written: STEM.md (tables), STEM.json, STEM.png (reached against object position).
 
-    python tools/reach_error.py results/table1_recon/rollouts/ss-w-s0 [...] --out STEM
+    python tools/research/reach_error.py results/table1_recon/rollouts/ss-w-s0 [...] --out STEM
 """
 
 from __future__ import annotations
@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
 
 from robot_model.dynamics import ArmDynamics  # noqa: E402
 from robot_model.spec import GRIPPER  # noqa: E402
 from sim.scene import GRID_CENTER, GRID_SPACING, object_xy  # noqa: E402
-from tools.failure_classes import GRIPPER_MOVE_RAD, NO_DESCENT_Z_M  # noqa: E402
+from tools.research.failure_classes import GRIPPER_MOVE_RAD, NO_DESCENT_Z_M  # noqa: E402
 
 
 def closing_step(grip: np.ndarray) -> int | None:

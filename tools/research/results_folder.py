@@ -8,17 +8,17 @@ folders whose scripts already ran keep them: each is the record of what ran).
 
 Stages, in the order a folder runs them:
 
-- ``train``: ``tools/reproduce_table1.py --stages train`` for the variant and seeds, two
+- ``train``: ``tools/research/reproduce_table1.py --stages train`` for the variant and seeds, two
   one-thread trainings side by side by default; a run that has no ``last.pt`` is first
   restored from the folder's ``resume/`` (a fresh machine continuing a killed session).
 - ``snapshot``: copy what an exact resume needs (``last.pt``, ``log.csv``, ``train.log`` and
   the tail checkpoints) into ``resume/`` (not committed: see .gitignore).
 - ``average``: the recipe's tail average (the last ``--tail`` epochs every ``--every``,
   ``bilateral-average``) of each run to ``models/VARIANT-sSEED-eEPOCHS.pt`` and their object
-  ratio (``tools/image_reliance.py``) to ``object_ratio/prediction_eEPOCHS.json``; commit
+  ratio (``tools/research/image_reliance.py``) to ``object_ratio/prediction_eEPOCHS.json``; commit
   both before ``eval``.
 - ``eval``: Table I's 11 positions x ``--trials`` at ``--eval-seed`` (``bilateral-eval``),
-  then ``tools/failure_classes.py`` and ``tools/reach_error.py`` on the rollouts. Refused
+  then ``tools/research/failure_classes.py`` and ``tools/research/reach_error.py`` on the rollouts. Refused
   until the averages and their object ratio are committed, so the rollouts cannot be seen
   before the rollout-free figures are on record.
 - ``validate``: the averages at the training positions (``bilateral-select``).
@@ -28,7 +28,7 @@ Stages, in the order a folder runs them:
 The folder's ``README.md`` (the pre-registration) must be committed before ``train``.
 ``--dry-run`` prints the commands without running them. Run from the repository root.
 
-    python tools/results_folder.py train --folder results/mlp64_wo_fresh --variant mlp-wo \\
+    python tools/research/results_folder.py train --folder results/mlp64_wo_fresh --variant mlp-wo \\
         --seeds 16 17 --epochs 600
 """
 
@@ -146,7 +146,7 @@ def train(f: Folder, dry_run: bool) -> None:
     _run(
         [
             sys.executable,
-            "tools/reproduce_table1.py",
+            "tools/research/reproduce_table1.py",
             "--out",
             str(f.out),
             "--data",
@@ -219,7 +219,7 @@ def average(f: Folder, dry_run: bool) -> None:
     _run(
         [
             sys.executable,
-            "tools/image_reliance.py",
+            "tools/research/image_reliance.py",
             "--data",
             str(f.data),
             "--policy",
@@ -266,13 +266,13 @@ def evaluate(f: Folder, dry_run: bool) -> None:
         if not dry_run:
             classes.unlink(missing_ok=True)
         _run(
-            [sys.executable, "tools/failure_classes.py", *map(str, named), "--json", str(classes)],
+            [sys.executable, "tools/research/failure_classes.py", *map(str, named), "--json", str(classes)],
             dry_run,
         )
         _run(
             [
                 sys.executable,
-                "tools/reach_error.py",
+                "tools/research/reach_error.py",
                 *map(str, named),
                 "--out",
                 str(f.folder / "reach_error" / f"e{f.epochs}"),

@@ -17,7 +17,7 @@ about 0.6 s). Of the ``descends and closes, not lifted`` failures it counts the
 6 cm, the gripper is still above 0.3 rad (a closed grip on the 4 cm object stops at 0.19-0.25
 rad; a close on air goes below 0.1), i.e. the arm lifted before the fingers held anything.
 
-    python tools/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
+    python tools/research/failure_classes.py results/open_questions/rollouts/mlp-w-s0 [...]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Benchmark the simulation: physics of both arms per 500 Hz tick, and the 64x64 camera.
 
-    python tools/bench_sim.py --json FILE [--force] [--seconds 10]
+    python tools/bench/bench_sim.py --json FILE [--force] [--seconds 10]
 
 Physics: both arms held by Pinocchio gravity-compensation torques, the object resting on the
 table. ``physics_realtime_factor`` is simulated time over wall time for the MuJoCo step alone;
@@ -27,8 +27,8 @@ from robot_model.dynamics import ArmDynamics  # noqa: E402
 from sim.render import Camera  # noqa: E402
 from sim.scene import CONTROL_PERIOD, Scene  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+from tools.bench.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 
 def bench(seconds: float = 10.0, frames: int = 500, repeats: int = 5) -> dict:

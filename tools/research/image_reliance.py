@@ -24,9 +24,9 @@ that do not gave 0.93-1.05, one exception aside (results/object_ratio): a rollou
 seconds of CPU, that a run has started to use the image. ``--run`` computes it for every kept
 ``epoch_NNNN.pt`` of a training run (also while it trains), ``--plot`` draws it over epochs.
 
-    python tools/image_reliance.py --data results/table1/data \
+    python tools/research/image_reliance.py --data results/table1/data \
         --policy results/table1/models/mlp-w-s0.pt results/table1/models/mlp-wo-s0.pt
-    python tools/image_reliance.py --data runs/table1_flow/data \
+    python tools/research/image_reliance.py --data runs/table1_flow/data \
         --run runs/ss800_fresh/runs/ss-w-s5 --plot s5_object_ratio.png
 """
 

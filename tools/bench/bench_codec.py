@@ -1,12 +1,12 @@
 """Encode + decode time of one message through the frame codec (best of 3 x 1000).
 
-python tools/bench_codec.py LABEL
+python tools/bench/bench_codec.py LABEL
 """
 
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
 
 import time  # noqa: E402
 

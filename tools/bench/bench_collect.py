@@ -1,6 +1,6 @@
 """Benchmark demonstration collection: simulated seconds per wall-clock second.
 
-    python tools/bench_collect.py --json FILE [--force] [--episodes 6]
+    python tools/bench/bench_collect.py --json FILE [--force] [--episodes 6]
 
 Runs ``bilateral.collect.collect`` (teleoperated demonstrations with the 500 Hz logger, the
 50 Hz 64x64 camera and HDF5 writing) into a temporary directory, and, in the same run, the same
@@ -25,8 +25,8 @@ from bilateral.collect import collect, run_demonstration  # noqa: E402
 from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+from tools.bench.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 POSITIONS = [0.0, 2.0, 4.0]
 

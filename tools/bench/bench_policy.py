@@ -1,7 +1,7 @@
 """Benchmark the policy: one inference step, full-sequence training, and the autonomous loop.
 
-    python tools/bench_policy.py --json FILE [--force] [--preset paper]
-    python tools/bench_policy.py --family chunked --threads 2 --json FILE
+    python tools/bench/bench_policy.py --json FILE [--force] [--preset paper]
+    python tools/bench/bench_policy.py --family chunked --threads 2 --json FILE
 
 The chunked family (``--family chunked``, its ``cpu`` preset): ``step_latency_ms`` of one 50 Hz
 step through :class:`learning.chunked.ChunkStepper` (a chunk predicted and blended, batch 1)
@@ -37,8 +37,8 @@ import torch  # noqa: E402
 from learning.config import preset  # noqa: E402
 from learning.models import Policy  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+from tools.bench.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 
 def _best(fn, repeats: int, inner: int, warmup: int = 3) -> float:

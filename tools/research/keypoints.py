@@ -19,7 +19,7 @@ and draws ``--out``.png: one demonstration per position (rows) at a few times (c
 the keypoints on the frame. With ``--rollouts DIR`` (bilateral-eval's rollouts of the same
 policy) the rows are those rollouts instead, and the table is computed on their frames too.
 
-    python tools/keypoints.py --policy results/table1_flow/models/ss-w-s1.pt \
+    python tools/research/keypoints.py --policy results/table1_flow/models/ss-w-s1.pt \
         --data runs/table1_flow/data --out keypoints_ss-w-s1
 """
 

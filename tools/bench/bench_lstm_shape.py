@@ -1,6 +1,6 @@
 """Benchmark the each-layer LSTM alone: does a batch's shape or the width buy CPU training time?
 
-    python tools/bench_lstm_shape.py --json FILE [--force] [--threads 1]
+    python tools/bench/bench_lstm_shape.py --json FILE [--force] [--threads 1]
         [--shapes 20x461 40x461 ...] [--hidden 96 64 48] [--repeats 3]
 
 The ``table1`` preset's CNN+MLP trainer spends most of a step in the six LSTM layers (461
@@ -28,10 +28,10 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
 from learning.config import preset  # noqa: E402
 from learning.models import IMAGE_FEATURES, JOINT_FEATURES, EachLayerLSTM  # noqa: E402
-from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
+from tools.bench.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 DEFAULT_SHAPES = ("20x461", "40x461", "60x154", "100x93", "200x47")
 DEFAULT_HIDDEN = (96, 64, 48)

@@ -1,6 +1,6 @@
 """Benchmark the leader-follower link and sweep the communication delay.
 
-    python tools/bench_link.py --json FILE [--force] [--max-delay-ms 50] [--step-ms 5]
+    python tools/bench/bench_link.py --json FILE [--force] [--max-delay-ms 50] [--step-ms 5]
 
 - ``link_us_per_tick``: the extra cost per 2 ms tick of exchanging both arms' responses over
   CAN-FD on python-can's ``virtual`` bus, against the in-process link, measured on the whole
@@ -38,8 +38,8 @@ from bilateral.recorder import EpisodeRecorder  # noqa: E402
 from bilateral.session import BilateralSession  # noqa: E402
 from bilateral.task import START_POSE  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-from tools.bench_output import add_output_flags, check_output, write_result  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+from tools.bench.bench_output import add_output_flags, check_output, write_result  # noqa: E402
 
 
 def tick_cost(seconds: float = 4.0, repeats: int = 3) -> dict:

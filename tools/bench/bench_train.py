@@ -1,8 +1,8 @@
 """Benchmark the trainer: seconds per epoch, today's code against a baseline commit, same data.
 
-    python tools/bench_train.py --data DATASET [--baseline COMMIT] [--steps N]
+    python tools/bench/bench_train.py --data DATASET [--baseline COMMIT] [--steps N]
         [--json FILE] [--force]
-    python tools/bench_train.py --data DATASET --preset paper --device cuda --epochs-total 5000
+    python tools/bench/bench_train.py --data DATASET --preset paper --device cuda --epochs-total 5000
 
 The baseline trainer is the ``learning`` package of ``--baseline`` (default: the commit before
 the Table I work), extracted with ``git show`` into a temporary package and run on the same
@@ -48,11 +48,11 @@ from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tools.bench_output import add_output_flags, check_output, write_result  # noqa: E402
+from tools.bench.bench_output import add_output_flags, check_output, write_result  # noqa: E402
 
 DEFAULT_BASELINE = "60b3791"
 

@@ -14,7 +14,7 @@ positions, trials and seeded perturbations, then writes:
 
 Finished rollouts are reused when run again (``--out`` is resumable).
 
-    python tools/checkpoint_study.py --out results/tail_average/eval --eval-seed 2 \\
+    python tools/research/checkpoint_study.py --out results/tail_average/eval --eval-seed 2 \\
         --run flowing-s0=runs/tail_flow/runs/mlp-w-s0 default-s0=runs/tail_default/runs/mlp-w-s0
 """
 
@@ -34,7 +34,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
@@ -237,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--run: names repeat ({' '.join(names)})")
     from learning.checkpoint import CheckpointError
     from learning.evaluate import Interrupted, evaluate
-    from tools.reproduce_table1 import git_commit
+    from tools.research.reproduce_table1 import git_commit
 
     rows = []
     try:

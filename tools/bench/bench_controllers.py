@@ -1,6 +1,6 @@
 """Benchmark the controllers and the whole simulated bilateral loop.
 
-    python tools/bench_controllers.py --json FILE [--force] [--seconds 10]
+    python tools/bench/bench_controllers.py --json FILE [--force] [--seconds 10]
 
 ``controller_us_per_tick``: the 4-channel bilateral update of both arms per 2 ms tick
 (pseudo-derivative, DOB, RFOB with one Pinocchio RNEA per arm, the law, safety), fed with
@@ -28,8 +28,8 @@ from controllers.hybrid import FourChannelBilateral  # noqa: E402
 from controllers.params import ControllerParams  # noqa: E402
 from robot_model.kinematics import READY_POSE  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-from tools.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+from tools.bench.bench_output import add_output_flags, check_output, print_result, write_result  # noqa: E402
 
 AMPLITUDE = np.array([0.3, 0.25, 0.0, 0.3, 0.4, 0.3, 0.4, 0.3])
 OMEGA = np.divide(0.5, AMPLITUDE, out=np.zeros(8), where=AMPLITUDE > 0)

@@ -33,12 +33,12 @@ Which checkpoint is evaluated is fixed before the evaluation (``--checkpoint``, 
 ``last``: the paper argues that a low next-step validation loss can mean the model ignores the
 image, so the best-validation checkpoint is not preferred a priori).
 
-``--recipe NAME`` takes the protocol's settings from ``tools/recipes/NAME.toml`` (flags given
+``--recipe NAME`` takes the protocol's settings from ``tools/research/recipes/NAME.toml`` (flags given
 beside it override them); ``recon_800`` is the project's recipe (README: Where the goal stands).
 
-    python tools/reproduce_table1.py --out results/table1            # CPU preset `table1`
-    python tools/reproduce_table1.py --out runs/recipe --recipe recon_800
-    python tools/reproduce_table1.py --out runs/paper --preset paper  # the paper's sizes, GPU
+    python tools/research/reproduce_table1.py --out results/table1            # CPU preset `table1`
+    python tools/research/reproduce_table1.py --out runs/recipe --recipe recon_800
+    python tools/research/reproduce_table1.py --out runs/paper --preset paper  # the paper's sizes, GPU
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
@@ -351,7 +351,7 @@ class Protocol:
     #: Epochs per training by encoder ("mlp", "spatial-softmax"); an encoder not named (or
     #: None) trains the preset's.
     epochs: dict = field(default_factory=dict)
-    #: The recipe file the settings came from (``--recipe``; tools/recipes/), or None.
+    #: The recipe file the settings came from (``--recipe``; tools/research/recipes/), or None.
     recipe: str | None = None
     #: TOML overriding the preset, by encoder ("mlp", "spatial-softmax"); an encoder not
     #: named (or None) trains the preset's own settings.
@@ -1072,7 +1072,7 @@ def stage_ensemble(out: Path, proto: Protocol, runs: list[Path], manifest: Manif
         text = ensemble_text(
             path,
             members,
-            f"tools/reproduce_table1.py stage ensemble: {variant.name}, training seeds "
+            f"tools/research/reproduce_table1.py stage ensemble: {variant.name}, training seeds "
             f"{', '.join(map(str, seeds))}\n(every finished seed; each member is {rule})",
         )
         if not path.exists() or path.read_text() != text:
@@ -1262,7 +1262,7 @@ def write_report(out: Path, proto: Protocol, runs: list[Path], manifest: Manifes
         f"# {title}",
         "",
         f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
-        f"`tools/reproduce_table1.py --study {proto.study}` (commit `{git_commit()}`); every "
+        f"`tools/research/reproduce_table1.py --study {proto.study}` (commit `{git_commit()}`); every "
         "command, setting and stage time is in `manifest.json`.",
         "",
         f"Protocol: {summary['total']['episodes']} teleoperated demonstrations at positions "
@@ -1651,7 +1651,7 @@ def _copy_ensembles(out: Path, models: Path) -> None:
 
 # --------------------------------------------------------------------------------- CLI
 #: Committed protocol recipes, ``--recipe NAME`` = ``RECIPES_DIR/NAME.toml``.
-RECIPES_DIR = ROOT / "tools" / "recipes"
+RECIPES_DIR = ROOT / "tools" / "research" / "recipes"
 ENCODERS = ("mlp", "spatial-softmax")
 
 
@@ -1803,7 +1803,7 @@ def _build_parser(cls: type[argparse.ArgumentParser] = argparse.ArgumentParser):
         "--recipe",
         metavar="NAME|FILE",
         help="take the protocol's settings from a recipe (a TOML file, or the name of one in "
-        f"tools/recipes: {recipes}); a flag given as well overrides the recipe's value. "
+        f"tools/research/recipes: {recipes}); a flag given as well overrides the recipe's value. "
         "recon_800 is the project's recipe (README: Where the goal stands): flowing "
         "demonstrations, reconstruction loss, gradient clip, float32 encoder, the tail "
         "average, CNN+MLP 600 epochs with a 64-wide LSTM and CNN+spatial softmax 800 with the "

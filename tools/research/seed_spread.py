@@ -3,7 +3,7 @@
 table.
 
 A model's training seed is read from its run folder's name, ``<model>-s<seed>`` (the names
-``tools/reproduce_table1.py`` gives), e.g. ``results/table1_recon/runs/mlp-w-s0/average.pt`` is
+``tools/research/reproduce_table1.py`` gives), e.g. ``results/table1_recon/runs/mlp-w-s0/average.pt`` is
 model ``mlp-w``, seed 0, or from a committed checkpoint's name ``<model>-s<seed>-e<epochs>``
 (``results/lstm64/models/mlp-w-s6-e600.pt``). Per model: each seed's success, the mean, the
 sample standard deviation and the range over seeds, the per-position mean and minimum over
@@ -17,7 +17,7 @@ with every seed beside it). ``--paper`` puts the paper's Table I beside the mode
 for (named ``mlp-wo``, ``mlp-w``, ``ss-wo``, ``ss-w``): a column, rows per position, and one
 panel per model with the paper's row dashed.
 
-    python tools/seed_spread.py results/table1_recon/success.json \\
+    python tools/research/seed_spread.py results/table1_recon/success.json \\
         results/table1_seeds/success.json --out results/table1_seeds/spread
 """
 
@@ -34,7 +34,7 @@ import numpy as np
 
 # <model>-s<seed>, or a committed checkpoint's <model>-s<seed>-e<epochs> (mlp-w-s6-e600.pt)
 RUN_NAME = re.compile(r"^(?P<model>.+)-s(?P<seed>\d+)(?:-e\d+)?$")
-#: Run names (tools/reproduce_table1.py's variants) with a row in the paper's Table I.
+#: Run names (tools/research/reproduce_table1.py's variants) with a row in the paper's Table I.
 PAPER_ROWS = {
     "mlp-wo": ("mlp", False),
     "mlp-w": ("mlp", True),
@@ -75,7 +75,7 @@ def run_identity(checkpoint: str) -> tuple[str, int]:
             return match["model"], int(match["seed"])
     raise SpreadError(
         f"cannot tell the training seed of {checkpoint}: its run folder should be named "
-        "<model>-s<seed> (as tools/reproduce_table1.py names runs)"
+        "<model>-s<seed> (as tools/research/reproduce_table1.py names runs)"
     )
 
 
