@@ -152,8 +152,8 @@ def plan_collection(positions, per_position: int, val_per_position: int) -> list
 
 def add_flow_through_argument(parser, help_text: str, default: tuple[str, ...] = ()) -> None:
     """The ``--flow-through SEGMENT...`` option of the commands that collect demonstrations
-    (bilateral-collect, tools/research/reproduce_table1.py, tools/demo.py); ``help_text`` says what it
-    does there. With a ``default``, a bare ``--flow-through`` (no segment) means none."""
+    (bilateral-collect, tools/research/reproduce_table1.py, tools/demo.py); ``help_text`` says
+    what it does there. With a ``default``, a bare ``--flow-through`` (no segment) means none."""
     parser.add_argument(
         "--flow-through",
         nargs="*" if default else "+",

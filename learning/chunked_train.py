@@ -24,7 +24,8 @@ import torch
 
 from learning.config import ConfigError
 from learning.dataset import TrainingSet
-from learning.trainer import LOSS_FEATURES, Distributed, Trainer
+from learning.devices import Distributed
+from learning.trainer import LOSS_FEATURES, Trainer
 from robot_model import seeds
 
 

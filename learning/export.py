@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -55,6 +54,7 @@ from learning.dataset import (
     episode_sequences,
     read_readable,
 )
+from learning.video_io import VideoFile, codec_name, read_video  # noqa: F401  (read_video: API)
 from robot_model import spec
 from robot_model.timing import CAMERA_RATE_HZ
 
@@ -180,7 +180,7 @@ def _features(config: ExportConfig, frame_shape: tuple[int, int, int]) -> dict:
             "info": {
                 "video.height": h,
                 "video.width": w,
-                "video.codec": _codec_name(config.vcodec),
+                "video.codec": codec_name(config.vcodec),
                 "video.pix_fmt": config.pix_fmt,
                 "video.is_depth_map": False,
                 "video.fps": FPS,
@@ -201,12 +201,6 @@ def _features(config: ExportConfig, frame_shape: tuple[int, int, int]) -> dict:
     }
 
 
-def _codec_name(vcodec: str) -> str:
-    return {"libsvtav1": "av1", "libaom-av1": "av1", "libx264": "h264", "libx265": "hevc"}.get(
-        vcodec, vcodec
-    )
-
-
 def _chunk_file(n: int) -> tuple[int, int]:
     return n // CHUNKS_SIZE, n % CHUNKS_SIZE
 
@@ -215,43 +209,6 @@ def _path(kind: str, chunk: int, file: int, key: str = "") -> str:
     if kind == "video":
         return f"videos/{key}/chunk-{chunk:03d}/file-{file:03d}.mp4"
     return f"{kind}/chunk-{chunk:03d}/file-{file:03d}.parquet"
-
-
-class _VideoFile:
-    """Frames piped to ffmpeg (imageio-ffmpeg's binary), one file for many episodes."""
-
-    def __init__(self, path: Path, config: ExportConfig, shape: tuple[int, int, int]) -> None:
-        import imageio_ffmpeg
-
-        path.parent.mkdir(parents=True, exist_ok=True)
-        h, w, _ = shape
-        params = ["-g", str(config.gop), "-crf", str(config.crf)]
-        if config.vcodec == "libsvtav1":
-            params += ["-preset", "8", "-svtav1-params", "lp=1"]  # one thread: CPU-friendly
-        self.path = path
-        # SVT-AV1 prints its banner to stderr unless told otherwise; inherited by ffmpeg.
-        os.environ.setdefault("SVT_LOG", "1")
-        self._gen = imageio_ffmpeg.write_frames(
-            str(path),
-            (w, h),
-            fps=FPS,
-            codec=config.vcodec,
-            pix_fmt_in="rgb24",
-            pix_fmt_out=config.pix_fmt,
-            macro_block_size=1,
-            output_params=params,
-            ffmpeg_log_level="error",
-        )
-        self._gen.send(None)
-        self.frames = 0
-
-    def add(self, frames: np.ndarray) -> None:
-        for frame in frames:
-            self._gen.send(np.ascontiguousarray(frame))
-        self.frames += len(frames)
-
-    def close(self) -> None:
-        self._gen.close()
 
 
 def _write_parquet(path: Path, columns: dict, pandas_index: str | None = None) -> None:
@@ -342,9 +299,7 @@ def export_lerobot(
                 file_no, file_from, video = file_no + 1, index, None
             chunk, file = _chunk_file(file_no)
             if video is None:
-                video = _VideoFile(
-                    tmp / _path("video", chunk, file, IMAGE_KEY), config, frame_shape
-                )
+                video = VideoFile(tmp / _path("video", chunk, file, IMAGE_KEY), config, frame_shape)
             from_ts = video.frames / FPS
             video.add(ep.frames)
             t = np.arange(n, dtype=np.float32) / np.float32(FPS)
@@ -523,17 +478,6 @@ def _progress(items, enabled: bool, desc: str):
     from tqdm import tqdm
 
     return tqdm(items, desc=desc, unit="episode")
-
-
-def read_video(path: str | Path) -> np.ndarray:
-    """All frames of an exported video as (T, H, W, 3) uint8 (ffmpeg of imageio-ffmpeg)."""
-    import imageio_ffmpeg
-
-    reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
-    meta = reader.__next__()
-    w, h = meta["size"]
-    frames = [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
-    return np.stack(frames)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -153,6 +153,34 @@ def config_from_dict(data: dict, source: str = "config") -> Config:
     return Config.from_dict(data, source, family.model_config, family.train_config)
 
 
+def resolve_config(
+    family: str,
+    preset: str,
+    encoder: str,
+    each_layer_input: bool,
+    config_path: str | Path | None = None,
+    *,
+    epochs: int | None = None,
+    seed: int | None = None,
+    max_minutes: float | None = None,
+) -> Config:
+    """The configuration ``bilateral-train`` trains with: the family's preset for the encoder
+    and image input, the ``--config`` TOML over it, then ``--epochs``, ``--seed`` and
+    ``--max-minutes`` (each where given). The one resolution chain, shared by every caller that
+    must predict a training's configuration. :class:`ConfigError` names a bad field."""
+    from dataclasses import replace
+
+    config = get_family(family).preset(preset, encoder, each_layer_input)
+    if config_path is not None:
+        config = config.overridden(config_path)
+    given = {"epochs": epochs, "seed": seed, "max_minutes": max_minutes}
+    overrides = {k: v for k, v in given.items() if v is not None}
+    if overrides:
+        config = Config(config.model, replace(config.train, **overrides))
+        config.validate()
+    return config
+
+
 def load_config(path: str | Path) -> Config:
     """A configuration of any family from TOML alone (missing fields keep the defaults)."""
     return config_from_dict(read_toml(path), str(path))

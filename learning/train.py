@@ -8,23 +8,25 @@ from pathlib import Path
 import torch
 
 from learning.checkpoint import CheckpointError
-from learning.config import Config, ConfigError
+from learning.config import ConfigError
 from learning.dataset import build_training_set
+from learning.devices import (  # noqa: F401  (re-exported: the public training API)
+    Distributed,
+    emulated_bf16_warning,
+    pick_device,
+    require_compiler,
+    setup_distributed,
+)
 from learning.trainer import (  # noqa: F401  (re-exported: the public training API)
     EXCLUDED,
     LOSS_FEATURES,
-    Distributed,
     Trainer,
     clip_windows,
     dataset_fingerprint,
-    emulated_bf16_warning,
     future_targets,
     masked_mse,
     normalisation,
-    pick_device,
     plot_losses,
-    require_compiler,
-    setup_distributed,
 )
 
 
@@ -35,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     from bilateral.storage import EpisodeError
     from learning.config import ENCODERS
     from learning.dataset import DatasetError
-    from learning.families import family_names, get_family
+    from learning.families import family_names, get_family, resolve_config
 
     parser = argparse.ArgumentParser(
         prog="bilateral-train",
@@ -114,23 +116,16 @@ def main(argv: list[str] | None = None) -> int:
             f"one of {list(family.presets)}"
         )
     try:
-        config = family.preset(args.preset, args.encoder, args.each_layer_input)
-        if args.config is not None:
-            config = config.overridden(args.config)
-        overrides = {
-            k: v
-            for k, v in (
-                ("epochs", args.epochs),
-                ("seed", args.seed),
-                ("max_minutes", args.max_minutes),
-            )
-            if v is not None
-        }
-        if overrides:
-            from dataclasses import replace
-
-            config = Config(config.model, replace(config.train, **overrides))
-            config.validate()
+        config = resolve_config(
+            args.family,
+            args.preset,
+            args.encoder,
+            args.each_layer_input,
+            args.config,
+            epochs=args.epochs,
+            seed=args.seed,
+            max_minutes=args.max_minutes,
+        )
     except ConfigError as exc:
         return fail(str(exc))
     if args.epochs is not None and args.epochs < 1:

@@ -14,9 +14,7 @@ import csv
 import hashlib
 import json
 import math
-import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ from learning.config import (
     ConfigError,
 )
 from learning.dataset import TrainingSet
+from learning.devices import Distributed, require_compiler
 from learning.models import Policy, TrainingInputs
 from robot_model import seeds
 
@@ -39,50 +38,6 @@ __all__ = ["CheckpointError", "ConfigError", "Trainer", "masked_mse"]
 #: Features left out of the loss: joint 2 (locked) theta, omega, tau (paper, Training).
 EXCLUDED = (2, 10, 18)
 LOSS_FEATURES = tuple(k for k in range(24) if k not in EXCLUDED)
-
-
-@dataclass
-class Distributed:
-    rank: int = 0
-    world: int = 1
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-
-def setup_distributed(device: torch.device) -> Distributed:
-    """Join the torchrun process group when launched by torchrun; otherwise one process."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return Distributed()
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    return Distributed(dist.get_rank(), dist.get_world_size())
-
-
-def pick_device(name: str | None = None) -> torch.device:
-    if name:
-        return torch.device(name)
-    if torch.cuda.is_available():
-        local = int(os.environ.get("LOCAL_RANK", "0"))
-        return torch.device(f"cuda:{local}")
-    return torch.device("cpu")
-
-
-def require_compiler() -> None:
-    """torch.compile on a CPU builds C++: fail before training, not in its first step."""
-    from torch._inductor.cpp_builder import get_cpp_compiler
-
-    try:
-        get_cpp_compiler()  # searches the toolchain the compile would use (CXX, g++, ...)
-    except Exception as exc:
-        raise ConfigError(
-            f"train.encoder_compile needs a C++ compiler for torch.compile ({exc}); install "
-            "one or set encoder_compile = false in the [train] table of --config (speed only)"
-        ) from None
 
 
 def normalisation(ts: TrainingSet, floor: float) -> dict:
@@ -602,23 +557,3 @@ def plot_losses(history: list[dict], path: Path, command_loss: str = "mse") -> N
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def emulated_bf16_warning(config: Config, device: torch.device) -> str | None:
-    """A warning when ``encoder_bf16`` asks a CPU without native bfloat16 for it.
-
-    oneDNN then emulates bf16 in float32 with conversions around every convolution: on an AMD
-    EPYC with AVX2 only (Zen 3) the first spatial-softmax epoch of the ``table1`` preset took
-    410 s under bf16 (results/table1_select). The setting is kept (it changes the encoder's
-    numerics, so it stays what the configuration says); the warning names the fix."""
-    if not config.train.encoder_bf16 or device.type != "cpu":
-        return None
-    if torch.ops.mkldnn._is_mkldnn_bf16_supported():
-        return None
-    capability = torch.backends.cpu.get_cpu_capability()
-    return (
-        f"warning: [train] encoder_bf16 is on, but this CPU ({capability}) has no native "
-        "bfloat16: the encoder's convolutions are emulated and much slower than float32; set "
-        "[train] encoder_bf16 = false in --config (BENCHMARKS.md, trainer), or "
-        "encoder_bf16_emulated = true for bfloat16's rounding at about float32's speed"
-    )

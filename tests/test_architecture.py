@@ -2,7 +2,6 @@
 checkpoint on fixed seeds behaves as when its results were committed."""
 
 import ast
-import json
 from pathlib import Path
 
 import pytest
@@ -89,10 +88,9 @@ def test_the_graph_sees_function_level_imports():
 def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
     from learning.autonomous import run_policy
     from learning.runner import policy_from_checkpoint
-    from tools.research.reproduce_table1 import cpu_model
-
     from tests.fixtures import LSTM_CHECKPOINT, LSTM_MADE_ON
     from tests.fixtures import rollout as committed_rollout
+    from tools.research.experiment.provenance import cpu_model
 
     committed = committed_rollout("lstm-ss-wo-s1", rollout)
     policy, state = policy_from_checkpoint(LSTM_CHECKPOINT)

@@ -1,5 +1,5 @@
-"""tools/research/checkpoint_study.py on two real smoke trainings: every kept checkpoint, their average
-and best are evaluated in MuJoCo at the same seeded perturbations, and tabulated per run."""
+"""tools/research/checkpoint_study.py on two real smoke trainings: every kept checkpoint, their
+average and best are evaluated in MuJoCo at the same seeded perturbations, and tabulated per run."""
 
 import json
 import subprocess

@@ -4,7 +4,6 @@ MuJoCo rollout through the runner."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -359,7 +358,6 @@ def test_a_checkpoint_without_the_skip_buffers_loads_with_the_skip_off(tmp_path)
 def test_bilateral_run_and_select_take_chunked_checkpoints(tmp_path):
     """The commands through the one loading door: bilateral-run writes its report for a
     chunked checkpoint, bilateral-select ranks two of them (short 30-step rollouts)."""
-    import json
 
     from learning import autonomous, selection
 

@@ -1,5 +1,5 @@
-"""tools/research/failure_classes.py on rollout files written here (Pinocchio forward kinematics of the
-CRANE-X7): a stall above the table is told apart from a descent, and a stalled command from a
+"""tools/research/failure_classes.py on rollout files written here (Pinocchio forward kinematics
+of the CRANE-X7): a stall above the table is told apart from a descent, and a stalled command from a
 follower that did not follow it."""
 
 import json

@@ -66,7 +66,6 @@ def test_committed_lstm_checkpoints_give_the_commands_they_gave_before_families(
 
 def test_checkpoint_with_an_unknown_family_is_refused_with_its_path(tmp_path):
     from learning.checkpoint import CheckpointError
-
     from tests.fixtures import LSTM_CHECKPOINT
 
     state = torch.load(LSTM_CHECKPOINT, weights_only=False)

@@ -1,4 +1,5 @@
-"""tools/research/feature_jitter.py: the per-step jump of a policy's image feature on real frames."""
+"""tools/research/feature_jitter.py: the per-step jump of a policy's image feature on real
+frames."""
 
 from __future__ import annotations
 

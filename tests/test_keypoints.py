@@ -1,4 +1,5 @@
-"""tools/research/keypoints.py: where a spatial-softmax policy's keypoints sit and what they follow."""
+"""tools/research/keypoints.py: where a spatial-softmax policy's keypoints sit and what they
+follow."""
 
 from __future__ import annotations
 

@@ -27,9 +27,7 @@ HEADLINE = {
 
 def tracked_files() -> list[str]:
     try:
-        done = subprocess.run(
-            ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
-        )
+        done = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     return [p for p in done.stdout.decode().split("\0") if p and (ROOT / p).is_file()]

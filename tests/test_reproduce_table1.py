@@ -115,7 +115,7 @@ def test_training_progress_names_the_epochs_and_the_time_left(tmp_path):
 def test_trainings_begin_seed_major_and_spatial_softmax_first_within_a_group():
     """The long spatial-softmax trainings begin first within each seed and budget group, so
     with two lanes the CNN+MLP ones fill the other; seeds and groups keep their order."""
-    from tools.research import reproduce_table1 as tool
+    tool = _load_tool()
 
     t1 = tool.Protocol(study="table1", seeds=(0, 1))
     names = [t1.run_name(v, s) for v, s in tool.training_jobs(t1)]
@@ -269,13 +269,16 @@ def test_a_run_with_another_configuration_is_not_reused(trained, tmp_path):
 
 
 def _load_tool():
-    import importlib.util
+    """The experiment package's public names as one namespace (its modules share no name)."""
+    import importlib
+    import types
 
-    spec = importlib.util.spec_from_file_location("reproduce_table1", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["reproduce_table1"] = module  # dataclasses look the module up by name
-    spec.loader.exec_module(module)
-    return module
+    names = {}
+    for module in ("studies", "protocol", "recipes", "provenance", "configs", "runs",
+                   "schedule", "stages", "report_sections", "report", "cli"):  # fmt: skip
+        loaded = importlib.import_module(f"tools.research.experiment.{module}")
+        names.update({k: v for k, v in vars(loaded).items() if not k.startswith("__")})
+    return types.SimpleNamespace(**names)
 
 
 def test_noise_and_spatial_softmax_variants_train_what_they_say(tmp_path):
@@ -424,10 +427,10 @@ def test_a_report_shows_the_questions_of_its_models():
     tool = _load_tool()
     titles = {name: title for name, title, _ in tool.QUESTIONS}
     names = next(models for name, _, models in tool.QUESTIONS if name == "combined")
-    assert tool._shown_questions(set(names)) == [(titles["combined"], names)]
+    assert tool.shown_questions(set(names)) == [(titles["combined"], names)]
     every = {v.name for v in tool.STUDIES["open-questions"]}
-    assert len(tool._shown_questions(every)) == len(tool.QUESTIONS)
-    shown = dict(tool._shown_questions({"mlp-w-future", "ss-w-300"}))
+    assert len(tool.shown_questions(every)) == len(tool.QUESTIONS)
+    shown = dict(tool.shown_questions({"mlp-w-future", "ss-w-300"}))
     assert shown == {
         titles["future"]: ("mlp-w-future",),
         titles["combined"]: ("mlp-w-future",),
@@ -627,8 +630,9 @@ def test_ensemble_stage_averages_every_finished_seed_paired_with_the_table(train
 def test_the_recipe_trains_the_runs_it_was_measured_with(tmp_path):
     """--recipe recon_800 asks bilateral-train for exactly the configurations of the counted
     runs (the configurations of the checkpoints of results/ss800_fresh, results/ss800 and
-    results/lstm64, kept in tests/data; every field), spatial softmax 800 epochs with the preset's 96-wide LSTM and CNN+MLP 600
-    with a 64-wide one, on flowing demonstrations with the tail average and no wall budget."""
+    results/lstm64, kept in tests/data; every field), spatial softmax 800 epochs with the
+    preset's 96-wide LSTM and CNN+MLP 600 with a 64-wide one, on flowing demonstrations with
+    the tail average and no wall budget."""
     from learning.config import Config
     from tests.fixtures import recipe_configs
 
@@ -736,15 +740,15 @@ def test_a_config_by_encoder_reaches_only_its_encoder(tmp_path):
         ("[epochs]\nmlp = 300\nss = 800\n", "epochs = "),
         ("[train_minutes]\nmlp = 0\n", "a table with the keys mlp and spatial-softmax"),
         ("epochs = -1\n", "epochs = -1: --epochs takes one number >= 0"),
-        ("epochs = 300.5\n", "invalid int value: '300.5'"),
+        ("epochs = 300.5\n", "epochs = 300.5: expected whole numbers"),
         ("[epochs]\nmlp = 300\nspatial-softmax = -8\n", "got 300 -8"),
         ("train_minutes = -1\n", "--train-minutes must be >= 0"),
         ('checkpoint = "first"\n', "checkpoint = 'first'"),
         ('flow_through = ["fly"]\n', "flow_through = ['fly']"),
         ('config = "missing.toml"\n', "missing.toml: no such file"),
-        ("seeds = []\n", "seeds = []: argument --seeds: expected at least one argument"),
+        ("seeds = []\n", "seeds = []: --seeds: expected at least one seed"),
         ("average_last = 0\n", "--average-last must be >= 1, got 0"),
-        ("average_last = true\n", "invalid int value: 'True'"),
+        ("average_last = true\n", "average_last = True: expected whole numbers"),
         ("detour_probability = 1.5\n", "must be in [0, 1], got 1.5"),
         ("epochs = [300\n", "not valid TOML"),
         ('epochs = "300"\n', "epochs = '300': expected numbers, not strings"),
@@ -825,7 +829,7 @@ def test_wall_time_names_each_invocation_of_a_resumed_folder():
         "stages": {"collect": {"seconds": 30.0}, "train": {"seconds": 600.0}},
         "invocations": [{"started": "T1", "stage_seconds": {"collect": 30.0, "train": 600.0}}],
     }
-    lines = tool._wall_time_lines(one)
+    lines = tool.wall_time_lines(one)
     assert "| stage | minutes |" in lines
     assert "| train | 10.0 |" in lines and "| total | 10.5 |" in lines
     three = {
@@ -840,7 +844,7 @@ def test_wall_time_names_each_invocation_of_a_resumed_folder():
             {"started": "T3", "stage_seconds": {"train": 600.0, "eval": 360.0}},
         ],
     }
-    lines = tool._wall_time_lines(three)
+    lines = tool.wall_time_lines(three)
     assert "| stage | all invocations | invocation 2 (T2) | invocation 3 (T3) |" in lines
     assert "| collect | 0.5 | 0.1 | - |" in lines
     assert "| train | 30.0 | 10.0 | 10.0 |" in lines

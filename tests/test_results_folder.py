@@ -13,7 +13,7 @@ import torch
 from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import preset
 from learning.models import Policy
-from tools.research.results_folder import Folder, main, restore, snapshot
+from tools.research.experiment.folder import Folder, main, restore, snapshot
 
 ARGS = ["--folder", "results/wo_test", "--variant", "mlp-wo", "--seeds", "16", "17"]
 ARGS += ["--epochs", "600"]

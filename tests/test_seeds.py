@@ -1,7 +1,6 @@
 """robot_model.seeds: the one home of seed derivation reproduces the seeds of committed results
 and gives independent streams."""
 
-import json
 from pathlib import Path
 
 import numpy as np

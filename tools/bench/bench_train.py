@@ -2,7 +2,8 @@
 
     python tools/bench/bench_train.py --data DATASET [--baseline COMMIT] [--steps N]
         [--json FILE] [--force]
-    python tools/bench/bench_train.py --data DATASET --preset paper --device cuda --epochs-total 5000
+    python tools/bench/bench_train.py --data DATASET --preset paper --device cuda \\
+        --epochs-total 5000
 
 The baseline trainer is the ``learning`` package of ``--baseline`` (default: the commit before
 the Table I work), extracted with ``git show`` into a temporary package and run on the same

@@ -237,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--run: names repeat ({' '.join(names)})")
     from learning.checkpoint import CheckpointError
     from learning.evaluate import Interrupted, evaluate
-    from tools.research.reproduce_table1 import git_commit
+    from tools.research.experiment.provenance import git_commit
 
     rows = []
     try:

@@ -9,7 +9,8 @@ rollouts under ``RESULTS/rollouts/<run>/`` with ``RESULTS/runs/<run>/<checkpoint
 ``RESULTS/models/<run>.pt``) and reports the largest per-step change of the image feature and of
 the predicted joint angles (joints 0-7): median and 99th percentile over steps.
 
-    python tools/research/feature_jitter.py results/table1_flow --runs ss-w-s0 ss-w-s1 --json jitter.json
+    python tools/research/feature_jitter.py results/table1_flow --runs ss-w-s0 ss-w-s1 \\
+        --json jitter.json
 """
 
 from __future__ import annotations

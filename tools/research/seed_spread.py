@@ -3,8 +3,9 @@
 table.
 
 A model's training seed is read from its run folder's name, ``<model>-s<seed>`` (the names
-``tools/research/reproduce_table1.py`` gives), e.g. ``results/table1_recon/runs/mlp-w-s0/average.pt`` is
-model ``mlp-w``, seed 0, or from a committed checkpoint's name ``<model>-s<seed>-e<epochs>``
+``tools/research/reproduce_table1.py`` gives), e.g.
+``results/table1_recon/runs/mlp-w-s0/average.pt`` is model ``mlp-w``, seed 0, or from a
+committed checkpoint's name ``<model>-s<seed>-e<epochs>``
 (``results/lstm64/models/mlp-w-s6-e600.pt``). Per model: each seed's success, the mean, the
 sample standard deviation and the range over seeds, the per-position mean and minimum over
 seeds, and the goal (Table I issue: mean >= 90 % with every position's mean >= 60 %) judged on

@@ -193,8 +193,8 @@ def main() -> None:
             if not link.exists():
                 link.symlink_to(folder.resolve())
         subprocess.run(
-            [sys.executable, str(ROOT / "tools/failure_classes.py"), *sorted(tmp.iterdir()),
-             "--json", str(classes)],
+            [sys.executable, str(ROOT / "tools/research/failure_classes.py"),
+             *sorted(tmp.iterdir()), "--json", str(classes)],
             check=True, capture_output=True,
         )  # fmt: skip
         for link in tmp.iterdir():
@@ -275,7 +275,7 @@ def _markdown(out: dict) -> str:
         "Members re-evaluated on this machine (stored row from another CPU -> here): "
         + ", ".join(f"{k} {_pct(st['stored'][k])} -> {_pct(st['here'][k])}" for k in st["stored"]),
         "",
-        "Failure classes (`tools/failure_classes.py`):",
+        "Failure classes (`tools/research/failure_classes.py`):",
         "",
     ]
     for name, counts in out["failure_classes"].items():

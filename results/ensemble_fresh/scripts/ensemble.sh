@@ -10,7 +10,7 @@ cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
 OUT=runs/ensemble_fresh
 echo "[$(date -u +%T)] start $(git rev-parse --short HEAD) seeds $*"
-python tools/reproduce_table1.py --out $OUT --data runs/table1_flow/data \
+python tools/research/reproduce_table1.py --out $OUT --data runs/table1_flow/data \
   --variants mlp-w --seeds "$@" --train-minutes 0 0 \
   --config results/table1_select/configs/recon_fp32.toml --checkpoint average \
   --workers 2 --stages ensemble --ensemble --no-progress

@@ -16,7 +16,7 @@ for s in "$@"; do
   fi
 done
 echo "[$(date -u +%T)] start $(git rev-parse --short HEAD) seeds $*"
-python tools/reproduce_table1.py --out "${OUT:-runs/ensemble_fresh}" --data runs/table1_flow/data \
+python tools/research/reproduce_table1.py --out "${OUT:-runs/ensemble_fresh}" --data runs/table1_flow/data \
   --variants mlp-w --seeds "$@" --train-minutes 0 0 \
   --config results/table1_select/configs/recon_fp32.toml --checkpoint average \
   --parallel 2 --threads 1 --stages train --no-progress

@@ -11,8 +11,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
 
-from learning.checkpoint import policy_from_checkpoint  # noqa: E402
 from tools.keypoints import demonstrations, encode_keypoints, keypoint_table  # noqa: E402
+
+from learning.checkpoint import policy_from_checkpoint  # noqa: E402
 
 EPOCHS = (10, 30, 60, 100, 200, 300)
 DATA = Path("runs/table1_flow/data")

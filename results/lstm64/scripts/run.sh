@@ -20,7 +20,7 @@ train)
     fi
   done
   echo "[$(date -u +%T)] start $(git rev-parse --short HEAD)"
-  python tools/reproduce_table1.py --out $O --data runs/table1_flow/data \
+  python tools/research/reproduce_table1.py --out $O --data runs/table1_flow/data \
     --variants $V --seeds 6 7 --epochs 600 --train-minutes 0 0 \
     --config $L/configs/lstm64.toml --checkpoint average \
     --parallel 2 --threads 1 --stages train --no-progress
@@ -56,8 +56,8 @@ eval)
     --workers ${WORKERS:-2} --resume --no-progress --out $L/table1_e$E
   for s in 6 7; do cp -r $L/table1_e$E/rollouts/model$((s - 6)) $N/$V-s$s-e$E; done
   rm -f $L/failure_classes_e$E.json
-  python tools/failure_classes.py $N/* --json $L/failure_classes_e$E.json
-  python tools/reach_error.py $N/* --out $L/reach_error/e$E --force
+  python tools/research/failure_classes.py $N/* --json $L/failure_classes_e$E.json
+  python tools/research/reach_error.py $N/* --out $L/reach_error/e$E --force
   rm -r "$N"
   echo "[$(date -u +%T)] evaluated $E";;
 validate)

@@ -19,7 +19,7 @@ train)
     fi
   done
   echo "[$(date -u +%T)] start $(git rev-parse --short HEAD)"
-  python tools/reproduce_table1.py --out $O --data runs/table1_flow/data --recipe recon_800 \
+  python tools/research/reproduce_table1.py --out $O --data runs/table1_flow/data --recipe recon_800 \
     --variants $V --seeds $S1 $S2 --parallel 2 --threads 1 --stages train --no-progress
   echo "[$(date -u +%T)] trained";;
 snapshot)
@@ -41,7 +41,7 @@ average)
       do printf "$R/$V-s$s/epoch_%04d.pt " $e; done) --out $M/$V-s$s-e$E.pt
   done
   mkdir -p $L/object_ratio
-  [ -f $L/object_ratio/prediction_e$E.json ] || python tools/image_reliance.py \
+  [ -f $L/object_ratio/prediction_e$E.json ] || python tools/research/image_reliance.py \
     --data runs/table1_flow/data --policy $M/$V-s$S1-e$E.pt $M/$V-s$S2-e$E.pt \
     --json $L/object_ratio/prediction_e$E.json
   echo "[$(date -u +%T)] averaged; commit models/ and object_ratio/ before run.sh eval";;
@@ -58,8 +58,8 @@ eval)
   cp -r $L/table1_e$E/rollouts/model0 $N/$V-s$S1-e$E
   cp -r $L/table1_e$E/rollouts/model1 $N/$V-s$S2-e$E
   rm -f $L/failure_classes_e$E.json
-  python tools/failure_classes.py $N/* --json $L/failure_classes_e$E.json
-  python tools/reach_error.py $N/* --out $L/reach_error/e$E --force
+  python tools/research/failure_classes.py $N/* --json $L/failure_classes_e$E.json
+  python tools/research/reach_error.py $N/* --out $L/reach_error/e$E --force
   rm -r "$N"
   echo "[$(date -u +%T)] evaluated $E";;
 *) echo "usage: run.sh train | snapshot | average | eval" >&2; exit 2;;

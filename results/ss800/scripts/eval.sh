@@ -19,8 +19,8 @@ bilateral-eval --policy $L/models/ss-w-s3-e800.pt $L/models/ss-w-s4-e800.pt \
 echo "[$(date -u +%T)] Table I evaluated"
 N=$(mktemp -d); names=(ss-w-s3-e800 ss-w-s4-e800)
 for i in 0 1; do cp -r "$L/table1/rollouts/model$i" "$N/${names[$i]}"; done
-python tools/failure_classes.py $N/* --json $L/failure_classes.json
-python tools/reach_error.py $N/* --out $L/reach_error/table1 --force
+python tools/research/failure_classes.py $N/* --json $L/failure_classes.json
+python tools/research/reach_error.py $N/* --out $L/reach_error/table1 --force
 rm -r "$N"
 printf '# the two 800-epoch checkpoints of results/ss800\nmembers = [\n  "ss-w-s3-e800.pt",\n  "ss-w-s4-e800.pt",\n]\n' \
   > $L/models/ss-w-e800-x2.toml

@@ -18,7 +18,7 @@ for s in 3 4; do
   fi
 done
 echo "[$(date -u +%T)] start $(git rev-parse --short HEAD)"
-python tools/reproduce_table1.py --out runs/ss800 --data runs/table1_flow/data \
+python tools/research/reproduce_table1.py --out runs/ss800 --data runs/table1_flow/data \
   --variants ss-w --seeds 3 4 --epochs 800 --train-minutes 0 0 \
   --config results/table1_select/configs/recon_fp32.toml --checkpoint average \
   --parallel 2 --threads 1 --stages train --no-progress

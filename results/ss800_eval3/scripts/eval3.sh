@@ -20,7 +20,7 @@ echo "[$(date -u +%T)] ensemble evaluated"
 N=$(mktemp -d)
 for i in "${!names[@]}"; do cp -r "$L/table1_eval3/rollouts/model$i" "$N/${names[$i]}"; done
 rm -f $L/failure_classes.json  # rewritten (the tool writes only new files)
-python tools/failure_classes.py $N/* --json $L/failure_classes.json
-python tools/reach_error.py $N/* --out $L/reach_error/eval3 --force
+python tools/research/failure_classes.py $N/* --json $L/failure_classes.json
+python tools/research/reach_error.py $N/* --out $L/reach_error/eval3 --force
 rm -r "$N"
 echo "[$(date -u +%T)] analysed"

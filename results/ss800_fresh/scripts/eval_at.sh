@@ -34,7 +34,7 @@ echo "[$(date -u +%T)] $E evaluated"
 N=$(mktemp -d)
 for i in "${!names[@]}"; do cp -r "$L/$T/rollouts/model$i" "$N/${names[$i]}"; done
 rm -f $L/$F.json  # rewritten (the tool writes only new files)
-python tools/failure_classes.py $N/* --json $L/$F.json
-python tools/reach_error.py $N/* --out $L/reach_error/$X --force
+python tools/research/failure_classes.py $N/* --json $L/$F.json
+python tools/research/reach_error.py $N/* --out $L/reach_error/$X --force
 rm -r "$N"
 echo "[$(date -u +%T)] analysed $E"

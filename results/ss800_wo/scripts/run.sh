@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # results/ss800_wo (README.md, pre-registered): CNN+spatial softmax w/o, seeds 5 and 6, to
-# 800 epochs through `tools/reproduce_table1.py --recipe recon_800`.
+# 800 epochs through `tools/research/reproduce_table1.py --recipe recon_800`.
 #   run.sh train      train (resume from runs/ss800_wo, or restore resume/ first)
 #   run.sh snapshot   copy what an exact resume needs into resume/ (before a session ends)
 #   run.sh eval E     E = 300, 600: tail average E-40..E by hand, 11 x 5 at seed 0;
@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
 L=results/ss800_wo; O=runs/ss800_wo; R=$O/runs; K=$L/resume; M=$L/models
-TOOL=(python tools/reproduce_table1.py --recipe recon_800 --out $O --data runs/table1_flow/data
+TOOL=(python tools/research/reproduce_table1.py --recipe recon_800 --out $O --data runs/table1_flow/data
       --variants ss-wo --seeds 5 6 --parallel 2 --threads 1 --workers 2 --no-progress)
 case ${1:-} in
 train)
@@ -65,8 +65,8 @@ eval)
   *) echo "run.sh: E must be 300, 600, 800 or 800s3, got $E" >&2; exit 2;;
   esac
   rm -f $L/failure_classes_e$E.json
-  python tools/failure_classes.py $N/* --json $L/failure_classes_e$E.json
-  python tools/reach_error.py $N/* --out $L/reach_error/e$E --force
+  python tools/research/failure_classes.py $N/* --json $L/failure_classes_e$E.json
+  python tools/research/reach_error.py $N/* --out $L/reach_error/e$E --force
   rm -r "$N"
   echo "[$(date -u +%T)] evaluated $E";;
 *) echo "usage: run.sh train | snapshot | eval 300|600|800|800s3" >&2; exit 2;;

@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source .venv/bin/activate
-python tools/seed_spread.py --paper --force --out results/table1/recipe_cells \
+python tools/research/seed_spread.py --paper --force --out results/table1/recipe_cells \
   results/mlp64_wo/table1_e600/success.json results/mlp64_wo_fresh/table1_e600/success.json \
   results/lstm64/table1_e600/success.json results/lstm64_fresh/table1_e600/success.json \
   results/ss800_wo/table1_e800/success.json \

@@ -8,7 +8,7 @@ cd "$(dirname "$0")/../../.."
 source .venv/bin/activate && export MUJOCO_GL=egl
 echo "[$(date -u +%FT%TZ)] start, commit $(git rev-parse HEAD)"
 SEEDS=${SEEDS:-0}
-time python tools/reproduce_table1.py --out results/table1_60min --recipe recon_800 --seeds $SEEDS \
+time python tools/research/reproduce_table1.py --out results/table1_60min --recipe recon_800 --seeds $SEEDS \
   --train-minutes 24 24 --parallel 2 --threads 1 --workers 2 --no-progress \
   --average-last 4  # added after the first invocation, before any rollout (README)
 echo "[$(date -u +%FT%TZ)] end"
