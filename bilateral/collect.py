@@ -8,8 +8,6 @@ is the paper's dataset (4 training + 1 validation demonstration at each of 5 pos
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,10 +18,10 @@ from bilateral.operator import JointImpedanceOperator
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.storage import (
-    fsync_dir,
     list_episodes,
     next_index,
     write_episode,
+    write_json_atomic,
 )
 from bilateral.task import (
     DEMO_VARIATION,
@@ -254,20 +252,6 @@ def summarise(directory: Path) -> dict:
             "placed": sum(int(bool(r["success_placed"])) for r in episodes),
         },
     }
-
-
-def write_json_atomic(path: Path, data: dict, indent: int = 1) -> None:
-    """Write, fsync, rename over ``path``, fsync the directory: after a crash ``path`` holds
-    the old or the new content, never a torn one. ``data`` is serialised first, so data that
-    is not JSON raises before any file is touched."""
-    text = json.dumps(data, indent=indent) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
 
 
 def collect(

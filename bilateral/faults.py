@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -23,6 +24,9 @@ class Faults:
     seed: int = 0
 
     def validate(self) -> None:
+        numbers = (self.delay_ms, self.jitter_ms, self.loss, *(x for o in self.outages for x in o))
+        if not all(math.isfinite(x) for x in numbers):
+            raise ValueError(f"fault parameters must be finite, got {self}")
         if self.delay_ms < 0 or self.jitter_ms < 0:
             raise ValueError("delay and jitter must be >= 0 ms")
         if not 0.0 <= self.loss < 1.0:
@@ -46,6 +50,8 @@ class FaultyLink(Link):
         self._rng = np.random.default_rng(faults.seed)
         self._queue: deque = deque()
         self.stats = inner.stats
+        self.acceptance = inner.acceptance
+        self.session, self.allowed = inner.session, inner.allowed
 
     def _in_outage(self, tick: int) -> bool:
         t = tick * self.tick_s

@@ -1,7 +1,7 @@
 """The leader-follower link: each side's response (theta, omega, tau^res) crosses it every tick.
 
 Implementations share one interface (:class:`Link`): ``send(side, tick, values, flags)`` from
-one side, ``receive(side, tick)`` -> the newest fresh message for that side (or None).
+one side, ``receive(side, tick)`` -> the newest accepted message for that side (or None).
 
 - :class:`LocalLink`: in process, delivered in the same tick, no copies beyond the message.
 - :class:`CanLink`: python-can, any interface (``virtual`` in tests, ``socketcan`` on a bus),
@@ -10,16 +10,16 @@ one side, ``receive(side, tick)`` -> the newest fresh message for that side (or 
 - fault injection wraps any link (:mod:`bilateral.faults`); :mod:`bilateral.link_cli` builds a
   link from the command-line options.
 
-Ordering and freshness: the sequence number and the tick are stamped when the sender hands a
-message to the link (:meth:`Link.send`), before any fault injection, so a message that a delay or
-jitter overtakes keeps its older stamp. Every receiver (in process and CAN) rejects a message that
-is not newer than the last one it accepted (``rejected["stale or reordered"]``) and reports how
-old the accepted ones were (``age_ticks``: receive tick - send tick). Non-finite values are
-refused at the sender (:class:`NonFiniteMessage`) instead of being quantised.
-
-The receiver also rejects (and counts) frames with an unknown ID, a bad length or a bad
-integrity check. :meth:`Link.reset` (called by the session's reset) drops everything in flight,
-so no frame of one episode reaches the next.
+Every receiver applies one acceptance rule (:mod:`bilateral.acceptance`: session, allowed
+sender, sender epoch and send tick, not from the future) to the messages of every transport,
+counting each refusal by reason, and reports how old the accepted ones were (``age_ticks``, on
+the receiver's clock). Messages are stamped (session, epoch, tick, echo and hold) when the
+sender hands them to the link (:meth:`Link.send`), before any fault injection, so a message
+that a delay or jitter overtakes keeps its older stamp. Non-finite values are refused at the
+sender (:class:`NonFiniteMessage`) instead of being quantised. :meth:`Link.reset` (called by the
+session's reset) drops everything in flight and bumps every sender's epoch, so no frame of one
+episode is accepted in the next. A python-can send or receive error, or a bus in its error
+state, raises :class:`BusError` (the session puts both sides into the safe state).
 """
 
 from __future__ import annotations
@@ -28,12 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
+from bilateral.acceptance import TELEOPERATION, Acceptance
 from bilateral.codec import (
     CLASSIC_PARTS,
     FOLLOWER,
     LEADER,
+    MAX_HOLD,
+    NO_ECHO,
     POLICY,
-    SCALE,
     STALE,
     FrameCodec,
     LinkStats,
@@ -42,24 +44,58 @@ from bilateral.codec import (
 )
 from robot_model.timing import CONTROL_PERIOD_S
 
-__all__ = ["FOLLOWER", "LEADER", "PEER", "POLICY", "STALE", "CanLink", "Link", "LocalLink"]
+__all__ = [
+    "FOLLOWER",
+    "LEADER",
+    "PEER",
+    "POLICY",
+    "STALE",
+    "BusError",
+    "CanLink",
+    "Link",
+    "LocalLink",
+    "NonFiniteMessage",
+]
+
+
+class BusError(RuntimeError):
+    """The bus failed: a send or receive error of the driver, or a bus in its error state."""
 
 
 class Link:
     """Interface. ``receiver`` is the receiving side (LEADER or FOLLOWER).
 
     Subclasses implement :meth:`transmit` (put a stamped message on the medium) and
-    :meth:`receive`; stamping, the freshness check and the statistics are shared."""
+    :meth:`receive`; stamping, the acceptance rule and the statistics are shared.
+    ``allowed``: who may command each receiving side (:data:`bilateral.acceptance.TELEOPERATION`
+    or ``AUTONOMOUS``); ``session``: the rig's bus session (0-255); ``shared_clock``: both ends
+    run on one tick counter (one process); ``epoch``: the senders' first epoch."""
 
     stats: dict[int, LinkStats]
 
-    def __init__(self) -> None:
+    def __init__(
+        self,
+        session: int = 0,
+        allowed: dict | None = None,
+        shared_clock: bool = True,
+        epoch: int = 0,
+    ) -> None:
+        if not 0 <= session <= 255:
+            raise ValueError(f"session {session}: expected 0..255")
+        self.session = session
+        self.allowed = allowed or TELEOPERATION
         self._seq = {LEADER: 0, FOLLOWER: 0, POLICY: 0}
-        self._last: dict[tuple[int, int], int] = {}  # (receiver, sender) -> last accepted seq
+        self._epoch = {LEADER: epoch % 256, FOLLOWER: epoch % 256, POLICY: epoch % 256}
+        #: side -> (the peer's tick it accepted last, its own tick then): the echo it sends.
+        self._heard: dict[int, tuple[int, int]] = {}
+        self.acceptance = {
+            side: Acceptance(self.allowed[side], session, shared_clock)
+            for side in (LEADER, FOLLOWER)
+        }
         self.stats = {LEADER: LinkStats(), FOLLOWER: LinkStats()}
 
     def stamp(self, sender: int, tick: int, values: np.ndarray, flags: int = 0) -> Message:
-        """The message as the sender hands it over: next sequence number, send tick.
+        """The message as the sender hands it over: session, epoch, send tick, echo and hold.
 
         Raises :class:`NonFiniteMessage` for NaN/Inf values (nothing is sent)."""
         values = np.array(values, dtype=float)
@@ -69,7 +105,12 @@ class Link:
                 f"{np.flatnonzero(~np.isfinite(values)).tolist()}; not sent"
             )
         self._seq[sender] += 1
-        return Message(sender, self._seq[sender], tick, values, flags)
+        heard = self._heard.get(sender)
+        echo, hold = (heard[0], min(tick - heard[1], MAX_HOLD)) if heard else (NO_ECHO, MAX_HOLD)
+        return Message(
+            sender, self._seq[sender], tick, values, flags,
+            self.session, self._epoch[sender], echo, hold,
+        )  # fmt: skip
 
     def send(self, sender: int, tick: int, values: np.ndarray, flags: int = 0) -> None:
         self.transmit(self.stamp(sender, tick, values, flags))
@@ -78,33 +119,32 @@ class Link:
         raise NotImplementedError
 
     def receive(self, receiver: int, tick: int) -> Message | None:
-        """The newest fresh message for ``receiver`` delivered by ``tick``; None if nothing new."""
+        """The newest accepted message for ``receiver`` delivered by ``tick``; None if none."""
         raise NotImplementedError
 
-    def _fresh(self, receiver: int, sender: int, seq: int, modulo: int | None = None) -> bool:
-        """Accept ``seq`` only when newer than the last one accepted from ``sender`` (sequence
-        numbers wrap at ``modulo``: newer = ahead by less than half the range)."""
-        last = self._last.get((receiver, sender))
-        newer = last is None or (
-            seq > last if modulo is None else 0 < (seq - last) % modulo < modulo // 2
-        )
-        if not newer:
-            self.stats[receiver].reject(STALE)
+    def _accept(self, receiver: int, msg: Message, tick: int) -> bool:
+        """The acceptance rule; an accepted message becomes ``receiver``'s echo."""
+        stats = self.stats[receiver]
+        acceptance = self.acceptance[receiver]
+        if not acceptance.accept(msg, tick, stats):
             return False
-        self._last[receiver, sender] = seq
+        self._heard[receiver] = (msg.tick, tick)
+        stats.received += 1
+        at = acceptance.sent_at(msg)
+        if at is not None:
+            stats.age(int(round(tick - at)))
         return True
 
-    def _accepted(self, receiver: int, msg: Message, tick: int) -> Message:
-        stats = self.stats[receiver]
-        stats.received += 1
-        if msg.tick >= 0:  # classic CAN carries no tick
-            stats.age(tick - msg.tick)
-        return msg
+    def sent_at(self, receiver: int, msg: Message) -> float | None:
+        """An accepted message's send tick on ``receiver``'s clock (None: not yet known)."""
+        return self.acceptance[receiver].sent_at(msg)
 
     def reset(self) -> None:
-        """Drop everything in flight and forget the last accepted sequence numbers (a new
-        episode); the statistics are kept, sequence numbers keep counting."""
-        self._last = {}
+        """A new episode: drop everything in flight and bump every sender's epoch, so that a
+        straggler of the last episode is refused; the statistics are kept."""
+        for sender in self._epoch:
+            self._epoch[sender] = (self._epoch[sender] + 1) % 256
+        self._heard = {}
 
     def close(self) -> None:
         pass
@@ -120,28 +160,26 @@ PEER = {LEADER: FOLLOWER, FOLLOWER: LEADER, POLICY: FOLLOWER}
 class LocalLink(Link):
     """In-process link: a message is available to its peer in the same tick."""
 
-    def __init__(self) -> None:
-        super().__init__()
-        self._box: dict[int, Message | None] = {LEADER: None, FOLLOWER: None}
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._inbox: dict[int, list[Message]] = {LEADER: [], FOLLOWER: []}
 
     def transmit(self, msg: Message) -> None:
         receiver = PEER[msg.sender]
         self.stats[receiver].sent += 1
-        box = self._box[receiver]
-        if box is not None and box.sender == msg.sender and box.seq > msg.seq:
-            self.stats[receiver].reject(STALE)  # overtaken in flight: the newer one stays
-        else:
-            self._box[receiver] = msg  # an unread older message is superseded
+        self._inbox[receiver].append(msg)
 
     def receive(self, receiver, tick):
-        msg, self._box[receiver] = self._box[receiver], None
-        if msg is None or not self._fresh(receiver, msg.sender, msg.seq):
-            return None
-        return self._accepted(receiver, msg, tick)
+        newest = None
+        for msg in self._inbox[receiver]:  # in arrival order, as on a bus
+            if self._accept(receiver, msg, tick):
+                newest = msg
+        self._inbox[receiver].clear()
+        return newest
 
     def reset(self) -> None:
         super().reset()
-        self._box = {LEADER: None, FOLLOWER: None}
+        self._inbox = {LEADER: [], FOLLOWER: []}
 
 
 class CanLink(Link):
@@ -153,6 +191,10 @@ class CanLink(Link):
         channel: str = "bilateral",
         fd: bool = True,
         log: str | Path | None = None,
+        session: int = 0,
+        allowed: dict | None = None,
+        shared_clock: bool = True,
+        epoch: int = 0,
         **bus_kwargs,
     ) -> None:
         """``log``: record every frame put on the bus with python-can's logger for the file's
@@ -160,7 +202,7 @@ class CanLink(Link):
         ``tools/canlog.py`` reads it back."""
         import can
 
-        super().__init__()
+        super().__init__(session, allowed, shared_clock, epoch)
         self._logger = can.Logger(str(log)) if log is not None else None
         self._can = can
         self.codec = FrameCodec(fd)
@@ -173,8 +215,13 @@ class CanLink(Link):
         #: Classic CAN reassembly, keyed by (receiver, sender): parts of two senders never mix.
         self._parts: dict[tuple[int, int], dict] = {}
 
+    def _bus_error(self, side: int, what: str, exc: Exception) -> BusError:
+        self.stats[side].bus_errors += 1
+        return BusError(f"CAN {what} failed on the {('leader', 'follower')[side]}'s bus: {exc}")
+
     def transmit(self, msg: Message) -> None:
-        bus = self._bus[self._sender_bus[msg.sender]]
+        side = self._sender_bus[msg.sender]
+        bus = self._bus[side]
         for arbitration_id, data in self.codec.encode(msg):
             frame = self._can.Message(
                 timestamp=max(msg.tick, 0) * CONTROL_PERIOD_S,
@@ -184,16 +231,22 @@ class CanLink(Link):
                 bitrate_switch=self.fd,
                 is_extended_id=False,
             )
-            bus.send(frame)
+            try:
+                bus.send(frame)
+            except self._can.CanError as exc:
+                raise self._bus_error(side, "send", exc) from None
             if self._logger is not None:
                 self._logger.on_message_received(frame)
         self.stats[PEER[msg.sender]].sent += 1
 
-    def send_raw(self, from_side: int, arbitration_id: int, data: bytes, fd: bool) -> None:
-        """Put any frame on the bus (tests: fuzzing); logged like the link's own."""
-        frame = self._can.Message(
-            arbitration_id=arbitration_id, data=data, is_fd=fd, is_extended_id=False
-        )
+    def send_raw(self, from_side: int, frame_or_id, data: bytes = b"", fd: bool = True) -> None:
+        """Put any frame on the bus (tests: fuzzing, error frames); logged like the link's own.
+        ``frame_or_id``: a ``can.Message`` or an arbitration ID."""
+        frame = frame_or_id
+        if not isinstance(frame, self._can.Message):
+            frame = self._can.Message(
+                arbitration_id=frame_or_id, data=data, is_fd=fd, is_extended_id=False
+            )
         self._bus[from_side].send(frame)
         if self._logger is not None:
             self._logger.on_message_received(frame)
@@ -201,41 +254,39 @@ class CanLink(Link):
     def receive(self, receiver, tick):
         stats, newest = self.stats[receiver], None
         bus = self._bus[receiver]
-        while (frame := bus.recv(0.0)) is not None:
-            accepted = self._accept(receiver, frame, stats)
-            if accepted is not None:
-                newest = accepted
-        return None if newest is None else self._accepted(receiver, newest, tick)
+        try:
+            if bus.state == self._can.BusState.ERROR:
+                raise self._can.CanOperationError("the bus is in its error state")
+            while (frame := bus.recv(0.0)) is not None:
+                msg = self._decode(receiver, frame, stats)
+                if msg is not None and self._accept(receiver, msg, tick):
+                    newest = msg
+        except self._can.CanError as exc:
+            raise self._bus_error(receiver, "receive", exc) from None
+        return newest
 
-    def _accept(self, receiver: int, frame, stats: LinkStats) -> Message | None:
+    def _decode(self, receiver: int, frame, stats: LinkStats) -> Message | None:
+        if frame.is_error_frame or frame.is_remote_frame:
+            stats.reject("error or remote frame")
+            return None
         data = bytes(frame.data)
         if self.fd:
-            decoded = self.codec.decode_fd(frame.arbitration_id, data, stats)
-            if decoded is None:
-                return None
-            sender, seq, tick, values, flags = decoded
-            modulo = 1 << 16
-        else:
-            decoded = self.codec.decode_classic(frame.arbitration_id, data, stats)
-            if decoded is None:
-                return None
-            sender, seq, part, q = decoded
-            pending = self._parts.setdefault((receiver, sender), {})
-            if pending.get("seq") != seq:
-                pending.clear()
-                pending["seq"] = seq
-            pending[part] = q
-            if len([k for k in pending if k != "seq"]) < CLASSIC_PARTS:
-                return None
-            values = np.concatenate([pending[k] for k in range(CLASSIC_PARTS)]) * SCALE
+            return self.codec.decode_fd(frame.arbitration_id, data, stats)
+        decoded = self.codec.decode_part(frame.arbitration_id, data, stats)
+        if decoded is None:
+            return None
+        sender, seq, part, signals, raw = decoded
+        pending = self._parts.setdefault((receiver, sender), {})
+        if pending.get("seq") != seq:
             pending.clear()
-            tick, modulo, flags = -1, 1 << 5, 0  # no room for a tick or flags in 8 x 8 bytes
-        if PEER.get(sender) != receiver:
-            stats.reject("wrong direction")
+            pending["seq"] = seq
+        pending[part] = (signals, raw)
+        if len(pending) - 1 < CLASSIC_PARTS:
             return None
-        if not self._fresh(receiver, sender, seq, modulo):
-            return None
-        return Message(sender, seq, tick, values, flags)
+        del pending["seq"]
+        parts = dict(pending)
+        pending.clear()
+        return self.codec.assemble(sender, parts, stats)
 
     def reset(self) -> None:
         super().reset()

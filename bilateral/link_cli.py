@@ -1,13 +1,23 @@
-"""The link and fault-injection options shared by the commands, and the link they build."""
+"""The link and fault-injection options shared by the commands, and the link they build.
+
+Every time option is checked before anything runs (finite, in range, exit 2 naming the flag):
+the watchdog must cover at least two link periods (classic CAN sends every 2 ticks), and no
+time option may exceed MAX_MS (a watchdog of 1e9 ms is a watchdog that is off)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+from bilateral.acceptance import AUTONOMOUS, TELEOPERATION
 from bilateral.faults import Faults, FaultyLink
 from bilateral.link import CanLink, Link, LocalLink
 from bilateral.session import Watchdog
-from robot_model.timing import ticks
+from robot_model.timing import CONTROL_PERIOD_S, ticks
+
+#: The largest watchdog, command age, delay or jitter a command line accepts [ms].
+MAX_MS = 1000.0
+MODES = {"teleoperation": TELEOPERATION, "autonomous": AUTONOMOUS}
 
 
 def make_link(
@@ -17,15 +27,20 @@ def make_link(
     fd: bool = True,
     faults: Faults | None = None,
     can_log: str | Path | None = None,
+    session: int = 0,
+    mode: str = "teleoperation",
 ) -> Link:
     """``local`` or ``can`` (its frames recorded to ``can_log`` when given), optionally
-    wrapped with fault injection."""
+    wrapped with fault injection; ``mode`` says who may command the follower (the leader in
+    teleoperation, the policy in autonomous mode), ``session`` is the rig's bus session."""
+    allowed = MODES[mode]
     if kind == "local":
-        link: Link = LocalLink()
+        link: Link = LocalLink(session=session, allowed=allowed)
     elif kind == "can":
         import uuid
 
-        link = CanLink(interface, channel or f"bilateral-{uuid.uuid4().hex[:8]}", fd, can_log)
+        channel = channel or f"bilateral-{uuid.uuid4().hex[:8]}"
+        link = CanLink(interface, channel, fd, can_log, session=session, allowed=allowed)
     else:
         raise ValueError(f"unknown link {kind!r}; expected 'local' or 'can'")
     if faults is not None and (
@@ -71,6 +86,14 @@ def add_link_arguments(parser) -> None:
     )
     group.add_argument("--fault-seed", type=int, default=0, help="seed of the fault injection")
     group.add_argument(
+        "--session-id",
+        type=int,
+        default=0,
+        metavar="N",
+        help="the rig's bus session 0-255 (default 0): frames of another session on the same "
+        "bus are refused",
+    )
+    group.add_argument(
         "--can-log",
         type=Path,
         help="record every CAN frame to this file (.asc or .blf, python-can's loggers; "
@@ -97,8 +120,44 @@ def add_link_arguments(parser) -> None:
     )
 
 
-def link_from_args(args, parser) -> tuple[Link | None, int, object]:
+def _check_times(args, parser, period: int) -> None:
+    """The time options, before anything runs (exit 2 naming the flag)."""
+    for flag, value, low in (
+        ("--watchdog-ms", args.watchdog_ms, 0.0),
+        ("--max-age-ms", args.max_age_ms, 0.0),
+        ("--delay-ms", args.delay_ms, None),
+        ("--jitter-ms", args.jitter_ms, None),
+    ):
+        if not math.isfinite(value) or value > MAX_MS:
+            parser.error(f"{flag} {value}: expected a finite number of ms up to {MAX_MS:g}")
+        if (low is None and value < 0) or (low is not None and value <= low):
+            parser.error(f"{flag} {value}: expected {'>= 0' if low is None else '> 0'} ms")
+    link_ms = period * CONTROL_PERIOD_S * 1e3
+    if args.link != "local" and args.watchdog_ms < 2 * link_ms:
+        parser.error(
+            f"--watchdog-ms {args.watchdog_ms:g}: expected at least two link periods "
+            f"({2 * link_ms:g} ms{' with --classic' if args.classic else ''})"
+        )
+    for start, duration in args.outage:
+        if not (math.isfinite(start) and math.isfinite(duration)) or start < 0 or duration <= 0:
+            parser.error(f"--outage {start} {duration}: expected a finite start >= 0 s and "
+                         "duration > 0 s")  # fmt: skip
+    if not 0.0 <= args.loss < 100.0 or not math.isfinite(args.loss):
+        parser.error(f"--loss {args.loss}: expected a percentage in [0, 100)")
+    if not 0 <= args.session_id <= 255:
+        parser.error(f"--session-id {args.session_id}: expected 0..255")
+    if args.fault_seed < 0:
+        parser.error(f"--fault-seed {args.fault_seed}: expected >= 0")
+    if args.rearm_after is not None and args.rearm_after < 1:
+        parser.error(f"--rearm-after {args.rearm_after}: expected >= 1 frame")
+    if getattr(args, "interpolate", False) and args.link != "local":
+        parser.error("--interpolate ramps the command in process; it cannot be used with --link")
+
+
+def link_from_args(args, parser, mode: str = "teleoperation") -> tuple[Link | None, int, object]:
     """(link or None for the zero-cost in-process path, link period in ticks, watchdog)."""
+    period = 2 if args.classic else 1
+    _check_times(args, parser, period)
     faults = Faults(
         args.delay_ms,
         args.jitter_ms,
@@ -124,19 +183,20 @@ def link_from_args(args, parser) -> tuple[Link | None, int, object]:
             parser.error(f"--can-log {can_log}: expected a .asc or .blf file")
         if can_log.exists():
             parser.exit(2, f"{parser.prog}: error: {can_log} exists; choose another --can-log\n")
-    if args.link == "local" and not injected:
+    if args.link == "local" and not injected and args.session_id == 0:
         return None, 1, watchdog
     try:
         link = make_link(
-            args.link, args.can_interface, args.can_channel, not args.classic, faults, can_log
-        )
+            args.link, args.can_interface, args.can_channel, not args.classic, faults, can_log,
+            args.session_id, mode,
+        )  # fmt: skip
     except Exception as exc:  # python-can raises interface-specific errors
         parser.exit(
             2,
             f"{parser.prog}: error: cannot open the CAN bus "
             f"({args.can_interface}, {args.can_channel}): {exc}\n",
         )
-    return link, 2 if args.classic else 1, watchdog
+    return link, period, watchdog
 
 
 def link_spec(args, parser) -> dict | None:
@@ -144,7 +204,7 @@ def link_spec(args, parser) -> dict | None:
     it with :func:`link_from_spec`); None for the zero-cost in-process path."""
     if getattr(args, "can_log", None) is not None:
         parser.error("--can-log records one run: use it with bilateral-collect or bilateral-run")
-    link, _, watchdog = link_from_args(args, parser)
+    link, _, watchdog = link_from_args(args, parser, mode="autonomous")
     if link is None:
         return None
     link.close()
@@ -152,6 +212,7 @@ def link_spec(args, parser) -> dict | None:
         "kind": args.link,
         "interface": args.can_interface,
         "fd": not args.classic,
+        "session": args.session_id,
         "faults": {
             "delay_ms": args.delay_ms,
             "jitter_ms": args.jitter_ms,
@@ -167,5 +228,8 @@ def link_from_spec(spec: dict) -> tuple[Link, tuple]:
     """A fresh link (its own virtual channel) and the watchdog tuple from :func:`link_spec`."""
     f = dict(spec["faults"])
     f["outages"] = tuple(tuple(o) for o in f["outages"])
-    link = make_link(spec["kind"], spec["interface"], None, spec["fd"], Faults(**f))
+    link = make_link(
+        spec["kind"], spec["interface"], None, spec["fd"], Faults(**f),
+        session=spec.get("session", 0), mode="autonomous",
+    )  # fmt: skip
     return link, tuple(spec["watchdog"])

@@ -10,14 +10,13 @@ whether the outcome (lifted, placed) was reproduced. No peer's replay makes this
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bilateral.storage import Episode, EpisodeError, read_episode
+from bilateral.storage import Episode, EpisodeError, read_episode, write_json_atomic
 from controllers.hybrid import HybridController
 from controllers.params import ControllerParams, ParameterError
 from robot_model import spec
@@ -189,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         video.finish()
     rep = result.report
     if args.json is not None:
-        args.json.write_text(json.dumps(rep, indent=1) + "\n")
+        write_json_atomic(args.json, rep)
     if args.plot is not None:
         plot_replay(ep, result, args.plot)
     print(f"replayed {args.episode} ({rep['samples']} samples at 500 Hz)")

@@ -19,15 +19,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from bilateral.codec import FLAG_SAFE, NonFiniteMessage
-from bilateral.link import FOLLOWER, LEADER, Link
+from bilateral.link import FOLLOWER, LEADER, BusError, Link
 from controllers.hybrid import RESPONSE_SIZE, FourChannelBilateral, unpack_response
 from controllers.params import ControllerParams
-from controllers.safety import LINK_TIMEOUT, NONFINITE_COMMAND, STALE_COMMAND
+from controllers.safety import BUS_ERROR, LINK_TIMEOUT, NONFINITE_COMMAND, STALE_COMMAND
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 from sim.scene import CONTROL_PERIOD, Scene
 
-__all__ = ["LINK_TIMEOUT", "STALE_COMMAND", "BilateralSession", "Watchdog", "WatchedReceiver"]
+__all__ = [
+    "BUS_ERROR",
+    "LINK_TIMEOUT",
+    "STALE_COMMAND",
+    "BilateralSession",
+    "Watchdog",
+    "WatchedReceiver",
+]
 
 
 @dataclass
@@ -52,45 +59,55 @@ class Watchdog:
 
 
 class WatchedReceiver:
-    """One receiving end of a link with its watchdog: the newest values received, the age of
-    the applied command, and the fault transitions of the side: LINK_TIMEOUT after
-    ``timeout_ticks`` without a fresh frame, STALE_COMMAND when the applied command was sent
-    more than ``max_age_ticks`` ago, "rearm" after ``rearm_after`` consecutive good frames
-    when set."""
+    """One receiving end of a link with its watchdog: the newest command accepted, its age on
+    the receiver's clock at every tick, and the fault transitions of the side: LINK_TIMEOUT
+    after ``timeout_ticks`` without a fresh frame, STALE_COMMAND as soon as the applied command
+    is older than ``max_age_ticks`` (checked every tick, between frames too), "rearm" after
+    ``rearm_after`` consecutive good frames when set. A command whose age cannot be known yet
+    (two hosts before the first clock-offset sample) is not applied."""
 
     def __init__(self, link: Link, side: int, watchdog: Watchdog, initial: np.ndarray) -> None:
         self.link, self.side, self.watchdog = link, side, watchdog
         self.values = np.array(initial, dtype=float)
         self.flags = 0
         self.last_rx, self.good, self.tripped = 0, 0, False
-        self.sent_tick: int | None = None  # send tick of the applied command (None: unknown)
+        #: Send tick of the applied command on the receiver's clock (the initial hold: tick 0).
+        self.sent_at = 0.0
         self.max_age_ticks = 0
 
-    def age(self, tick: int) -> int:
-        """Ticks since the applied command was sent (since it was received when the frames
-        carry no tick: classic CAN)."""
-        return tick - (self.sent_tick if self.sent_tick is not None else self.last_rx)
+    def age(self, tick: int) -> float:
+        """Ticks since the applied command was sent, on the receiver's clock."""
+        return tick - self.sent_at
 
     def poll(self, tick: int) -> str | None:
         msg = self.link.receive(self.side, tick)
+        fresh = False
         if msg is not None:
-            self.values, self.flags, self.last_rx = msg.values, msg.flags, tick
-            self.sent_tick = msg.tick if msg.tick >= 0 else None
+            at = self.link.sent_at(self.side, msg)
+            if at is not None:
+                self.values, self.flags, self.sent_at, self.last_rx = (
+                    msg.values,
+                    msg.flags,
+                    at,
+                    tick,
+                )
+                fresh = True
         age = self.age(tick)
-        self.max_age_ticks = max(self.max_age_ticks, age)
-        fresh = msg is not None and age <= self.watchdog.max_age_ticks
-        if fresh:
+        self.max_age_ticks = max(self.max_age_ticks, int(round(age)))
+        stale = age > self.watchdog.max_age_ticks
+        if fresh and not stale:
             self.good += 1
             rearm = self.watchdog.rearm_after
             if self.tripped and rearm and self.good >= rearm:
                 self.tripped = False
                 return "rearm"
             return None
-        if msg is not None or tick - self.last_rx >= self.watchdog.timeout_ticks:
+        silent = tick - self.last_rx >= self.watchdog.timeout_ticks
+        if stale or silent:
             self.good = 0
             if not self.tripped:
                 self.tripped = True
-                return LINK_TIMEOUT if msg is None else STALE_COMMAND
+                return LINK_TIMEOUT if silent else STALE_COMMAND
         return None
 
 
@@ -119,6 +136,7 @@ class BilateralSession:
         self._receivers: list[WatchedReceiver] = []
         self._cmd = np.zeros((2, RESPONSE_SIZE))  # the command each side applies this tick
         self._out = np.zeros(RESPONSE_SIZE)
+        self._bus_fault: str | None = None
         self.tick_index = 0
 
     def reset(
@@ -181,8 +199,24 @@ class BilateralSession:
 
     def _exchange(self, theta: np.ndarray) -> np.ndarray:
         """Observe, exchange responses over the link, guard with the watchdog, control."""
-        ctl, link, k = self.controller, self.link, self.tick_index
+        ctl, k = self.controller, self.tick_index
         r = ctl.observe(theta)
+        try:
+            self._send_and_poll(r, k)
+            self._bus_fault = None
+        except BusError as exc:  # both sides to the safe state, the driver's text recorded
+            for side in (LEADER, FOLLOWER):
+                ctl.safety.trip(side, BUS_ERROR, k)
+                if self._receivers:
+                    self._receivers[side].tripped = True
+                    self._receivers[side].good = 0
+            if self._bus_fault != str(exc):
+                self.link_events.append({"tick": k, "event": BUS_ERROR, "error": str(exc)})
+            self._bus_fault = str(exc)
+        return ctl.control(*unpack_response(self._cmd))
+
+    def _send_and_poll(self, r, k: int) -> None:
+        ctl, link = self.controller, self.link
         if k % self.link_period == 0:
             for side in (LEADER, FOLLOWER):
                 out = r.vector(side, self._out)
@@ -203,7 +237,7 @@ class BilateralSession:
                         "side": side,
                         "event": event,
                         "last_frame_tick": receiver.last_rx,
-                        "command_age_ticks": receiver.age(k),
+                        "command_age_ticks": round(receiver.age(k), 3),
                     }
                 )
             elif event == "rearm":
@@ -211,7 +245,6 @@ class BilateralSession:
             self._cmd[side] = receiver.values
             if receiver.flags & FLAG_SAFE:  # the peer is in its safe state (also sent as 0)
                 self._cmd[side, spec.N_JOINTS :] = 0.0
-        return ctl.control(*unpack_response(self._cmd))
 
     def tick(
         self, operator=None, follower_external: np.ndarray | None = None, recorder=None

@@ -153,6 +153,20 @@ def fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def write_json_atomic(path: Path, data: dict, indent: int = 1) -> None:
+    """Write, fsync, rename over ``path``, fsync the directory: after a crash ``path`` holds
+    the old or the new content, never a torn one. ``data`` is serialised first, so data that
+    is not JSON raises before any file is touched."""
+    text = json.dumps(data, indent=indent) + "\n"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
 def _write_h5(path: Path, ep: Episode) -> None:
     with h5py.File(path, "w") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION

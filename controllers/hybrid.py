@@ -113,6 +113,7 @@ class HybridController:
             spec.LOWER_LIMIT + p.soft_limit_margin,
             spec.UPPER_LIMIT - p.soft_limit_margin,
             p.max_command_step,
+            p.Ts,
         )
         self.signals = np.zeros((9, *shape))
         sig = self.signals
@@ -235,6 +236,7 @@ class HybridController:
         if ramping is not None:
             share = self._ramp_commands(ramping)
         self.safety.limit_command(sig[self.THETA_CMD], self.tick)
+        self.safety.check_command(sig[self.OMEGA_CMD], sig[self.TAU_CMD], self.tick)
         tau = self.tau_ref
         np.multiply(self._law_rows, self._weights, out=self._terms)
         np.add.reduce(self._terms, axis=0, out=tau)

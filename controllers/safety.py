@@ -5,7 +5,12 @@ Checks every tick, vectorised over arms and joints:
 - NaN/Inf in a measurement or a command,
 - joint velocity beyond the per-joint abort limit,
 - position commands outside the soft joint limits (clamped, counted),
-- a change of position command per tick beyond a bound (rate-limited, counted),
+- a change of position command beyond the joint's rated speed (a budget of rated motion that
+  refills every tick and holds up to ``command_hold_ticks`` ticks' worth, so a command that
+  arrives every 10 ticks may move 10 ticks' worth at once), plus 2 encoder counts, capped at
+  ``max_command_step`` (rate-limited, counted),
+- a velocity command beyond the velocity limit, or a force command beyond twice the torque
+  clip (the arm trips: the peer sent what no healthy arm measures),
 - torque beyond the servo clip (clipped, counted),
 - an emergency stop (API; the command-line tools map SIGINT/SIGTERM to a clean stop).
 
@@ -28,9 +33,17 @@ VELOCITY_LIMIT = "velocity limit"
 EMERGENCY_STOP = "emergency stop"
 LINK_TIMEOUT = "link timeout"
 STALE_COMMAND = "stale command"
+BUS_ERROR = "bus error"
+VELOCITY_COMMAND = "velocity command over limit"
+FORCE_COMMAND = "force command over limit"
 #: The trips an unattended re-arm may clear (the link came back); every other reason needs an
 #: explicit re-arm by a person.
-LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND})
+LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND, BUS_ERROR})
+#: A force command (the peer's tau^res) beyond this multiple of the torque clip trips the arm:
+#: a legitimate reaction estimate can exceed 1x for a few ticks after an outage.
+FORCE_COMMAND_RATIO = 2.0
+#: The encoder's resolution [rad]: the command-step bound allows 2 counts beyond the rated speed.
+ENCODER_COUNT_RAD = 2 * math.pi / 4096
 #: Interventions that do not trip the arm.
 TORQUE_CLIPPED = "torque clipped"
 COMMAND_SOFT_LIMIT = "command clamped to soft limits"
@@ -64,14 +77,23 @@ class SafetyLayer:
         soft_lower: np.ndarray | None = None,
         soft_upper: np.ndarray | None = None,
         max_command_step: float = np.inf,
+        period_s: float = 0.002,
+        command_hold_ticks: int = 10,
     ) -> None:
         self.velocity_limit = np.asarray(velocity_limit, dtype=float)
         n = self.velocity_limit.size
         self.soft_lower = np.full(n, -np.inf) if soft_lower is None else np.asarray(soft_lower)
         self.soft_upper = np.full(n, np.inf) if soft_upper is None else np.asarray(soft_upper)
         self.max_command_step = float(max_command_step)
+        #: Per joint: the rated motion of one tick [rad], the most the budget holds, and the
+        #: 2-count allowance for the encoder's quantisation.
+        self._step_per_tick = self.velocity_limit * period_s
+        self._budget_cap = self._step_per_tick * command_hold_ticks
+        self._step_floor = 2 * ENCODER_COUNT_RAD
         self._previous = np.zeros((n_arms, n))
         self._step = np.zeros((n_arms, n))
+        self._bound = np.zeros((n_arms, n))
+        self._budget = np.zeros((n_arms, n))  # rated motion not yet used [rad]
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
         self.any_safe = False  # mirrors safe.any(), read every tick
@@ -92,6 +114,7 @@ class SafetyLayer:
             reasons.clear()
         if theta is not None:
             self._previous[:] = theta
+        self._budget[:] = self._budget_cap
         self.events.clear()
         self.counts.clear()
 
@@ -139,21 +162,45 @@ class SafetyLayer:
                 self.trip(int(arm), VELOCITY_LIMIT, tick, np.flatnonzero(over[arm]))
 
     def limit_command(self, theta_cmd: np.ndarray, tick: int) -> None:
-        """Soft joint limits and the per-tick step bound on position commands, in place."""
+        """Soft joint limits and the step bound on position commands, in place: a joint's
+        command moves at most its unused rated motion (refilled by one tick's worth every tick,
+        up to ``command_hold_ticks`` ticks' worth) plus 2 encoder counts, and at most
+        ``max_command_step``."""
         if (theta_cmd > self.soft_upper).any() or (theta_cmd < self.soft_lower).any():
             self.counts[COMMAND_SOFT_LIMIT] = self.counts.get(COMMAND_SOFT_LIMIT, 0) + 1
             np.clip(theta_cmd, self.soft_lower, self.soft_upper, out=theta_cmd)
-        np.subtract(theta_cmd, self._previous, out=self._step)
-        np.abs(self._step, out=self._ratio)
-        if np.maximum.reduce(self._ratio, axis=None) > self.max_command_step:
+        budget, bound, step = self._budget, self._bound, self._step
+        budget += self._step_per_tick
+        np.minimum(budget, self._budget_cap, out=budget)
+        np.add(budget, self._step_floor, out=bound)
+        np.minimum(bound, self.max_command_step, out=bound)
+        np.subtract(theta_cmd, self._previous, out=step)
+        np.abs(step, out=step)
+        if (step > bound).any():
             self.counts[COMMAND_STEP_LIMIT] = self.counts.get(COMMAND_STEP_LIMIT, 0) + 1
-            np.clip(
-                theta_cmd,
-                self._previous - self.max_command_step,
-                self._previous + self.max_command_step,
-                out=theta_cmd,
-            )
+            np.clip(theta_cmd, self._previous - bound, self._previous + bound, out=theta_cmd)
+            np.minimum(step, bound, out=step)
+        step -= self._step_floor  # the budget pays for the motion beyond the encoder's 2 counts
+        np.maximum(step, 0.0, out=step)
+        budget -= step
+        np.maximum(budget, 0.0, out=budget)
         self._previous[:] = theta_cmd
+
+    def check_command(self, omega_cmd: np.ndarray, tau_cmd: np.ndarray, tick: int) -> None:
+        """Trip an arm whose velocity command exceeds the velocity limit or whose force command
+        exceeds FORCE_COMMAND_RATIO times the torque clip."""
+        np.multiply(omega_cmd, self._inv_velocity_limit, out=self._ratio)
+        np.abs(self._ratio, out=self._ratio)
+        if np.maximum.reduce(self._ratio, axis=None) > 1.0:
+            over = self._ratio > 1.0
+            for arm in np.flatnonzero(over.any(axis=1)):
+                self.trip(int(arm), VELOCITY_COMMAND, tick, np.flatnonzero(over[arm]))
+        np.multiply(tau_cmd, self._inv_torque_clip, out=self._ratio)
+        np.abs(self._ratio, out=self._ratio)
+        if np.maximum.reduce(self._ratio, axis=None) > FORCE_COMMAND_RATIO:
+            over = self._ratio > FORCE_COMMAND_RATIO
+            for arm in np.flatnonzero(over.any(axis=1)):
+                self.trip(int(arm), FORCE_COMMAND, tick, np.flatnonzero(over[arm]))
 
     def clip(self, tau: np.ndarray) -> None:
         """Clip ``tau`` in place at the servo limit, counting clipped ticks."""
@@ -171,11 +218,17 @@ COMMAND_JUMP = "command jump (rate-limited)"
 COMMAND_SATURATED = "command velocity/torque saturated"
 
 
+#: The command guard clamps omega and tau^res at this share of the velocity limit and the torque
+#: clip, so that a guarded command never reaches the safety layer's trip thresholds.
+GUARD_SHARE = 0.9
+
+
 class CommandGuard:
     """Checks each new command (theta, omega, tau^res) for one arm before it reaches the
     controller: NaN/Inf -> keep the last good command; theta clamped inside the joint limits
-    (minus a margin); the change of theta per update bounded; omega and tau^res clamped at the
-    velocity limit and the torque clip. Every intervention is counted in ``counts``.
+    (minus a margin); the change of theta per update bounded by the rated speed over the update
+    period (and ``max_step_rad``); omega and tau^res clamped at GUARD_SHARE of the velocity
+    limit and the torque clip. Every intervention is counted in ``counts``.
     """
 
     def __init__(
@@ -186,12 +239,14 @@ class CommandGuard:
         torque_clip: np.ndarray,
         max_step_rad: float = 0.1,
         margin_rad: float = 0.02,
+        period_s: float = 0.02,
     ) -> None:
         self.lower = np.asarray(lower, float) + margin_rad
         self.upper = np.asarray(upper, float) - margin_rad
-        self.velocity_limit = np.asarray(velocity_limit, float)
-        self.torque_clip = np.asarray(torque_clip, float)
-        self.max_step = float(max_step_rad)
+        self.velocity_limit = GUARD_SHARE * np.asarray(velocity_limit, float)
+        self.torque_clip = GUARD_SHARE * np.asarray(torque_clip, float)
+        #: Per joint: at most the rated motion of one update period, and max_step_rad.
+        self.max_step = np.minimum(float(max_step_rad), np.asarray(velocity_limit) * period_s)
         self.counts: dict[str, int] = {}
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 

@@ -13,7 +13,6 @@ is held still at its start pose. The run lasts the padded episode length of the 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bilateral.link import FOLLOWER, POLICY
+from bilateral.link import FOLLOWER, POLICY, BusError
 from bilateral.recorder import TICKS_PER_FRAME
-from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
+from bilateral.session import BUS_ERROR, LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
+from bilateral.storage import write_json_atomic
 from bilateral.task import START_POSE
 from controllers.hybrid import HybridController, pack_response, unpack_response
 from controllers.params import ControllerParams
@@ -71,6 +71,8 @@ def run_policy(
     from sim.render import Camera
     from sim.scene import Scene
 
+    if interpolate and link is not None:
+        raise ValueError("interpolate ramps the command in process; it cannot be used over a link")
     params = params or ControllerParams.preset("simulation")
     scene = Scene()
     rng = np.random.default_rng(seed)
@@ -85,7 +87,11 @@ def run_policy(
     leader_kp = 0.5 * params.J * params.Kp
     camera = Camera(scene.model, "policy", 64)
     guard = CommandGuard(
-        spec.LOWER_LIMIT, spec.UPPER_LIMIT, params.velocity_limit, params.torque_clip
+        spec.LOWER_LIMIT,
+        spec.UPPER_LIMIT,
+        params.velocity_limit,
+        params.torque_clip,
+        period_s=TICKS_PER_FRAME * params.Ts,
     )
     runner = PolicyRunner(policy, state, image_lowpass_hz=image_lowpass_hz)
     runner.reset()
@@ -125,8 +131,14 @@ def run_policy(
             step += 1
             lifted = lifted or scene.lifted()
         if receiver is not None:  # the policy streams its current command every tick
-            link.send(POLICY, k, pack_response(*cmd))  # finite: the guard holds NaN commands
-            event = receiver.poll(k)
+            try:
+                link.send(POLICY, k, pack_response(*cmd))  # finite: the guard holds NaN
+                event = receiver.poll(k)
+            except BusError as exc:
+                follower.safety.trip(0, BUS_ERROR, k)
+                receiver.tripped, receiver.good, event = True, 0, None
+                if not link_events or link_events[-1].get("error") != str(exc):
+                    link_events.append({"tick": k, "event": BUS_ERROR, "error": str(exc)})
             if event in (LINK_TIMEOUT, STALE_COMMAND):
                 follower.safety.trip(0, event, k)
                 link_events.append({"tick": k, "event": event, "last_frame_tick": receiver.last_rx})
@@ -137,7 +149,7 @@ def run_policy(
         else:
             applied = cmd
         theta_cmd = applied[0]
-        if interpolate and link is None:
+        if interpolate:
             u = (k % TICKS_PER_FRAME + 1) / TICKS_PER_FRAME
             theta_cmd = start_theta + (cmd[0] - start_theta) * u
         tau = follower.control(theta_cmd[None], applied[1][None], applied[2][None])
@@ -232,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         video = EpisodeVideo(args.video, overwrite=args.force)
     from bilateral.signals import graceful_stop
 
-    link, _, watchdog = link_from_args(args, parser)
+    link, _, watchdog = link_from_args(args, parser, mode="autonomous")
     try:
         with graceful_stop() as stop:
             result = run_policy(
@@ -252,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     if video is not None:
         video.finish()
     if args.json is not None:
-        args.json.write_text(json.dumps(result.report, indent=1) + "\n")
+        write_json_atomic(args.json, result.report)
     rep = result.report
     print(
         f"position {args.position}: lifted {rep['lifted']}, placed {rep['placed']} "

@@ -5,10 +5,13 @@ Writing and reading the file only; turning a checkpoint into a policy goes throu
 
 from __future__ import annotations
 
+import os
+import secrets
 from pathlib import Path
 
 import torch
 
+from bilateral.storage import fsync_dir
 from learning.config import DEFAULT_FAMILY, Config
 
 CHECKPOINT_VERSION = 1
@@ -39,9 +42,17 @@ def save_checkpoint_state(path: Path, state: dict) -> None:
     """Write a checkpoint's contents atomically (temporary file, then rename), so a reader or
     a killed writer never leaves a half-written file under ``path``."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)
+    # One temporary name per writer: two processes saving beside each other never share one.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        with tmp.open("wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    fsync_dir(path.parent)
 
 
 def load_checkpoint(path: str | Path, map_location="cpu") -> dict:

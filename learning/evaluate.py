@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bilateral.storage import write_json_atomic
 from robot_model import seeds
 
 #: The paper's Table I: success [%] at the 11 evaluation positions (-0.5, 0, ..., 4.5; 5 trials
@@ -74,7 +75,10 @@ def _rollout(job: tuple) -> dict:
     name = f"p{position:+.1f}_t{trial}.npz"
     cached = Path(rollout_dir) / f"{Path(name).stem}.json"
     if digest is not None and cached.exists() and (Path(rollout_dir) / name).exists():
-        done = json.loads(cached.read_text())
+        try:
+            done = json.loads(cached.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):  # torn by a crash: run it again
+            done = {}
         same_options = {**_DEFAULT_OPTIONS, **done.get("options", {})} == options
         if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
             return done  # resumed evaluation: this rollout of this checkpoint finished before
@@ -114,7 +118,7 @@ def _rollout(job: tuple) -> dict:
         "options": options,
     }
     # Written last: its presence means the rollout (and its .npz) is complete.
-    cached.write_text(json.dumps(row) + "\n")
+    write_json_atomic(cached, row, indent=None)
     return row
 
 
@@ -217,7 +221,7 @@ def evaluate(
             "rollouts": rows,
         }
     report = {"positions": [float(p) for p in positions], "trials": trials, "models": table}
-    (out / "success.json").write_text(json.dumps(report, indent=1) + "\n")
+    write_json_atomic(out / "success.json", report)
     _write_csv(out / "success.csv", report)
     _write_markdown(out / "success.md", report)
     _plot(out / "success.png", report)

@@ -16,9 +16,10 @@ choice never depends on the order the candidates were given in.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from pathlib import Path
+
+from bilateral.storage import write_json_atomic
 
 #: The paper's training positions (Task design: demonstrations at 0-4, 4 + 1 per position).
 TRAINING_POSITIONS = (0.0, 1.0, 2.0, 3.0, 4.0)
@@ -137,7 +138,7 @@ def write_selection(
         **extra,
         "ranking": rows,
     }
-    (out / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
+    write_json_atomic(out / "selection.json", selection)
     (out / "selection.md").write_text(selection_markdown(rows, positions, trials, seed))
     return selection
 

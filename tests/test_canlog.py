@@ -34,7 +34,7 @@ def test_a_logged_session_reads_back_frame_for_frame(tmp_path, suffix, fd):
     stats = {side: link.stats[side] for side in (LEADER, FOLLOWER)}
     link.close()
     summary = read_log(path)
-    parts = 1 if fd else 8
+    parts = 1 if fd else 10
     for side, name in ((LEADER, "leader"), (FOLLOWER, "follower")):
         sender = summary["senders"][name]
         peer = stats[FOLLOWER if side == LEADER else LEADER]

@@ -186,15 +186,21 @@ def test_velocity_guard_trips_and_rearms():
 
 
 def test_torque_is_clipped_at_the_servo_limit():
+    """Every command within its bound (a 0.09 rad step, 95 % of the rated speed, 1.9x the clip
+    as force), together beyond what the servos give: the torque is clipped, nothing trips."""
     params = ControllerParams.preset("simulation")
-    params.max_command_step = 10.0  # let a 1 rad command step through to the torque clip
     ctl = HybridController(params)
     q = READY_POSE[None, :]
     ctl.reset(q)
     ctl.observe(q)
-    tau = ctl.control(q + 1.0, np.zeros((1, 8)), np.zeros((1, 8)))
-    np.testing.assert_allclose(np.abs(tau[0, [0, 1, 3]]), spec.TORQUE_CLIP[[0, 1, 3]])
+    joints = [0, 1, 3]
+    omega, force = np.zeros((1, 8)), np.zeros((1, 8))
+    omega[0, joints] = 0.95 * params.velocity_limit[joints]
+    force[0, joints] = -1.9 * spec.TORQUE_CLIP[joints]
+    tau = ctl.control(q + 0.09, omega, force)
+    np.testing.assert_allclose(np.abs(tau[0, joints]), spec.TORQUE_CLIP[joints])
     assert ctl.safety.counts["torque clipped"] == 1
+    assert not ctl.safety.safe.any()
 
 
 def test_locked_joint_ignores_its_command():
@@ -221,19 +227,26 @@ def test_commands_are_kept_inside_soft_limits_and_rate_limited():
     zeros = np.zeros((1, 8))
     ctl.observe(q)
     jump = q.copy()
-    jump[0, 0] += 0.5  # one tick: far beyond the per-tick bound
+    jump[0, 0] += 0.5  # one tick: far beyond the bound
     ctl.control(jump, zeros, zeros)
-    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + params.max_command_step)
+    # Ten ticks of the rated speed (the budget after a reset) plus 2 encoder counts, not the
+    # 0.12 rad cap; then one tick's worth per tick.
+    tick = params.velocity_limit[0] * params.Ts
+    counts = 2 * 2 * np.pi / 4096
+    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + 10 * tick + counts)
     assert ctl.safety.counts["command step rate-limited"] == 1
+    ctl.observe(q)
+    ctl.control(jump, zeros, zeros)
+    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + 11 * tick + 2 * counts)
     beyond = q.copy()
     beyond[0, 3] = spec.UPPER_LIMIT[3] + 0.3
-    for _ in range(20):
+    for _ in range(200):  # reached at the rated speed: the soft limit is ~1.94 rad away
         ctl.observe(q)
         ctl.control(beyond, zeros, zeros)
     assert ctl.signals[ctl.THETA_CMD, 0, 3] == pytest.approx(
         spec.UPPER_LIMIT[3] - params.soft_limit_margin
     )
-    assert ctl.safety.counts["command clamped to soft limits"] == 20
+    assert ctl.safety.counts["command clamped to soft limits"] == 200
     assert not ctl.safety.safe.any()  # limiting is not a fault
 
 

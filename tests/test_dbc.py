@@ -33,14 +33,13 @@ def test_a_link_frame_decodes_with_cantools_alone(fd):
     assert link.receive(FOLLOWER, 1234) is not None
     db = cantools.database.load_file(str(FD_DBC if fd else CLASSIC_DBC))
     decoded = {}
-    for _ in range(1 if fd else 8):
+    for _ in range(1 if fd else 10):
         frame = sniffer.recv(1.0)
         message = db.get_message_by_frame_id(frame.arbitration_id)
         assert message.senders == ["leader"] and message.is_fd == fd
         decoded.update(message.decode(frame.data))
     got = np.array([decoded[name] for name in VALUE_NAMES])
     assert np.all(np.abs(got - values) <= SCALE / 2 + 1e-12)  # within the quantisation step
-    if fd:
-        assert decoded["tick"] == 1234 and decoded["seq"] == 1
+    assert decoded["tick"] == 1234 and decoded["session"] == 0 and decoded["epoch"] == 0
     sniffer.shutdown()
     link.close()

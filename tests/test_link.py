@@ -64,23 +64,23 @@ def test_fuzzed_frames_are_rejected_and_counted(fd):
         # A frame with a flipped bit after the check was computed.
         from bilateral.codec import Message
 
-        frames = codec.encode(Message(LEADER, 99, 5, _values(rng)))
+        frames = codec.encode(Message(LEADER, 9, 1, _values(rng)))
         for arbitration_id, data in frames:
             corrupt = bytearray(data)
             corrupt[3] ^= 0x10
             link.send_raw(LEADER, arbitration_id, bytes(corrupt), fd)
-        # Stale and repeated sequence numbers: seq 1 was already accepted.
-        for arbitration_id, data in codec.encode(Message(LEADER, 1, 6, _values(rng))):
+        # A replay of the accepted message's tick (0) in its epoch: stale.
+        for arbitration_id, data in codec.encode(Message(LEADER, 1, 0, _values(rng))):
             link.send_raw(LEADER, arbitration_id, data, fd)
-        # A follower frame arriving at the follower (wrong direction).
-        for arbitration_id, data in codec.encode(Message(FOLLOWER, 7, 6, _values(rng))):
+        # A follower frame arriving at the follower (a sender it does not take commands from).
+        for arbitration_id, data in codec.encode(Message(FOLLOWER, 7, 1, _values(rng))):
             link.send_raw(LEADER, arbitration_id, data, fd)
         assert link.receive(FOLLOWER, 2) is None  # nothing was applied
         stats = link.stats[FOLLOWER]
-        assert sum(stats.rejected.values()) >= n_random // (1 if fd else 8)
+        assert sum(stats.rejected.values()) >= n_random // (1 if fd else 10)
         assert stats.rejected.get("bad crc", 0) >= 1
         assert stats.rejected.get(STALE, 0) >= 1
-        assert stats.rejected.get("wrong direction", 0) >= 1
+        assert stats.rejected.get("sender not allowed", 0) >= 1
         assert stats.received == 1
         np.testing.assert_array_equal(first.values, FrameCodec.quantise(good).astype(float) * SCALE)
         # The link still works afterwards.

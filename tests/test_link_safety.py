@@ -44,6 +44,8 @@ def test_jitter_reorders_but_no_older_frame_is_ever_applied(kind):
 
 
 def test_a_late_but_arriving_command_trips_the_stale_command_guard():
+    """The age is enforced at every tick: with every frame 40 ticks old on arrival, the held
+    start command trips both sides the first tick it is older than 25, before a frame lands."""
     link = FaultyLink(LocalLink(), Faults(delay_ms=80.0))  # 40 ticks old on arrival
     session = BilateralSession(link=link, watchdog=Watchdog(100, None, max_age_ticks=25))
     session.reset(2.0, START_POSE, START_POSE)
@@ -51,7 +53,7 @@ def test_a_late_but_arriving_command_trips_the_stale_command_guard():
         session.tick()
     events = [e for e in session.link_events if e["event"] == STALE_COMMAND]
     assert {e["side"] for e in events} == {LEADER, FOLLOWER}
-    assert all(e["command_age_ticks"] == 40 for e in events)
+    assert all(e["command_age_ticks"] == 26 and e["tick"] == 26 for e in events)
     assert session.controller.safety.safe.all()
     assert session.link_report()["applied_command_age_ticks"]["1"] >= 40
 
@@ -196,7 +198,9 @@ def test_safe_flag_crosses_can_fd():
 
 
 def test_classic_reassembly_never_mixes_two_senders():
-    link = CanLink("virtual", f"t-{uuid.uuid4().hex[:8]}", fd=False)
+    """Parts are reassembled per sender (here both may command the follower, to see it)."""
+    both = {LEADER: frozenset({FOLLOWER}), FOLLOWER: frozenset({LEADER, POLICY})}
+    link = CanLink("virtual", f"t-{uuid.uuid4().hex[:8]}", fd=False, allowed=both)
     codec = FrameCodec(False)
     from bilateral.codec import Message
 
@@ -204,7 +208,7 @@ def test_classic_reassembly_never_mixes_two_senders():
     leader = codec.encode(Message(LEADER, 1, 0, a))
     policy = codec.encode(Message(POLICY, 1, 0, b))  # same sequence number, same receiver
     got = []
-    # Interleaved on the bus: the first 8 frames are 8 distinct parts of one sequence number.
+    # Interleaved on the bus: the first 10 frames are 10 distinct parts of one message number.
     for arbitration_id, data in leader[:4] + policy[4:] + policy[:4] + leader[4:]:
         link.send_raw(LEADER, arbitration_id, data, fd=False)
         if (msg := link.receive(FOLLOWER, 0)) is not None:

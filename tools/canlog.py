@@ -4,9 +4,11 @@ any python-can log of this layout) and report what was on the bus.
     python tools/canlog.py FILE [--json OUT]
 
 Per sender (leader, follower, policy): frames and messages, the message rate over the log's
-timestamps, the sequence gaps (messages lost before the bus) and frames out of order; and the
+timestamps, the gaps in the send ticks (messages lost before the bus: a sender sends every tick
+on CAN-FD, every second tick on classic CAN) and messages out of order within an epoch; and the
 frames the link's receiver would reject (unknown id, bad length, bad crc), by reason. CAN-FD
-and classic frames are told apart by the frame's FD flag.
+and classic frames are told apart by the frame's FD flag; a classic message counts once, at
+its header part (part 8, which carries the tick and the epoch).
 """
 
 from __future__ import annotations
@@ -18,7 +20,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 
-from bilateral.codec import CLASSIC_PARTS, FOLLOWER, LEADER, POLICY, FrameCodec, LinkStats  # noqa: E402
+from bilateral.codec import (  # noqa: E402
+    CLASSIC_HEAD,
+    CLASSIC_PARTS,
+    FOLLOWER,
+    LEADER,
+    POLICY,
+    FrameCodec,
+    LinkStats,
+)
 
 SENDERS = {LEADER: "leader", FOLLOWER: "follower", POLICY: "policy"}
 
@@ -35,17 +45,17 @@ def read_log(path: Path) -> dict:
         total += 1
         data = bytes(frame.data)
         if frame.is_fd:
-            decoded = fd_codec.decode_fd(frame.arbitration_id, data, rejected)
-            if decoded is None:
+            msg = fd_codec.decode_fd(frame.arbitration_id, data, rejected)
+            if msg is None:
                 continue
-            sender, seq, tick, _, _ = decoded
-            modulo, part = 1 << 16, 0
+            sender, head, epoch, tick, period = msg.sender, True, msg.epoch, msg.tick, 1
         else:
-            decoded = classic_codec.decode_classic(frame.arbitration_id, data, rejected)
+            decoded = classic_codec.decode_part(frame.arbitration_id, data, rejected)
             if decoded is None:
                 continue
-            sender, seq, part, _ = decoded
-            modulo = 1 << 5
+            sender, _, part, signals, _ = decoded
+            head, period = part == CLASSIC_HEAD, 2
+            epoch, tick = signals.get("epoch"), signals.get("tick")
         s = per.setdefault(
             sender,
             {"frames": 0, "messages": 0, "gaps": 0, "out_of_order": 0, "t0": None, "t1": None},
@@ -53,17 +63,16 @@ def read_log(path: Path) -> dict:
         s["frames"] += 1
         s["t0"] = frame.timestamp if s["t0"] is None else s["t0"]
         s["t1"] = frame.timestamp
-        if part != 0 and not frame.is_fd:
-            continue  # a classic message counts once, at its first part
+        if not head:
+            continue
         s["messages"] += 1
-        last = s.get("seq")
-        if last is not None:
-            step = (seq - last) % modulo
-            if step == 0 or step >= modulo // 2:
+        last = s.get("last")
+        if last is not None and last[0] == epoch:
+            if tick <= last[1]:
                 s["out_of_order"] += 1
                 continue
-            s["gaps"] += step - 1
-        s["seq"] = seq
+            s["gaps"] += (tick - last[1]) // period - 1
+        s["last"] = (epoch, tick)
     senders = {}
     for sender, s in sorted(per.items()):
         span = (s["t1"] - s["t0"]) if s["t0"] is not None else 0.0

@@ -2,9 +2,11 @@
 published files and the code cannot disagree (tests/test_dbc.py compares them).
 
 - ``crane_x7_bilateral_fd.dbc``: one 64-byte CAN-FD message per sender (leader 0x100, follower
-  0x110, policy 0x120): seq, tick, theta_0..7, omega_0..7, tau_0..7, flags, crc32.
-- ``crane_x7_bilateral_classic.dbc``: eight 8-byte messages per sender (ID + part 0..7): part,
-  seq, three of the 24 values, crc8.
+  0x110, policy 0x120): tick, echo, theta_0..7, omega_0..7, tau_0..7, flags, session, epoch,
+  hold, crc32.
+- ``crane_x7_bilateral_classic.dbc``: ten 8-byte messages per sender (ID + part 0..9): parts
+  0..7 part, seq, three of the 24 values, crc8; part 8 tick, epoch, flags, hold; part 9
+  session, echo, crc16 (over the whole message).
 
 Values are int16 with the codec's factors (theta 1e-4 rad, omega 1e-3 rad/s, tau^res 1e-3 Nm),
 little endian. Regenerate the files with ``python tools/make_dbc.py``.
@@ -20,7 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 from bilateral.codec import (  # noqa: E402
     BASE_ID,
     CLASSIC_DBC,
+    CLASSIC_HEAD,
     CLASSIC_PARTS,
+    CLASSIC_VALUE_PARTS,
     DBC_DIR,
     FD_DBC,
     SCALE,
@@ -68,10 +72,13 @@ def fd_database():
     messages = []
     for sender, name in SENDERS.items():
         signals = [
-            _plain("seq", 0, 16, "sequence number, stamped at the sender"),
-            _plain("tick", 16, 32, "send tick (2 ms)"),
-            *[_value_signal(i, 48 + 16 * i) for i in range(24)],
-            _plain("flags", 432, 8, "bit 0: the sender is in its safe state"),
+            _plain("tick", 0, 32, "send tick (2 ms) on the sender's clock"),
+            _plain("echo", 32, 32, "newest peer tick the sender accepted (0xFFFFFFFF: none)"),
+            *[_value_signal(i, 64 + 16 * i) for i in range(24)],
+            _plain("flags", 448, 8, "bit 0: the sender is in its safe state"),
+            _plain("session", 456, 8, "the rig's bus session (bilateral --session-id)"),
+            _plain("epoch", 464, 8, "bumped at every start and episode of the sender"),
+            _plain("hold", 472, 8, "ticks from accepting the echoed tick to this send"),
             _plain("crc32", 480, 32, "CRC-32 (zlib) over bytes 0..59"),
         ]
         messages.append(
@@ -110,20 +117,39 @@ def classic_database():
     messages = []
     for sender, name in SENDERS.items():
         for part in range(CLASSIC_PARTS):
-            signals = [
-                _plain("part", 0, 3, "part index 0..7"),
-                _plain("seq", 3, 5, "5-bit sequence number, the same in all 8 parts"),
-                *[_value_signal(3 * part + i, 8 + 16 * i) for i in range(3)],
-                _plain("crc8", 56, 8, "CRC-8/SMBUS over bytes 0..6"),
+            head = [
+                _plain("part", 0, 4, "part index 0..9"),
+                _plain("seq", 4, 4, "4-bit message number, the same in all 10 parts"),
             ]
+            if part < CLASSIC_VALUE_PARTS:
+                body = [
+                    *[_value_signal(3 * part + i, 8 + 16 * i) for i in range(3)],
+                    _plain("crc8", 56, 8, "CRC-8/AUTOSAR over bytes 0..6"),
+                ]
+                what = f"values {3 * part}..{3 * part + 2} of the 24"
+            elif part == CLASSIC_HEAD:
+                body = [
+                    _plain("tick", 8, 32, "send tick (2 ms) on the sender's clock"),
+                    _plain("epoch", 40, 8, "bumped at every start and episode of the sender"),
+                    _plain("flags", 48, 8, "bit 0: the sender is in its safe state"),
+                    _plain("hold", 56, 8, "ticks from accepting the echoed tick to this send"),
+                ]
+                what = "tick, epoch, flags, hold"
+            else:
+                body = [
+                    _plain("session", 8, 8, "the rig's bus session (bilateral --session-id)"),
+                    _plain("echo", 16, 32, "newest peer tick the sender accepted"),
+                    _plain("crc16", 48, 16, "CRC-16/CCITT-FALSE over the whole message"),
+                ]
+                what = "session, echo, message CRC-16"
             messages.append(
                 Message(
                     BASE_ID | sender << 4 | part,
                     f"{name}_part{part}",
                     8,
-                    signals,
+                    head + body,
                     senders=[name],
-                    comment=f"{name}: values {3 * part}..{3 * part + 2} of the 24",
+                    comment=f"{name}: {what}",
                 )
             )
     return Database(messages, [Node(n) for n in SENDERS.values()], version="1")

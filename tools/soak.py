@@ -3,13 +3,15 @@
     python tools/soak.py --minutes 60 --json results/soak/soak.json
 
 Every episode is a full teleoperated pick-and-place (the simulated operator, a fresh grid
-position and seed each time) in one long-lived session over CAN-FD on python-can's ``virtual``
-bus, with delay, jitter, frame loss and one outage per episode (relative to its start). The
+position and seed each time) in one long-lived session over CAN-FD (or classic CAN at 250 Hz,
+``--classic``) on python-can's ``virtual`` bus, with delay, jitter, frame loss and one outage per
+episode (relative to its start). The
 watchdog re-arms link trips unattended (``rearm_after``), as an unattended run would. Reported
 (JSON and a summary on stdout): episodes, success rate, NaN count in the recorded signals,
 largest |torque| / clip, safety trips by reason, link timeouts and stale commands, frames
-rejected by reason (stale or reordered, bad crc, ...), the applied command's largest age, and
-the process's memory growth (resident set size, first episode -> last). Progress every episode.
+rejected by reason (stale or reordered, bad crc, ...), resyncs and bus errors, the applied
+command's largest age, and the process's memory growth (resident set size, first episode ->
+last). Progress every episode.
 A tool, not a test: tests/test_link_safety.py runs it for a few seconds.
 """
 
@@ -32,6 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bilateral.storage import write_json_atomic  # noqa: E402
+
 
 def rss_mb() -> float:
     """Current resident set size [MB] (Linux /proc; the peak from getrusage elsewhere)."""
@@ -42,25 +46,37 @@ def rss_mb() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
 
 
-def soak(minutes: float, faults_kw: dict, seed: int = 0, progress: bool = True) -> dict:
+def soak(
+    minutes: float, faults_kw: dict, seed: int = 0, progress: bool = True, fd: bool = True
+) -> dict:
     from bilateral.collect import run_demonstration
     from bilateral.faults import Faults
     from bilateral.link import FOLLOWER, LEADER
     from bilateral.link_cli import make_link
     from bilateral.recorder import EpisodeRecorder
-    from bilateral.session import LINK_TIMEOUT, STALE_COMMAND, BilateralSession, Watchdog
+    from bilateral.session import (
+        BUS_ERROR,
+        LINK_TIMEOUT,
+        STALE_COMMAND,
+        BilateralSession,
+        Watchdog,
+    )
     from sim import GRID_POSITIONS
 
     faults = Faults(**faults_kw, seed=seed)
-    link = make_link("can", faults=faults)
-    session = BilateralSession(link=link, watchdog=Watchdog(10, rearm_after=25, max_age_ticks=25))
+    link = make_link("can", fd=fd, faults=faults)
+    session = BilateralSession(
+        link=link,
+        watchdog=Watchdog(10, rearm_after=25, max_age_ticks=25),
+        link_period=1 if fd else 2,
+    )
     recorder = EpisodeRecorder(20 * 500)
     clip = session.params.torque_clip
     rng = np.random.default_rng(seed)
     t_end = time.perf_counter() + 60.0 * minutes
     episodes, lifted, nan_count, worst = 0, 0, 0, 0.0
     trips: dict[str, int] = {}
-    link_trips = {LINK_TIMEOUT: 0, STALE_COMMAND: 0}
+    link_trips = {LINK_TIMEOUT: 0, STALE_COMMAND: 0, BUS_ERROR: 0}
     max_age = 0
     rss = []
     t0 = time.perf_counter()
@@ -99,6 +115,7 @@ def soak(minutes: float, faults_kw: dict, seed: int = 0, progress: bool = True) 
             rejected[reason] = rejected.get(reason, 0) + count
     link.close()
     return {
+        "transport": "CAN-FD" if fd else "classic CAN (250 Hz)",
         "minutes": (time.perf_counter() - t0) / 60.0,
         "faults": faults_kw,
         "seed": seed,
@@ -113,6 +130,8 @@ def soak(minutes: float, faults_kw: dict, seed: int = 0, progress: bool = True) 
         "frames_dropped_by_faults": sum(
             stats[str(s)]["dropped"] + stats[str(s)]["outage_dropped"] for s in (LEADER, FOLLOWER)
         ),
+        "resyncs": sum(stats[str(s)]["resyncs"] for s in (LEADER, FOLLOWER)),
+        "bus_errors": sum(stats[str(s)]["bus_errors"] for s in (LEADER, FOLLOWER)),
         "max_command_age_ticks": int(max_age),
         "rss_mb": {"first": rss[0], "last": rss[-1], "growth": rss[-1] - rss[0]},
     }
@@ -135,11 +154,16 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("START_S", "DURATION_S"),
         help="one outage per episode (default 3.0 s for 0.05 s)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="fault and episode seed")
+    parser.add_argument("--seed", type=int, default=0, help="fault and episode seed (>= 0)")
+    parser.add_argument(
+        "--classic", action="store_true", help="classic CAN at 250 Hz instead of CAN-FD"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no line per episode")
     args = parser.parse_args(argv)
-    if args.minutes <= 0:
-        parser.error("--minutes must be > 0")
+    if not 0 < args.minutes <= 24 * 60:
+        parser.error("--minutes must be > 0 and at most a day")
+    if args.seed < 0:
+        parser.error("--seed must be >= 0")
     if args.json is not None and args.json.exists():
         parser.exit(2, f"soak: error: {args.json} exists; choose another --json\n")
     faults = {
@@ -154,11 +178,11 @@ def main(argv: list[str] | None = None) -> int:
         Faults(**faults).validate()
     except ValueError as exc:
         parser.error(str(exc))
-    result = soak(args.minutes, faults, args.seed, not args.no_progress)
+    result = soak(args.minutes, faults, args.seed, not args.no_progress, fd=not args.classic)
     text = json.dumps(result, indent=1)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+        write_json_atomic(args.json, result)
     print(text)
     return 0
 

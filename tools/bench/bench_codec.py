@@ -1,4 +1,5 @@
-"""Encode + decode time of one message through the frame codec (best of 3 x 1000).
+"""Encode + decode time of one message through the frame codec (best of 3 x 1000; classic:
+the 10 parts decoded and assembled).
 
 python tools/bench/bench_codec.py LABEL
 """
@@ -23,8 +24,15 @@ for fd in (True, False):
     for _ in range(3):
         t = time.perf_counter()
         for _ in range(1000):
-            for i, d in c.encode(m):
-                (c.decode_fd if fd else c.decode_classic)(i, d, st)
+            if fd:
+                for i, d in c.encode(m):
+                    c.decode_fd(i, d, st)
+            else:
+                parts = {}
+                for i, d in c.encode(m):
+                    _, _, part, signals, raw = c.decode_part(i, d, st)
+                    parts[part] = (signals, raw)
+                c.assemble(0, parts, st)
         best = min(best, (time.perf_counter() - t) / 1000 * 1e6)
     res["fd" if fd else "classic"] = round(best, 1)
 print(sys.argv[1] if len(sys.argv) > 1 else "codec", res)

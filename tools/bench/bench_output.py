@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bilateral.collect import write_json_atomic
+from bilateral.storage import write_json_atomic
 
 
 def add_output_flags(parser: argparse.ArgumentParser, required: bool = True) -> None:
@@ -35,7 +35,7 @@ def check_output(parser: argparse.ArgumentParser, path: Path | None, force: bool
 
 def write_result(path: Path, result: dict, indent: int = 2) -> None:
     """``result`` as JSON at ``path`` (its folder made), written whole
-    (``bilateral.collect.write_json_atomic``)."""
+    (``bilateral.storage.write_json_atomic``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, result, indent)
 
