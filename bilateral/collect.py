@@ -8,7 +8,9 @@ is the paper's dataset (4 training + 1 validation demonstration at each of 5 pos
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,8 +20,11 @@ from bilateral.operator import JointImpedanceOperator
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.storage import (
+    EpisodeError,
     list_episodes,
     next_index,
+    process_alive,
+    read_episode_attrs,
     write_episode,
     write_json_atomic,
 )
@@ -35,6 +40,8 @@ from bilateral.task import (
 from robot_model import seeds, spec
 from robot_model.timing import CONTROL_RATE_HZ, ticks
 
+#: Most demonstrations of one position in one collection (a bound, not a limit of the format).
+MAX_PER_POSITION = 1000
 CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
 TAIL_S = 0.4  # recorded after the plan ends, arms at rest
 SUMMARY_FIELDS = (
@@ -105,6 +112,7 @@ def run_demonstration(
     lifted = False
     for k in range(n):
         if stop is not None and stop():
+            session.emergency_stop()  # both arms hold; the episode is discarded
             return None
         if recorder.frame_due():
             if camera is not None:
@@ -179,12 +187,19 @@ def check_operator(
     out: Path, flow_through: tuple[str, ...], detour_probability: float = 0.0
 ) -> None:
     """ValueError if ``out`` already holds demonstrations of another ``flow_through`` or
-    detour probability: one dataset, one way of moving."""
+    detour probability: one dataset, one way of moving. Unreadable episodes are left to
+    :func:`summarise` (warned about and listed), not a reason to refuse."""
     episode_dir = out / "episodes"
     if not episode_dir.is_dir():
         return
     wanted = " ".join(flow_through)
-    kinds = {_operator_kind(p) for p in list_episodes(episode_dir)}
+    kinds = set()
+    for path in list_episodes(episode_dir):
+        try:
+            attrs = read_episode_attrs(path)
+        except EpisodeError:
+            continue
+        kinds.add((str(attrs.get("flow_through", "")), float(attrs.get("detour_probability", 0.0))))
     other = {flow for flow, _ in kinds} - {wanted}
     if other:
         raise ValueError(
@@ -199,32 +214,26 @@ def check_operator(
         )
 
 
-def _operator_kind(path: Path) -> tuple[str, float]:
-    """The episode's ``flow_through`` ("" for none, and for older episodes) and detour
-    probability (0 for older episodes)."""
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        return str(f.attrs.get("flow_through", "")), float(f.attrs.get("detour_probability", 0.0))
-
-
 def summarise(directory: Path) -> dict:
-    """summary.json content from every finished episode in ``directory/episodes``."""
-    import h5py
-
-    episodes, flows, detours = [], set(), set()
+    """summary.json content from every finished episode in ``directory/episodes``; an episode
+    that cannot be read is warned about and listed under ``unreadable`` (its file and why)."""
+    episodes, flows, detours, unreadable = [], set(), set(), []
     for path in list_episodes(directory / "episodes"):
-        with h5py.File(path, "r") as f:
-            row = {"file": f"episodes/{path.name}"}
-            for key in SUMMARY_FIELDS:
-                value = f.attrs.get("object_position" if key == "position" else key)
-                row[key] = value.item() if isinstance(value, np.generic) else value
-            flows.add(str(f.attrs.get("flow_through", "")))
-            probability = float(f.attrs.get("detour_probability", 0.0))
-            if probability > 0.0:
-                detours.add(probability)
-                row["detour_m"] = float(f.attrs["detour_m"])
-            episodes.append(row)
+        try:
+            attrs = read_episode_attrs(path)
+        except EpisodeError as exc:
+            print(f"warning: {exc}; left out of the summary", file=sys.stderr)
+            unreadable.append({"file": f"episodes/{path.name}", "error": str(exc)})
+            continue
+        row = {"file": f"episodes/{path.name}"}
+        for key in SUMMARY_FIELDS:
+            row[key] = attrs.get("object_position" if key == "position" else key)
+        flows.add(str(attrs.get("flow_through", "")))
+        probability = float(attrs.get("detour_probability", 0.0))
+        if probability > 0.0:
+            detours.add(probability)
+            row["detour_m"] = float(attrs["detour_m"])
+        episodes.append(row)
     by_position = {}
     for row in episodes:
         stats = by_position.setdefault(
@@ -245,6 +254,7 @@ def summarise(directory: Path) -> dict:
     return {
         **operator,
         "episodes": episodes,
+        **({"unreadable": unreadable} if unreadable else {}),
         "by_position": by_position,
         "total": {
             "episodes": len(episodes),
@@ -252,6 +262,41 @@ def summarise(directory: Path) -> dict:
             "placed": sum(int(bool(r["success_placed"])) for r in episodes),
         },
     }
+
+
+class CollectorBusy(RuntimeError):
+    """Another live collector writes to the same directory."""
+
+
+@contextmanager
+def collector_lock(out: Path):
+    """``OUT/.collect.lock`` holding this process's pid for the collection: a second collector
+    on the same directory is refused (CollectorBusy) while the first runs; a lock left by a
+    killed collector is taken over."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / ".collect.lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                other = int(lock.read_text() or "0")
+            except (OSError, ValueError):
+                other = 0
+            if other and other != os.getpid() and process_alive(other):
+                raise CollectorBusy(
+                    f"{out} is being collected into by process {other} ({lock}); wait for it "
+                    "or collect into another directory"
+                ) from None
+            lock.unlink(missing_ok=True)  # left by a collector that is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        break
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
 
 
 def collect(
@@ -269,12 +314,23 @@ def collect(
 ) -> dict:
     """Append ``per_position`` demonstrations at each of ``positions`` to ``out``; refuses (a
     ValueError, nothing written) to mix demonstrations of another ``flow_through`` or detour
-    probability."""
+    probability; CollectorBusy while another collector writes to ``out``."""
+    detour.validate()
+    with collector_lock(out):
+        return _collect(
+            out, positions, per_position, val_per_position, seed, video, progress, stop,
+            session, flow_through, detour,
+        )  # fmt: skip
+
+
+def _collect(
+    out, positions, per_position, val_per_position, seed, video, progress, stop, session,
+    flow_through, detour,
+) -> dict:  # fmt: skip
     from tqdm import tqdm
 
     from sim.render import AsyncCamera
 
-    detour.validate()
     check_operator(out, flow_through, detour.probability)
     episode_dir = out / "episodes"
     episode_dir.mkdir(parents=True, exist_ok=True)
@@ -293,7 +349,7 @@ def collect(
             from bilateral.video import EpisodeVideo
 
             (out / "videos").mkdir(exist_ok=True)
-            writer = EpisodeVideo(out / "videos" / f"pending_{i}.mp4")
+            writer = EpisodeVideo(out / "videos" / f"pending_{os.getpid()}_{i}.mp4")
         result = run_demonstration(
             session,
             camera,
@@ -391,17 +447,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_detour_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from bilateral.link_cli import add_link_arguments, link_from_args
+    from bilateral.link_cli import add_link_arguments, check_link_arguments, link_from_args
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)
+    check_link_arguments(args, parser)
     try:
         for p in args.positions:
             grid_to_xy(p)
     except PositionError as exc:
         parser.error(f"--positions: {exc}")
-    if args.per_position < 1:
-        parser.error("--per-position must be >= 1")
+    if not 1 <= args.per_position <= MAX_PER_POSITION:
+        parser.error(f"--per-position must be between 1 and {MAX_PER_POSITION}")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
     if not 0 <= args.val_per_position <= args.per_position:
         parser.error("--val-per-position must be between 0 and --per-position")
     if args.out.exists() and not args.out.is_dir():
@@ -435,6 +494,9 @@ def main(argv: list[str] | None = None) -> int:
                 flow_through=tuple(args.flow_through),
                 detour=detour,
             )
+    except (CollectorBusy, OSError) as exc:
+        print(f"bilateral-collect: error: {exc}", file=sys.stderr)
+        return 2
     finally:
         if link is not None:
             link.close()

@@ -120,8 +120,10 @@ def add_link_arguments(parser) -> None:
     )
 
 
-def _check_times(args, parser, period: int) -> None:
-    """The time options, before anything runs (exit 2 naming the flag)."""
+def check_link_arguments(args, parser) -> None:
+    """The link options, before anything runs (exit 2 naming the flag): every time finite
+    and in range, the watchdog at least two link periods, no ``--interpolate`` over a link."""
+    period = 2 if args.classic else 1
     for flag, value, low in (
         ("--watchdog-ms", args.watchdog_ms, 0.0),
         ("--max-age-ms", args.max_age_ms, 0.0),
@@ -157,7 +159,7 @@ def _check_times(args, parser, period: int) -> None:
 def link_from_args(args, parser, mode: str = "teleoperation") -> tuple[Link | None, int, object]:
     """(link or None for the zero-cost in-process path, link period in ticks, watchdog)."""
     period = 2 if args.classic else 1
-    _check_times(args, parser, period)
+    check_link_arguments(args, parser)
     faults = Faults(
         args.delay_ms,
         args.jitter_ms,

@@ -1,5 +1,8 @@
-"""SIGINT/SIGTERM handling for the command-line tools: finish the tick, stop the arms, close
-files properly, then exit (no half-written episode, no traceback)."""
+"""SIGINT/SIGTERM handling for the command-line tools: finish the tick, put the arms into their
+safe state (the session's emergency stop: damped hold with gravity, no force command), close
+files properly, then exit (no half-written episode, no traceback). The loops that take the
+flag call the emergency stop themselves (bilateral.collect.run_demonstration,
+learning.autonomous.run_policy)."""
 
 from __future__ import annotations
 

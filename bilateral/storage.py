@@ -27,7 +27,9 @@ Crash safety: an episode is written to ``.<name>.<pid>.partial`` in the same dir
 and fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and
 the partial name removed; the directory is fsynced. A SIGKILL at any moment leaves either a
 complete ``episode_*.h5`` or only a ``.partial`` file, which readers never list and the next
-writer removes (when the process that wrote it is gone).
+writer removes (when the process that wrote it is gone). Episode numbers have 5 digits or more
+(``episode_00000.h5`` .. ``episode_99999.h5``, then ``episode_100000.h5``) and are listed in
+numeric order; a writer that finds no free name in MAX_WRITE_ATTEMPTS tries raises.
 
 Integrity: every dataset carries HDF5's Fletcher-32 checksum, so a corrupted data chunk is an
 error on reading (:class:`EpisodeError` naming the file and the dataset), not silently wrong
@@ -53,7 +55,9 @@ SCHEMA_VERSION = 1
 JOINT_RATE_HZ = CONTROL_RATE_HZ  # robot_model.timing
 IMAGE_RATE_HZ = CAMERA_RATE_HZ
 IMAGE_SIZE = 64
-_EPISODE_RE = re.compile(r"^episode_(\d{5})\.h5$")
+_EPISODE_RE = re.compile(r"^episode_(\d{5,})\.h5$")
+#: Attempts of one write to find a free episode name (other writers taking them) before it fails.
+MAX_WRITE_ATTEMPTS = 100
 ARMS = ("leader", "follower")
 SIGNALS = ("theta", "omega", "tau_res", "tau_ref")
 UNITS = {"theta": "rad", "omega": "rad/s", "tau_res": "Nm", "tau_ref": "Nm"}
@@ -98,7 +102,7 @@ def write_episode(directory: str | Path, episode: Episode) -> Path:
     overwrites. Returns the final path."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    while True:
+    for _ in range(MAX_WRITE_ATTEMPTS):
         index = next_index(directory)
         final = directory / f"episode_{index:05d}.h5"
         partial = directory / f".{final.name}.{os.getpid()}.partial"
@@ -112,9 +116,13 @@ def write_episode(directory: str | Path, episode: Episode) -> Path:
         partial.unlink()
         fsync_dir(directory)
         return final
+    raise OSError(
+        f"{directory}: no free episode name in {MAX_WRITE_ATTEMPTS} attempts (other writers "
+        "took every one); nothing was written"
+    )
 
 
-_PARTIAL_RE = re.compile(r"^\.episode_\d{5}\.h5\.(\d+)\.partial$")
+_PARTIAL_RE = re.compile(r"^\.episode_\d{5,}\.h5\.(\d+)\.partial$")
 
 
 def remove_stale_partials(directory: str | Path) -> list[Path]:
@@ -123,14 +131,15 @@ def remove_stale_partials(directory: str | Path) -> list[Path]:
     removed = []
     for path in Path(directory).iterdir():
         m = _PARTIAL_RE.match(path.name)
-        if m is None or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
+        if m is None or int(m.group(1)) == os.getpid() or process_alive(int(m.group(1))):
             continue
         path.unlink(missing_ok=True)
         removed.append(path)
     return removed
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (on this host)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -230,7 +239,8 @@ def list_episodes(directory: str | Path) -> list[Path]:
     directory = Path(directory)
     if not directory.is_dir():
         return []
-    return sorted(p for p in directory.iterdir() if _EPISODE_RE.match(p.name))
+    found = [(int(m.group(1)), p) for p in directory.iterdir() if (m := _EPISODE_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
 
 
 def _dataset(
@@ -258,6 +268,16 @@ def _dataset(
         bad = np.argwhere(~np.isfinite(data))[0]
         raise EpisodeError(path, name, f"NaN or Inf at index {tuple(int(i) for i in bad)}")
     return data
+
+
+def read_episode_attrs(path: str | Path) -> dict:
+    """An episode's attributes alone (summaries, dataset checks); :class:`EpisodeError` for a
+    file that cannot be read (truncated, not HDF5, missing)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+    except Exception as exc:
+        raise EpisodeError(path, None, f"unreadable ({type(exc).__name__}: {exc})") from None
 
 
 def read_episode(path: str | Path, images: bool = True) -> Episode:

@@ -18,7 +18,8 @@ from robot_model.timing import CONTROL_PERIOD_S
 
 
 class ParameterError(ValueError):
-    """A controller parameter has the wrong length, sign or a non-finite value."""
+    """A controller parameter has the wrong type, length, sign or a non-finite value, or a
+    safety limit looser than the robot's specification."""
 
 
 def _arr(values) -> np.ndarray:
@@ -52,6 +53,16 @@ SIMULATION_GAINS = {
     "g": (60.0, 40.0, 80.0, 50.0, 60.0, 60.0, 60.0, 60.0),
 }
 PRESETS = ("reference", "simulation")
+
+#: The loosest safety limits the specification allows (robot_model.spec, the servos' rated
+#: speed and torque). A file may tighten each of them, never loosen it.
+SPEC_LIMITS = {
+    "velocity_limit": _arr(_VLIM),
+    "torque_clip": spec.TORQUE_CLIP.copy(),
+}
+MAX_COMMAND_STEP = 0.12  # rad per tick: the cap on the rated-speed step bound
+MIN_SOFT_LIMIT_MARGIN = 0.02  # rad inside the joint limits
+BOOL_FIELDS = ("rfob_gravity", "rfob_friction", "rfob_coriolis", "rfob_inertia")
 
 #: Array fields (one value per joint) and their meaning, in the order they are saved.
 ARRAY_FIELDS = {
@@ -113,11 +124,25 @@ class ControllerParams:
 
     def __post_init__(self) -> None:
         for name in ARRAY_FIELDS:
-            setattr(self, name, np.array(getattr(self, name), dtype=float))
+            value = getattr(self, name)
+            items = value.tolist() if isinstance(value, np.ndarray) else value
+            items = items if isinstance(items, list | tuple) else [items]
+            if any(isinstance(v, bool | str) for v in items):
+                raise ParameterError(
+                    f"{name} ({ARRAY_FIELDS[name]}) must be numbers, got {value!r}"
+                )
+            setattr(self, name, np.array(value, dtype=float))
         self.validate()
 
     def validate(self) -> None:
-        """Raise :class:`ParameterError` naming the first bad field."""
+        """Raise :class:`ParameterError` naming the first bad field: types, shapes, signs, and
+        the safety limits against the specification (SPEC_LIMITS, MAX_COMMAND_STEP,
+        MIN_SOFT_LIMIT_MARGIN, the 2 ms period): tighter is accepted, looser refused."""
+        for name in BOOL_FIELDS:
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ParameterError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if not isinstance(self.discretisation, str):
+            raise ParameterError(f"discretisation must be text, got {self.discretisation!r}")
         for name, meaning in ARRAY_FIELDS.items():
             value = getattr(self, name)
             if value.shape != (spec.N_JOINTS,):
@@ -142,8 +167,33 @@ class ControllerParams:
             "rearm_ramp_s",
         ):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
                 raise ParameterError(f"{name} must be a positive number, got {value!r}")
+        if self.Ts != CONTROL_PERIOD_S:
+            raise ParameterError(
+                f"Ts = {self.Ts!r}: the control period is {CONTROL_PERIOD_S} s (500 Hz); the "
+                "filters, the limits and the link are built for it"
+            )
+        for name, loosest in SPEC_LIMITS.items():
+            value = getattr(self, name)
+            if np.any(value > loosest + 1e-12):
+                raise ParameterError(
+                    f"{name} ({ARRAY_FIELDS[name]}) = {value.tolist()} is looser than the "
+                    f"specification's {loosest.tolist()} at joints "
+                    f"{np.flatnonzero(value > loosest + 1e-12).tolist()}; a file may only "
+                    "tighten it"
+                )
+        if self.max_command_step > MAX_COMMAND_STEP:
+            raise ParameterError(
+                f"max_command_step = {self.max_command_step!r} rad is looser than "
+                f"{MAX_COMMAND_STEP}; a file may only tighten it"
+            )
+        if self.soft_limit_margin < MIN_SOFT_LIMIT_MARGIN:
+            raise ParameterError(
+                f"soft_limit_margin = {self.soft_limit_margin!r} rad is looser than "
+                f"{MIN_SOFT_LIMIT_MARGIN}; a file may only tighten it"
+            )
         if self.discretisation not in ("zoh", "euler"):
             raise ParameterError(
                 f"discretisation must be 'zoh' or 'euler', got {self.discretisation!r}"

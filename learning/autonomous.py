@@ -114,6 +114,7 @@ def run_policy(
         )
     for k in range(n_ticks):
         if stop is not None and stop():
+            follower.safety.emergency_stop(k)  # the follower holds; the run ends here
             break
         measured = scene.measured_angles()
         r = follower.observe(measured[1:])
@@ -220,14 +221,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, help="MP4 of the run")
     parser.add_argument("--json", type=Path, help="JSON report (outcome, guard events)")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    from bilateral.link_cli import add_link_arguments, link_from_args
+    from bilateral.link_cli import add_link_arguments, check_link_arguments, link_from_args
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)
+    check_link_arguments(args, parser)
     try:
         grid_to_xy(args.position)
     except PositionError as exc:
         parser.error(f"--position: {exc}")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
     for out in (args.video, args.json):
         if out is not None and out.exists() and not args.force:
             parser.exit(2, f"bilateral-run: error: {out} exists; pass --force to overwrite\n")

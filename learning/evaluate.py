@@ -51,6 +51,10 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish a rollout
 
 
+#: The most evaluation processes (each holds a scene, a renderer and a policy).
+MAX_WORKERS = 64
+
+
 def model_label(state: dict, path: Path) -> dict:
     """Table I's row header: the encoder and whether the image enters each layer, as the
     policy's family words them (learning.families), and the family."""
@@ -334,8 +338,10 @@ def check_rollout_arguments(parser: argparse.ArgumentParser, args, table: Path) 
             grid_to_xy(p)
     except PositionError as exc:
         parser.error(f"--positions: {exc}")
-    if args.trials < 1 or args.workers < 1:
-        parser.error("--trials and --workers must be >= 1")
+    if args.trials < 1 or not 1 <= args.workers <= MAX_WORKERS:
+        parser.error(f"--trials must be >= 1 and --workers between 1 and {MAX_WORKERS}")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
     if table.exists() and not (args.force or args.resume):
         parser.exit(
             2,

@@ -104,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         help="an unreadable episode is an error (default: it is skipped with a warning)",
     )
     args = parser.parse_args(argv)
+    if args.seed is not None and args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
 
     def fail(message: str) -> int:
         print(f"bilateral-train: error: {message}", file=sys.stderr)
