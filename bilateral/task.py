@@ -54,7 +54,7 @@ class Detour:
     Not the paper's (its operator goes straight to the object). Why: a next-step policy trained
     with teacher forcing can read where a reach is going from the joint history alone, so the
     image matters only for the first steps; in closed loop a reach that starts toward the
-    middle of the row then continues there ("lateral misses", results/table1_seeds). In a
+    middle of the row then continues there ("lateral misses", results/README.md: table1_seeds). In a
     detoured demonstration the history points at the decoy and only the image says where to
     turn: the data-side cure for compounding error of DART (Laskey et al. 2017), here through
     the planner instead of injected noise. Drawn after every other variation of the plan, so

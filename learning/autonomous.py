@@ -73,6 +73,11 @@ def run_policy(
 
     if interpolate and link is not None:
         raise ValueError("interpolate ramps the command in process; it cannot be used over a link")
+    if link is not None and POLICY not in link.allowed[FOLLOWER]:
+        raise ValueError(
+            "the link does not let the policy command the follower: build it for autonomous "
+            "mode (bilateral.link_cli.make_link(..., mode='autonomous'))"
+        )
     params = params or ControllerParams.preset("simulation")
     scene = Scene()
     rng = np.random.default_rng(seed)

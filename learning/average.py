@@ -2,7 +2,7 @@
 
 The uniform average of the weights kept at the end of a run (``[train] keep_every``) is a
 checkpoint rule that can be fixed before any evaluation: it smooths the epoch-to-epoch
-variation of closed-loop success that no validation loss predicts (results/flow/analysis.md:
+variation of closed-loop success that no validation loss predicts (results/README.md: flow:
 9-31 points between a run's best and last checkpoints), and a one-off loss spike weighs 1/N.
 The policy has no batch-norm statistics, so the averaged weights are the whole model.
 

@@ -135,7 +135,7 @@ class ChunkedTrainConfig(_BaseTrainConfig):
     val_samples: int = 2048
     #: The paper's variance 0.01 after normalisation: before it (``raw``, the lstm's default)
     #: its std of 0.1 exceeds the spread of several features, which a policy that sees one
-    #: step cannot average away as the LSTM does (results/chunked: F, 75 % against 50 %).
+    #: step cannot average away as the LSTM does (results/README.md: chunked: F, 75 % against 50 %).
     input_noise_space: str = "normalised"
 
     def validate(self) -> None:

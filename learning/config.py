@@ -60,22 +60,22 @@ class ModelConfig:
     #: ``live`` (the paper): the image of the current step. ``first``: the episode's first
     #: image at every step, in training and at run time. The first image already shows where
     #: the object is; what it no longer shows is the arm moving, a noise-free copy of the joint
-    #: inputs that the input noise does not reach (results/demos_x2/analysis.md).
+    #: inputs that the input noise does not reach (results/README.md: demos_x2).
     image_frames: str = "live"
     #: Horizons (50 Hz steps, each >= 2) of an extra training target: a linear head beside the
-    #: output layer predicts the leader's features that many steps ahead, and its MSE joins the
-    #: loss (TrainConfig.future_loss_weight). Not the paper's (it trains on the next step only):
-    #: the next-step loss is paid almost entirely by following the arm, so it hardly asks where
-    #: the object is (results/open_questions: what the next-step loss asks of the image); the
-    #: leader 0.2-2 s ahead depends on it. The policy's command stays the next-step output.
-    #: () = off (the paper).
+    #: output layer predicts the leader's features that many steps ahead, and its MSE joins the loss
+    #: (TrainConfig.future_loss_weight). Not the paper's (it trains on the next step only): the
+    #: next-step loss is paid almost entirely by following the arm, so it hardly asks where the
+    #: object is (results/README.md: open_questions: what the next-step loss asks of the image); the
+    #: leader 0.2-2 s ahead depends on it. The policy's command stays the next-step output. () = off
+    #: (the paper).
     future_steps: tuple[int, ...] = ()
-    #: Side of a downsampled image (pixels, dividing 64) that a linear decoder reconstructs from
-    #: the 32 image features in training, its MSE joining the loss with
-    #: TrainConfig.reconstruction_loss_weight: the spatial autoencoder of Finn et al. 2016,
-    #: which the paper cites for spatial softmax. Not in the paper's training (it states the
-    #: next-step MSE only): with the next-step loss alone, spatial-softmax keypoints can settle
-    #: on the arm and none on the object (tools/research/keypoints.py; results/image_noise), and a
+    #: Side of a downsampled image (pixels, dividing 64) that a linear decoder reconstructs from the
+    #: 32 image features in training, its MSE joining the loss with
+    #: TrainConfig.reconstruction_loss_weight: the spatial autoencoder of Finn et al. 2016, which
+    #: the paper cites for spatial softmax. Not in the paper's training (it states the next-step MSE
+    #: only): with the next-step loss alone, spatial-softmax keypoints can settle on the arm and
+    #: none on the object (tools/research/keypoints.py; results/README.md: image_noise), and a
     #: reconstruction needs the object's place. 0 = off (the paper). Not used at run time.
     reconstruction_size: int = 0
 
@@ -135,7 +135,7 @@ class TrainConfig:
     checkpoint_every: int = 1  # epochs between last.pt saves
     #: Also keep the weights after every N-th epoch as ``epoch_NNNN.pt`` (0 = off), so that
     #: late checkpoints can be evaluated side by side: closed-loop success moved by 9-31 points
-    #: between a run's best and last checkpoints (results/flow/analysis.md). The final epoch
+    #: between a run's best and last checkpoints (results/README.md: flow). The final epoch
     #: is kept as well, also when the wall budget ends the run; ``bilateral-average`` averages
     #: the newest of them.
     keep_every: int = 0
@@ -150,11 +150,11 @@ class TrainConfig:
     #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
     #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
     encoder_bf16: bool = False
-    #: The numerics of ``encoder_bf16`` without its arithmetic: each encoder convolution's
-    #: input, weight, bias and output (and so their gradients) rounded to bfloat16, computed
-    #: in float32. For a CPU without native bfloat16 (AVX2), where ``encoder_bf16`` is emulated
-    #: by oneDNN and several times slower (results/bf16_rounding asks whether the rounding
-    #: itself changes what the model learns). Training only; exclusive with ``encoder_bf16``.
+    #: The numerics of ``encoder_bf16`` without its arithmetic: each encoder convolution's input,
+    #: weight, bias and output (and so their gradients) rounded to bfloat16, computed in float32.
+    #: For a CPU without native bfloat16 (AVX2), where ``encoder_bf16`` is emulated by oneDNN and
+    #: several times slower (results/README.md: bf16_rounding asks whether the rounding itself
+    #: changes what the model learns). Training only; exclusive with ``encoder_bf16``.
     encoder_bf16_emulated: bool = False
     #: Encode a batch's frames in chunks of this many, each chunk's activations recomputed in
     #: the backward pass, so its full-resolution maps stay in the CPU cache (0 = the whole
@@ -173,7 +173,7 @@ class TrainConfig:
     image_shift_px: int = 0
     #: Variance of Gaussian noise added to every image's pixel intensities (scaled to [0, 1],
     #: the encoder's input) at each training step (0 = off, every committed run before
-    #: results/image_noise). The paper adds noise of variance 0.01 "to the input" before
+    #: results/README.md: image_noise). The paper adds noise of variance 0.01 "to the input" before
     #: normalisation (Training) without saying whether the image is part of that input; the
     #: joint noise (``input_noise_var``) is one reading, this is the other half of it. Each
     #: frame's noise is drawn from (seed, epoch, step, frame), so the phase offsets that share
@@ -187,7 +187,7 @@ class TrainConfig:
     image_feature_noise_var: float = 0.0
     #: Weight of the reconstruction MSE (ModelConfig.reconstruction_size) against the next-step
     #: MSE. 1: the mean image of the Table I frames already reconstructs them to an MSE of
-    #: 0.006 (32 x 32; 0.004 at 16 x 16; results/image_noise/scripts/mean_image_mse.py), the
+    #: 0.006 (32 x 32; 0.004 at 16 x 16; results/README.md: image_noise), the
     #: order of the next-step MSE late in training (0.002-0.005), so neither term drowns the
     #: other.
     reconstruction_loss_weight: float = 1.0
@@ -200,22 +200,22 @@ class TrainConfig:
     #: states no clipping, and every committed run trained without it). An option because
     #: 7 of the 37 trainings here had a loss spike (the train MSE x5-30 within one epoch, an
     #: LSTM's exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
-    #: (results/flow/analysis.md).
+    #: (results/README.md: flow).
     grad_clip_norm: float = 0.0
     #: Leave each detoured demonstration's way to its decoy (bilateral.task.Detour) out of the
     #: next-step loss; its inputs stay, so the LSTM still carries the detour's history into the
     #: crossing to the object, which is imitated. Not the paper's (its demonstrations do not
-    #: detour). Why: imitating the detour itself gave a policy that swings between the sides
-    #: of the row (results/table1_detour); DART (Laskey et al. 2017) likewise executes its
+    #: detour). Why: imitating the detour itself gave a policy that swings between the sides of the
+    #: row (results/README.md: table1_detour); DART (Laskey et al. 2017) likewise executes its
     #: perturbations but labels only the supervisor's corrections. Needs detoured data.
     skip_decoy_leg: bool = False
-    #: The optimised next-step (and future-head) loss on the command outputs: "mse" (the
-    #: paper's) or "l1" (mean absolute error, as ACT, Zhao et al. 2023). Why an option: for a
-    #: sharp event whose onset the inputs do not pin down to a step, such as the gripper
-    #: closing, the MSE's optimum is the mean over the demonstrated onsets (a partial close,
-    #: then a partial re-opening), the L1's their median (a whole close at one step); the
-    #: weak seeds' failures are such half-closes (results/ensemble). Measured: no gain, and the
-    #: half-closes stay (results/table1_l1). The validation loss stays the MSE in either case.
+    #: The optimised next-step (and future-head) loss on the command outputs: "mse" (the paper's) or
+    #: "l1" (mean absolute error, as ACT, Zhao et al. 2023). Why an option: for a sharp event whose
+    #: onset the inputs do not pin down to a step, such as the gripper closing, the MSE's optimum is
+    #: the mean over the demonstrated onsets (a partial close, then a partial re-opening), the L1's
+    #: their median (a whole close at one step); the weak seeds' failures are such half-closes
+    #: (results/README.md: ensemble). Measured: no gain, and the half-closes stay
+    #: (results/README.md: table1_l1). The validation loss stays the MSE in either case.
     command_loss: str = "mse"
 
     def validate(self) -> None:

@@ -58,10 +58,10 @@ def require_compiler() -> None:
 def emulated_bf16_warning(config: Config, device: torch.device) -> str | None:
     """A warning when ``encoder_bf16`` asks a CPU without native bfloat16 for it.
 
-    oneDNN then emulates bf16 in float32 with conversions around every convolution: on an AMD
-    EPYC with AVX2 only (Zen 3) the first spatial-softmax epoch of the ``table1`` preset took
-    410 s under bf16 (results/table1_select). The setting is kept (it changes the encoder's
-    numerics, so it stays what the configuration says); the warning names the fix."""
+    oneDNN then emulates bf16 in float32 with conversions around every convolution: on an AMD EPYC
+    with AVX2 only (Zen 3) the first spatial-softmax epoch of the ``table1`` preset took 410 s under
+    bf16 (results/README.md: table1_select). The setting is kept (it changes the encoder's numerics,
+    so it stays what the configuration says); the warning names the fix."""
     if not config.train.encoder_bf16 or device.type != "cpu":
         return None
     if torch.ops.mkldnn._is_mkldnn_bf16_supported():

@@ -2,7 +2,7 @@
 
 An ensemble file (TOML) names member checkpoints, paths relative to the file::
 
-    # results/ensemble/ensembles/mlp-w-e600-s4s5.toml
+    # an ensemble of two seeds of one recipe
     members = [
       "../../table1_long/models/mlp-w-s4-e600.pt",
       "../../table1_long/models/mlp-w-s5-e600.pt",

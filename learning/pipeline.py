@@ -20,14 +20,13 @@ class PipelineConfig:
     val_per_position: int = 1
     #: Kept at ``cpu`` (4 x 96) with the best-validation checkpoint: one demo run with the
     #: ``table1`` preset and ``last`` gave 31.8 % over 22 rollouts, against 36.4 % and 59.1 %
-    #: for earlier runs of this configuration (README).
+    #: for this configuration (results/README.md: the demo's history).
     preset: str = "cpu"
     encoder: str = "mlp"
     each_layer_input: bool = True
-    #: Training length in epochs, the same on every CPU. The demo trained for 8 minutes until
-    #: session 41, which gave 156 epochs and 86.4 % on an Intel Xeon (README) but 87 epochs and
-    #: 22.7 % on an AMD EPYC without AVX-512 (runs/demo-20261223-221832): the wall budget made
-    #: the model depend on the machine. 150 is about the documented run's count.
+    #: Training length in epochs, the same on every CPU: a wall budget makes the model depend on
+    #: the machine (8 minutes gave 156 epochs on an Intel Xeon, 87 on an AMD EPYC without
+    #: AVX-512; results/README.md: the demo's history). 150 is about the Xeon run's count.
     train_epochs: int = 150
     #: Optional wall cap on training [min]; None: the epochs alone decide.
     train_minutes: float | None = None
@@ -36,21 +35,23 @@ class PipelineConfig:
     workers: int = 2
     video_position: float = 2.0
     seed: int = 0
-    #: Evaluated checkpoint, "best" or "last" (results/table1 evaluates "last": there the
-    #: best-validation criterion favours the model class that ignores the image). The tail
-    #: average of results/tail_average needs 300 epochs of kept weights; the demo trains 150.
+    #: Evaluated checkpoint, "best" or "last". Table I evaluates "last": there the best-validation
+    #: criterion favours the model class that ignores the image (results/README.md: table1). The
+    #: tail average (results/README.md: tail_average) needs 300 epochs of kept weights; the demo
+    #: trains 150.
     checkpoint: str = "best"
-    #: Segments the simulated operator passes without stopping (bilateral-collect
-    #: --flow-through). "approach": no rest above the object before the descent, which took the
-    #: every-layer CNN+MLP from 63.6 / 45.5 % to 90.9 / 81.8 % at Table I's scale under a
-    #: checkpoint rule fixed beforehand (results/tail_average); () = the default operator.
+    #: Segments the simulated operator passes without stopping (bilateral-collect --flow-through).
+    #: "approach": no rest above the object before the descent, which took the every-layer CNN+MLP
+    #: from 63.6 / 45.5 % to 90.9 / 81.8 % at Table I's scale under a checkpoint rule fixed
+    #: beforehand (results/README.md: tail_average); () = the default operator.
     flow_through: tuple[str, ...] = ("approach",)
     #: Also train the chunked transformer (family ``chunked``, learning/chunked.py) on the same
     #: demonstrations and evaluate it beside the LSTM (one table).
     chunked: bool = True
     #: Its preset: ``cpu`` = 10 epochs x 20,000 samples, about 2 min on 2 cores.
     chunked_preset: str = "cpu"
-    #: Its epochs (None: the preset's); its final weights are evaluated (results/chunked).
+    #: Its epochs (None: the preset's); its final weights are evaluated (results/README.md:
+    #: chunked).
     chunked_epochs: int | None = None
 
 

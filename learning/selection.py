@@ -1,12 +1,12 @@
 """Choosing among trained policies by closed-loop validation rollouts (``tools/select_policy.py``).
 
-Validation MSE does not tell a policy that follows the object from one that repeats the mean
-motion (the paper, Discussion; results/table1_seeds: the lowest validation loss belonged to a
-41.8 % seed, against 85.5 %). A few rollouts at the positions the demonstrations were taken at
-do (results/table1_select): they are the validation set a user has without touching the
-positions an evaluation tests generalisation on. This module ranks the rows of a
-``bilateral-eval`` report of such rollouts and summarises what the rule gives when the
-candidates are also evaluated elsewhere.
+Validation MSE does not tell a policy that follows the object from one that repeats the mean motion
+(the paper, Discussion; results/README.md: table1_seeds: the lowest validation loss belonged to a
+41.8 % seed, against 85.5 %). A few rollouts at the positions the demonstrations were taken at do
+(results/README.md: table1_select): they are the validation set a user has without touching the
+positions an evaluation tests generalisation on. This module ranks the rows of a ``bilateral-eval``
+report of such rollouts and summarises what the rule gives when the candidates are also evaluated
+elsewhere.
 
 The rule: most objects lifted; ties go to more rollouts "placed" (the object set down at its
 place, a stricter criterion), then to the lower training seed, then to the path's name, so the

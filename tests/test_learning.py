@@ -374,12 +374,15 @@ def test_run_eval_and_attribution_clis(smoke_run, tmp_path):
 
 
 def test_autonomous_command_over_a_link_with_an_outage(smoke_run):
+    from bilateral.acceptance import AUTONOMOUS
     from bilateral.faults import Faults, FaultyLink
     from bilateral.link import LocalLink
     from learning.autonomous import run_policy
 
     policy, state = policy_from_checkpoint(smoke_run[0] / "best.pt")
-    link = FaultyLink(LocalLink(), Faults(outages=((0.4, 0.2),)))
+    with pytest.raises(ValueError, match="autonomous"):
+        run_policy(policy, state, 2.0, link=LocalLink())  # a teleoperation link
+    link = FaultyLink(LocalLink(allowed=AUTONOMOUS), Faults(outages=((0.4, 0.2),)))
     result = run_policy(policy, dict(state, seq_len=60), 2.0, link=link, watchdog=(10, 20))
     events = result.report["link"]["events"]
     assert [e["event"] for e in events] == ["link timeout", "rearmed"]

@@ -289,13 +289,14 @@ def test_an_evaluation_refuses_unbounded_workers_and_negative_seeds(capsys, tmp_
 
 
 def test_interpolation_over_a_link_is_refused_in_the_api_too():
+    from bilateral.acceptance import AUTONOMOUS
     from bilateral.link import LocalLink
     from learning.autonomous import run_policy
     from learning.runner import load_policy
 
     policy, state = load_policy(LSTM_CHECKPOINT)
     with pytest.raises(ValueError, match="over a link"):
-        run_policy(policy, state, 2.0, interpolate=True, link=LocalLink())
+        run_policy(policy, state, 2.0, interpolate=True, link=LocalLink(allowed=AUTONOMOUS))
 
 
 def test_collect_bounds_the_number_of_demonstrations(tmp_path):

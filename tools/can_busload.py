@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate <= 0 or args.bitrate <= 0 or args.data_bitrate <= 0:
         parser.error("rates must be positive")
     r = bus_load(not args.classic, args.rate, args.bitrate, args.data_bitrate)
-    print(f"layout: {r['layout']} per message (theta, omega, tau^res x 8 joints, seq, check)")
+    print(f"layout: {r['layout']} per message (24 values, session, epoch, tick, echo, checks)")
     print(
         f"rate: {r['rate_hz']:g} Hz per arm, both directions; bit rate "
         f"{args.bitrate / 1e6:g} Mbit/s"
