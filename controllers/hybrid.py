@@ -236,7 +236,7 @@ class HybridController:
         if ramping is not None:
             share = self._ramp_commands(ramping)
         self.safety.limit_command(sig[self.THETA_CMD], self.tick)
-        self.safety.check_command(sig[self.OMEGA_CMD], sig[self.TAU_CMD], self.tick)
+        self.safety.check_command(sig[self.OMEGA_CMD : self.TAU_CMD + 1], self.tick)
         tau = self.tau_ref
         np.multiply(self._law_rows, self._weights, out=self._terms)
         np.add.reduce(self._terms, axis=0, out=tau)

@@ -94,6 +94,9 @@ class SafetyLayer:
         self._step = np.zeros((n_arms, n))
         self._bound = np.zeros((n_arms, n))
         self._budget = np.zeros((n_arms, n))  # rated motion not yet used [rad]
+        #: A step this small never draws on a full budget (the common case: skip the budget).
+        self._free_step = self._step_per_tick + self._step_floor
+        self._budget_full = True
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
         self.any_safe = False  # mirrors safe.any(), read every tick
@@ -104,6 +107,10 @@ class SafetyLayer:
         self._ratio = np.zeros((n_arms, self.torque_clip.size))
         self._inv_velocity_limit = 1.0 / self.velocity_limit
         self._inv_torque_clip = 1.0 / self.torque_clip
+        self._inv_command_limit = np.stack(
+            [self._inv_velocity_limit, self._inv_torque_clip / FORCE_COMMAND_RATIO]
+        )[:, None, :]
+        self._command_ratio = np.zeros((2, n_arms, self.torque_clip.size))
 
     def reset(self, theta: np.ndarray | None = None) -> None:
         """Clear faults and counts; ``theta`` (n_arms, 8) is the reference of the first
@@ -115,6 +122,7 @@ class SafetyLayer:
         if theta is not None:
             self._previous[:] = theta
         self._budget[:] = self._budget_cap
+        self._budget_full = True
         self.events.clear()
         self.counts.clear()
 
@@ -170,12 +178,15 @@ class SafetyLayer:
             self.counts[COMMAND_SOFT_LIMIT] = self.counts.get(COMMAND_SOFT_LIMIT, 0) + 1
             np.clip(theta_cmd, self.soft_lower, self.soft_upper, out=theta_cmd)
         budget, bound, step = self._budget, self._bound, self._step
+        np.subtract(theta_cmd, self._previous, out=step)
+        np.abs(step, out=step)
+        if self._budget_full and (step <= self._free_step).all():
+            self._previous[:] = theta_cmd  # a full budget refills what this step used
+            return
         budget += self._step_per_tick
         np.minimum(budget, self._budget_cap, out=budget)
         np.add(budget, self._step_floor, out=bound)
         np.minimum(bound, self.max_command_step, out=bound)
-        np.subtract(theta_cmd, self._previous, out=step)
-        np.abs(step, out=step)
         if (step > bound).any():
             self.counts[COMMAND_STEP_LIMIT] = self.counts.get(COMMAND_STEP_LIMIT, 0) + 1
             np.clip(theta_cmd, self._previous - bound, self._previous + bound, out=theta_cmd)
@@ -184,23 +195,22 @@ class SafetyLayer:
         np.maximum(step, 0.0, out=step)
         budget -= step
         np.maximum(budget, 0.0, out=budget)
+        self._budget_full = bool((budget >= self._budget_cap).all())
         self._previous[:] = theta_cmd
 
-    def check_command(self, omega_cmd: np.ndarray, tau_cmd: np.ndarray, tick: int) -> None:
+    def check_command(self, commands: np.ndarray, tick: int) -> None:
         """Trip an arm whose velocity command exceeds the velocity limit or whose force command
-        exceeds FORCE_COMMAND_RATIO times the torque clip."""
-        np.multiply(omega_cmd, self._inv_velocity_limit, out=self._ratio)
-        np.abs(self._ratio, out=self._ratio)
-        if np.maximum.reduce(self._ratio, axis=None) > 1.0:
-            over = self._ratio > 1.0
+        exceeds FORCE_COMMAND_RATIO times the torque clip. ``commands``: (2, n_arms, 8), the
+        velocity and force commands (one pass over both)."""
+        ratio = self._command_ratio
+        np.multiply(commands, self._inv_command_limit, out=ratio)
+        np.abs(ratio, out=ratio)
+        if np.maximum.reduce(ratio, axis=None) <= 1.0:
+            return
+        for row, reason in ((0, VELOCITY_COMMAND), (1, FORCE_COMMAND)):
+            over = ratio[row] > 1.0
             for arm in np.flatnonzero(over.any(axis=1)):
-                self.trip(int(arm), VELOCITY_COMMAND, tick, np.flatnonzero(over[arm]))
-        np.multiply(tau_cmd, self._inv_torque_clip, out=self._ratio)
-        np.abs(self._ratio, out=self._ratio)
-        if np.maximum.reduce(self._ratio, axis=None) > FORCE_COMMAND_RATIO:
-            over = self._ratio > FORCE_COMMAND_RATIO
-            for arm in np.flatnonzero(over.any(axis=1)):
-                self.trip(int(arm), FORCE_COMMAND, tick, np.flatnonzero(over[arm]))
+                self.trip(int(arm), reason, tick, np.flatnonzero(over[arm]))
 
     def clip(self, tau: np.ndarray) -> None:
         """Clip ``tau`` in place at the servo limit, counting clipped ticks."""
