@@ -74,8 +74,9 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     times = {}
 
+    stages = 6 if cfg.chunked else 5
     t0 = time.perf_counter()
-    log(f"[1/5] collecting {len(cfg.positions) * cfg.per_position} demonstrations ...")
+    log(f"[1/{stages}] collecting {len(cfg.positions) * cfg.per_position} demonstrations ...")
     summary = collect(
         out / "data",
         list(cfg.positions),
@@ -86,7 +87,6 @@ def run_pipeline(out: Path, cfg: PipelineConfig, log=print) -> Path:
     )
     times["collect"] = time.perf_counter() - t0
 
-    stages = 6 if cfg.chunked else 5
     t0 = time.perf_counter()
     cap = f" (at most {cfg.train_minutes:g} min)" if cfg.train_minutes else ""
     log(

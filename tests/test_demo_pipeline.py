@@ -24,8 +24,11 @@ def test_demo_trains_its_epochs_and_reports_every_stage(tmp_path):
         chunked_epochs=2,
     )
     out = tmp_path / "demo"
-    report = run_pipeline(out, cfg, log=lambda *_: None)
+    said = []
+    report = run_pipeline(out, cfg, log=said.append)
     text = report.read_text()
+    counters = [line.split("]")[0] + "]" for line in said if line.startswith("[")]
+    assert counters == [f"[{k}/6]" for k in range(1, 7)]  # one count of the stages
     log = (out / "run" / "log.csv").read_text().strip().splitlines()
     assert len(log) == 1 + 2  # header + the two epochs
     assert ": 2 epochs in " in text and "trained 2 epochs (checkpoint `best`)" in text
