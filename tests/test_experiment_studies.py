@@ -48,3 +48,22 @@ def test_a_bad_study_file_names_itself_and_the_field(tmp_path, text, message):
     with pytest.raises(ExperimentError, match="study.toml") as caught:
         load_study(path)
     assert message in str(caught.value)
+
+
+def test_an_experiment_folder_in_use_is_refused_and_a_dead_lock_taken_over(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    from tools.research.experiment.cli import main
+
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (tmp_path / ".lock").write_text(str(holder.pid))
+        assert main(["--out", str(tmp_path), "--stages", "report"]) == 2
+        assert f"in use by process {holder.pid}" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    assert main(["--out", str(tmp_path), "--stages", "report"]) == 2  # the lock is taken over
+    assert "no run is trained for this protocol" in capsys.readouterr().err
+    assert not (tmp_path / ".lock").exists()

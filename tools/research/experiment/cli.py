@@ -9,6 +9,7 @@ import os
 import sys
 from pathlib import Path
 
+from bilateral.storage import process_alive
 from tools.research.experiment import ExperimentError
 from tools.research.experiment.configs import expected_config
 from tools.research.experiment.protocol import Protocol
@@ -346,10 +347,9 @@ def main(argv: list[str] | None = None) -> int:
     if lock.exists():
         try:
             other = int(lock.read_text())
-            os.kill(other, 0)
-        except (ValueError, ProcessLookupError, PermissionError):
-            other = None
-        if other is not None:
+        except ValueError:
+            other = 0
+        if other and other != os.getpid() and process_alive(other):
             print(f"reproduce_table1: error: {out} is in use by process {other}", file=sys.stderr)
             return 2
     lock.write_text(str(os.getpid()))
