@@ -1,14 +1,15 @@
-"""The bilateral session: both arms in the scene at 500 Hz, each with its controller.
+"""The bilateral session: both arms at 500 Hz, each with its controller.
 
 One tick, in order (the whole path a reader needs)::
 
-    theta  = scene.measured_angles()          sim: encoders of both arms (2, 8)
+    theta  = arms.read()                      arms: encoders of both arms (2, 8) [rad]
     tau    = bilateral.step(theta)            controllers: observers, 4-channel law, safety
              (or, over a link: observe -> link.send both responses -> link.receive the
               other side's newest -> watchdog -> control)
-    tau_op = operator.torque(...)             operator: the hand on the leader only
-    scene.step(tau, tau_op)                   sim: one 2 ms physics step
+    tau_op = operator.torque(...)             operator: the simulated hand on the leader only
     recorder.record(...)                      logger (when given)
+    arms.write(tau, tau_op)                   arms: one 2 ms physics step, or the servos'
+                                              Goal Current (bilateral.arms, bilateral.dynamixel)
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bilateral.arms import ArmPair, SimArms
 from bilateral.codec import FLAG_SAFE, NonFiniteMessage
 from bilateral.link import FOLLOWER, LEADER, BusError, Link
 from controllers.hybrid import RESPONSE_SIZE, FourChannelBilateral, unpack_response
@@ -111,8 +113,15 @@ class WatchedReceiver:
         return None
 
 
+#: The object pose recorded when no simulated world stands behind the arms: unknown.
+UNKNOWN_OBJECT_POSE = np.full(7, np.nan)
+
+
 class BilateralSession:
-    """A leader and a follower under 4-channel bilateral control in one scene."""
+    """A leader and a follower under 4-channel bilateral control.
+
+    ``arms`` is the backend (:class:`bilateral.arms.ArmPair`); by default the MuJoCo ``scene``
+    (a new one when None). ``scene`` is None on a real backend."""
 
     def __init__(
         self,
@@ -121,8 +130,12 @@ class BilateralSession:
         link: Link | None = None,
         watchdog: Watchdog | None = None,
         link_period: int = 1,
+        arms: ArmPair | None = None,
     ) -> None:
-        self.scene = scene or Scene()
+        if arms is not None and scene is not None:
+            raise ValueError("give the session a scene or an arm backend, not both")
+        self.arms: ArmPair = arms if arms is not None else SimArms(scene or Scene())
+        self.scene: Scene | None = self.arms.scene if self.arms.simulated else None
         self.params = params or ControllerParams.preset("simulation")
         self.dynamics = [ArmDynamics(), ArmDynamics()]
         self.bilateral = FourChannelBilateral(self.params, self.dynamics)
@@ -146,8 +159,11 @@ class BilateralSession:
         q_follower=None,
         perturbation_seed: int | None = None,
     ) -> None:
-        self.scene.reset(position, q_leader, q_follower, perturbation_seed)
-        self.bilateral.reset(self.scene.measured_angles())
+        """Start an episode. On the simulation the scene is reset (object at grid ``position``,
+        arms at rest at the given angles); a real backend's arms stay where they are."""
+        if self.scene is not None:
+            self.scene.reset(position, q_leader, q_follower, perturbation_seed)
+        self.bilateral.reset(self.arms.read())
         self.operator_torque[:] = 0.0
         ctl = self.controller
         if self.link is not None:  # each side starts holding the other's start pose
@@ -166,7 +182,7 @@ class BilateralSession:
 
     @property
     def time(self) -> float:
-        return self.scene.time
+        return self.arms.time
 
     def rearm(self, side: int | None = None) -> None:
         """Leave the safe state, whatever the trip (both sides when ``side`` is None): the
@@ -249,18 +265,21 @@ class BilateralSession:
     def tick(
         self, operator=None, follower_external: np.ndarray | None = None, recorder=None
     ) -> np.ndarray:
-        """One 2 ms tick; ``operator`` has ``torque(t, theta_l, omega_l)`` or is None.
+        """One 2 ms tick; ``operator`` has ``torque(t, theta_l, omega_l)`` or is None (a real
+        backend: always None, the hand is real).
 
         ``recorder`` (an :class:`bilateral.recorder.EpisodeRecorder`) logs the tick's signals,
-        all taken at the tick's start time, before the physics step.
+        all taken at the tick's start time, before the plant advances. ``follower_external``
+        (8,): a known external joint torque on the simulated follower [Nm] (tests).
         """
-        scene = self.scene
-        t = scene.time
-        theta = scene.measured_angles()
+        arms, scene = self.arms, self.scene
+        t = arms.time
+        theta = arms.read()
         self.tau = self.bilateral.step(theta) if self.link is None else self._exchange(theta)
         if operator is not None:
-            leader_q = scene.true_angles()[0]
-            leader_v = scene.true_velocities()[0]
+            if scene is None:
+                raise ValueError("a simulated operator needs the simulation backend")
+            leader_q, leader_v = arms.hand_state()
             self.operator_torque = operator.torque(t, leader_q, leader_v)
         if recorder is not None:
             ctl = self.controller
@@ -271,9 +290,13 @@ class BilateralSession:
                 ctl.tau_res,
                 self.tau,
                 self.operator_torque,
-                scene.object_qpos,
+                scene.object_qpos if scene is not None else UNKNOWN_OBJECT_POSE,
             )
-        scene.step(self.tau, self.operator_torque, follower_external)
+        if scene is not None:
+            arms.follower_external = follower_external
+            arms.write(self.tau, self.operator_torque)
+        else:
+            arms.write(self.tau)
         self.tick_index += 1
         return self.tau
 

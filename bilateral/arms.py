@@ -1,0 +1,81 @@
+"""The two arms as the session sees them, in SI units: angles in, joint torques out, every 2 ms.
+
+:class:`ArmPair` is the interface; :class:`SimArms` is the MuJoCo scene behind it (the default
+backend, where a simulated operator's hand acts on the leader); the real servos are
+:class:`bilateral.dynamixel.backend.DynamixelArms`. Arrays are (2, 8): row 0 the leader, row 1
+the follower, columns the paper's joints 0-7.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from robot_model import spec
+
+
+@runtime_checkable
+class ArmPair(Protocol):
+    """Two arms behind one 2 ms tick.
+
+    Per tick the session calls :meth:`read` once, computes the torques, then :meth:`write` once;
+    ``write`` is what advances the plant (the physics step, or the servos' next period)."""
+
+    #: True when a simulated world stands behind the arms (object, camera, scripted hand).
+    simulated: bool
+
+    def read(self) -> np.ndarray:
+        """(2, 8) joint angles as the encoders report them [rad]."""
+        ...
+
+    def write(self, torque: np.ndarray, operator_torque: np.ndarray | None = None) -> None:
+        """Apply (2, 8) joint torques [Nm] for the next 2 ms. ``operator_torque`` (8,) is the
+        simulated hand on the leader [Nm]; a real backend has a real hand and refuses one."""
+        ...
+
+    @property
+    def time(self) -> float:
+        """Seconds since the episode started."""
+        ...
+
+    def close(self) -> None:
+        """Leave the arms safe (a real backend: hold, then torque off)."""
+        ...
+
+
+class SimArms:
+    """The MuJoCo scene as an :class:`ArmPair` (the simulation backend).
+
+    ``follower_external`` (8,) is a known external joint torque on the follower [Nm] (tests)."""
+
+    simulated = True
+
+    def __init__(self, scene) -> None:
+        self.scene = scene
+        self.follower_external: np.ndarray | None = None
+
+    def read(self) -> np.ndarray:
+        return self.scene.measured_angles()
+
+    def hand_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The leader's true (angles [rad], velocities [rad/s]): what a simulated hand feels."""
+        return self.scene.true_angles()[0], self.scene.true_velocities()[0]
+
+    def write(self, torque: np.ndarray, operator_torque: np.ndarray | None = None) -> None:
+        self.scene.step(torque, operator_torque, self.follower_external)
+
+    @property
+    def time(self) -> float:
+        return self.scene.time
+
+    def close(self) -> None:
+        return None
+
+
+def check_torque_shape(torque: np.ndarray) -> np.ndarray:
+    """``torque`` as a (2, 8) float array, or ValueError naming what was given."""
+    out = np.asarray(torque, dtype=float)
+    if out.shape != (2, spec.N_JOINTS):
+        raise ValueError(f"joint torques must be (2, {spec.N_JOINTS}) [Nm], got {out.shape}")
+    return out
