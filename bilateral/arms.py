@@ -40,8 +40,11 @@ class ArmPair(Protocol):
         ...
 
     def close(self) -> None:
-        """Leave the arms safe (a real backend: hold, then torque off)."""
+        """Leave the arms safe (a real backend: zero current, then torque off)."""
         ...
+
+    # A real backend (``simulated`` False) also has ``take_faults() -> [(arm, reason, joints)]``:
+    # the trips it found since the last call, which the session hands to the safety layer.
 
 
 class SimArms:

@@ -166,7 +166,12 @@ def write_json_atomic(path: Path, data: dict, indent: int = 1) -> None:
     """Write, fsync, rename over ``path``, fsync the directory: after a crash ``path`` holds
     the old or the new content, never a torn one. ``data`` is serialised first, so data that
     is not JSON raises before any file is touched."""
-    text = json.dumps(data, indent=indent) + "\n"
+    write_text_atomic(path, json.dumps(data, indent=indent) + "\n")
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """:func:`write_json_atomic` for text that is already serialised."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with tmp.open("w") as f:
         f.write(text)

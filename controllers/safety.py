@@ -36,6 +36,12 @@ STALE_COMMAND = "stale command"
 BUS_ERROR = "bus error"
 VELOCITY_COMMAND = "velocity command over limit"
 FORCE_COMMAND = "force command over limit"
+#: Trips from a real backend (bilateral.dynamixel.backend); each needs an explicit re-arm, a
+#: servo hardware error a reboot of the servo first.
+SERVO_COMMUNICATION = "servo communication lost"
+SERVO_HARDWARE_ERROR = "servo hardware error"
+SERVO_HEALTH = "servo temperature or voltage out of range"
+POSITION_LIMIT = "measured angle beyond the joint limit"
 #: The trips an unattended re-arm may clear (the link came back); every other reason needs an
 #: explicit re-arm by a person.
 LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND, BUS_ERROR})

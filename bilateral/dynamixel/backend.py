@@ -1,0 +1,373 @@
+"""The real arms as an :class:`bilateral.arms.ArmPair`: Dynamixel X servos in current mode over
+``dynamixel-sdk``, one USB-RS485 adapter per arm.
+
+Per 2 ms tick and arm: one Sync Read of the 10-byte block Present Current/Velocity/Position
+(126..135) and one Sync Write of Goal Current (102); the two arms' transfers overlap (both
+requests go out before either reply is read). Every 50 ticks one servo of each arm is asked for
+its voltage and temperature. The open sequence, the watchdogs and the trips are those of the
+README's "Running on the real arms".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bilateral.dynamixel import table as tb
+from bilateral.dynamixel.calibration import Calibration
+from bilateral.dynamixel.clock import DeadlineClock
+from controllers.safety import (
+    POSITION_LIMIT,
+    SERVO_COMMUNICATION,
+    SERVO_HARDWARE_ERROR,
+    SERVO_HEALTH,
+)
+from robot_model import spec
+from robot_model.timing import CONTROL_PERIOD_S
+
+ARM_NAMES = ("leader", "follower")
+
+
+class DynamixelError(RuntimeError):
+    """The arms cannot be opened or driven; the message names the port, servo and register."""
+
+
+@dataclass
+class DynamixelConfig:
+    """Settings of the hardware path (defaults: ../shared/reference/dynamixel.md).
+
+    ``max_missed_ticks``: a missing or corrupt reply repeats the arm's last reading for at most
+    this many consecutive ticks, then the arm trips (3 ticks = 6 ms: shorter than the servos'
+    Bus Watchdog). ``bus_watchdog_units``: the servos' own watchdog, 20 ms units (5 = 100 ms:
+    a servo whose host went silent stops by itself). ``lockstep``: no wall clock (the emulator's
+    lockstep mode sets the pace)."""
+
+    ports: tuple[str, str] = ("/dev/ttyUSB0", "/dev/ttyUSB1")
+    baud: int = 4_000_000
+    calibration: Calibration = field(default_factory=Calibration)
+    latency_timer_ms: float = 1.0
+    max_missed_ticks: int = 3
+    bus_watchdog_units: int = 5
+    temperature_limit_c: float = 70.0
+    voltage_range_v: tuple[float, float] = (10.0, 14.8)
+    health_every_ticks: int = 50
+    start_pose_margin_rad: float = 0.05
+    lockstep: bool = False
+    fast_sync_read: bool = False
+
+    def __post_init__(self) -> None:
+        if self.baud not in tb.BAUD_RATES.values():
+            raise DynamixelError(
+                f"baud {self.baud}: expected one of {sorted(tb.BAUD_RATES.values())}"
+            )
+        if len(self.ports) != 2 or self.ports[0] == self.ports[1]:
+            raise DynamixelError("ports: give two different adapters (leader, follower)")
+        if not 1 <= self.max_missed_ticks <= 10:
+            raise DynamixelError("max_missed_ticks must lie in 1..10 (2-20 ms)")
+        if not 1 <= self.bus_watchdog_units <= 127:
+            raise DynamixelError("bus_watchdog_units must lie in 1..127 (20 ms units)")
+        if not 0.5 <= self.latency_timer_ms <= 16:
+            raise DynamixelError("latency_timer_ms must lie in 0.5..16")
+
+
+def current_clip_units(calibration, arm: int) -> np.ndarray:
+    """Per joint, the Goal Current clip [2.69 mA units]: the specification's torque clip (never
+    more than the model's Current Limit)."""
+    units = np.abs(calibration.arms[arm].current_units(spec.TORQUE_CLIP))
+    limit = np.array([tb.MAX_CURRENT_LIMIT[m] for m in tb.SERVO_MODELS])
+    return np.minimum(np.floor(units), limit).astype(int)
+
+
+class DynamixelArms:
+    """Both arms over two adapters. ``open()`` runs the open sequence; then per tick ``read()``
+    and ``write()``; ``close()`` sets zero current and turns torque off on every servo."""
+
+    simulated = False
+
+    def __init__(self, config: DynamixelConfig) -> None:
+        import dynamixel_sdk
+        import dynamixel_sdk.port_handler
+
+        self.sdk = dynamixel_sdk
+        # The SDK's reply timeout is a module constant: 16 ms would stall a missing reply for
+        # about 34 ms, longer than the servos' own watchdog.
+        dynamixel_sdk.port_handler.LATENCY_TIMER = config.latency_timer_ms
+        self.config = config
+        self.calibration = config.calibration
+        self.ph = dynamixel_sdk.PacketHandler(2.0)
+        self.ports = [dynamixel_sdk.PortHandler(p) for p in config.ports]
+        self.clock = DeadlineClock()
+        self.ticks = 0
+        self.theta = np.zeros((2, spec.N_JOINTS))
+        self.velocity = np.zeros((2, spec.N_JOINTS))
+        self.current_units = np.zeros((2, spec.N_JOINTS))
+        self.missed = np.zeros(2, dtype=int)
+        self.counts = {"reads": 0, "missed_reads": 0, "alerts": 0, "health_reads": 0}
+        self.hardware_errors: dict[tuple[int, int], int] = {}
+        self.health: dict[tuple[int, int], tuple[float, float]] = {}
+        self._faults: list[tuple[int, str, tuple[int, ...]]] = []
+        self._tripped: list[set[str]] = [set(), set()]
+        self._clip = [current_clip_units(self.calibration, a) for a in (0, 1)]
+        self._reads = []
+        self._writes = []
+        self.is_open = False
+
+    # ----------------------------------------------------------------------------- opening
+    def _check(self, arm: int, servo_id: int, what: str, result: tuple) -> int:
+        comm, error = result[-2], result[-1]
+        where = f"{ARM_NAMES[arm]} ({self.config.ports[arm]}) servo {servo_id}"
+        if comm != self.sdk.COMM_SUCCESS:
+            raise DynamixelError(f"{where}: {what}: {self.ph.getTxRxResult(comm)}")
+        if error & 0x7F:
+            raise DynamixelError(f"{where}: {what}: {self.ph.getRxPacketError(error)}")
+        return result[0] if len(result) == 3 else 0
+
+    def _write(self, arm: int, servo_id: int, name: str, value: int, what: str = "") -> None:
+        r = tb.BY_NAME[name]
+        fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}
+        raw = value & ((1 << (8 * r.size)) - 1)
+        self._check(
+            arm,
+            servo_id,
+            what or f"write {name}={value}",
+            fn[r.size](self.ports[arm], servo_id, r.address, raw),
+        )
+
+    def open(self) -> None:
+        """Ping and check every servo, configure it (Return Delay Time 0, current mode, Current
+        Limit at the torque clip, Bus Watchdog), zero Goal Current, check the start pose, torque
+        on at zero current. DynamixelError names the step that failed; torque stays off then."""
+        try:
+            self._open()
+        except Exception:
+            self.close()
+            raise
+        self.is_open = True
+
+    def _open(self) -> None:
+        sdk, cfg = self.sdk, self.config
+        for arm, port in enumerate(self.ports):
+            if not port.openPort():
+                raise DynamixelError(f"{ARM_NAMES[arm]}: cannot open {cfg.ports[arm]}")
+            if not port.setBaudRate(cfg.baud):
+                raise DynamixelError(f"{ARM_NAMES[arm]}: {cfg.ports[arm]} refuses {cfg.baud} bit/s")
+            for j, (servo_id, model) in enumerate(zip(tb.SERVO_IDS, tb.SERVO_MODELS, strict=True)):
+                found = self._check(arm, servo_id, "ping", self.ph.ping(port, servo_id))
+                if found != model:
+                    raise DynamixelError(
+                        f"{ARM_NAMES[arm]} servo {servo_id} (joint {j}): model {found}, "
+                        f"expected {model} ({tb.MODEL_NAMES[model]})"
+                    )
+                self._write(arm, servo_id, "torque_enable", 0)
+                self._write(arm, servo_id, "return_delay_time", 0)
+                self._write(arm, servo_id, "operating_mode", tb.CURRENT_MODE)
+                self._write(arm, servo_id, "current_limit", int(self._clip[arm][j]))
+                self._write(arm, servo_id, "goal_current", 0, "zero the goal (no stale jump)")
+                self._write(arm, servo_id, "bus_watchdog", 0)
+                self._write(arm, servo_id, "bus_watchdog", cfg.bus_watchdog_units)
+            group = sdk.GroupSyncRead(port, self.ph, *tb.PRESENT_BLOCK)
+            writer = sdk.GroupSyncWrite(port, self.ph, tb.BY_NAME["goal_current"].address, 2)
+            for servo_id in tb.SERVO_IDS:
+                group.addParam(servo_id)
+                writer.addParam(servo_id, [0, 0])
+            self._reads.append(group)
+            self._writes.append(writer)
+        for arm in (0, 1):
+            if not self._read_arm_blocking(arm):
+                raise DynamixelError(f"{ARM_NAMES[arm]}: no reading of the start pose")
+        margin = cfg.start_pose_margin_rad
+        for arm in (0, 1):
+            low = self.theta[arm] < spec.LOWER_LIMIT + margin
+            high = self.theta[arm] > spec.UPPER_LIMIT - margin
+            bad = np.flatnonzero(low | high)
+            if bad.size:
+                j = int(bad[0])
+                raise DynamixelError(
+                    f"{ARM_NAMES[arm]} joint {j} ({spec.JOINT_LABELS[j]}) starts at "
+                    f"{self.theta[arm, j]:.3f} rad, outside [{spec.LOWER_LIMIT[j] + margin:.3f}, "
+                    f"{spec.UPPER_LIMIT[j] - margin:.3f}]: check the calibration or move the arm"
+                )
+        for arm in (0, 1):
+            for servo_id in tb.SERVO_IDS:
+                self._write(arm, servo_id, "torque_enable", 1, "torque on at zero current")
+        self.clock.start()
+
+    # ------------------------------------------------------------------------------ the tick
+    def _rx_arm(self, arm: int) -> bool:
+        """Read the replies of arm's Sync Read; False when one is missing or corrupt. The alert
+        bit of a reply latches a hardware-error read."""
+        group, port = self._reads[arm], self.ports[arm]
+        raw = np.zeros((3, spec.N_JOINTS))
+        if self.config.fast_sync_read:
+            if group.fastSyncReadRxPacket() != self.sdk.COMM_SUCCESS:
+                return False
+            blocks = [
+                (group.getData(i, 126, 2), group.getData(i, 128, 4), group.getData(i, 132, 4), 0)
+                for i in tb.SERVO_IDS
+            ]
+        else:
+            blocks = []
+            for servo_id in tb.SERVO_IDS:
+                data, comm, error = self.ph.readRx(port, servo_id, tb.PRESENT_BLOCK[1])
+                if comm != self.sdk.COMM_SUCCESS:
+                    port.is_using = False
+                    return False
+                d = bytes(data)
+                blocks.append((tb.decode(d[0:2], False), tb.decode(d[2:6], False),
+                               tb.decode(d[6:10], False), error))  # fmt: skip
+        for j, (cur, vel, pos, error) in enumerate(blocks):
+            raw[0, j] = tb.decode(tb.encode(cur, 2), True)
+            raw[1, j] = tb.decode(tb.encode(vel, 4), True)
+            raw[2, j] = tb.decode(tb.encode(pos, 4), True)  # signed: unsigned decoding swings
+            if error & tb.ALERT_BIT:
+                self._alert(arm, tb.SERVO_IDS[j])
+        cal = self.calibration.arms[arm]
+        self.current_units[arm] = raw[0]
+        self.velocity[arm] = cal.velocities(raw[1])
+        self.theta[arm] = cal.angles(raw[2])
+        return True
+
+    def _read_arm_blocking(self, arm: int) -> bool:
+        group = self._reads[arm]
+        tx = group.fastSyncReadTxPacket() if self.config.fast_sync_read else group.txPacket()
+        return tx == self.sdk.COMM_SUCCESS and self._rx_arm(arm)
+
+    def _alert(self, arm: int, servo_id: int) -> None:
+        self.counts["alerts"] += 1
+        if (arm, servo_id) in self.hardware_errors:
+            return
+        value, comm, _ = self.ph.read1ByteTxRx(
+            self.ports[arm], servo_id, tb.BY_NAME["hardware_error_status"].address
+        )
+        status = value if comm == self.sdk.COMM_SUCCESS else -1
+        self.hardware_errors[(arm, servo_id)] = status
+        self._fault(arm, SERVO_HARDWARE_ERROR, (tb.SERVO_IDS.index(servo_id),))
+
+    def _fault(self, arm: int, reason: str, joints: tuple[int, ...] = ()) -> None:
+        if reason not in self._tripped[arm]:
+            self._tripped[arm].add(reason)
+            self._faults.append((arm, reason, joints))
+
+    def read(self) -> np.ndarray:
+        if not self.is_open:
+            raise DynamixelError("the arms are not open (call open() first)")
+        if not self.config.lockstep:
+            self.clock.wait()
+        fast = self.config.fast_sync_read
+        sent = [
+            (g.fastSyncReadTxPacket() if fast else g.txPacket()) == self.sdk.COMM_SUCCESS
+            for g in self._reads
+        ]
+        for arm in (0, 1):
+            self.counts["reads"] += 1
+            if sent[arm] and self._rx_arm(arm):
+                self.missed[arm] = 0
+            else:
+                self.counts["missed_reads"] += 1
+                self.missed[arm] += 1
+                if self.missed[arm] > self.config.max_missed_ticks:
+                    self._fault(arm, SERVO_COMMUNICATION)
+            limits = (self.theta[arm] < spec.LOWER_LIMIT) | (self.theta[arm] > spec.UPPER_LIMIT)
+            limits[spec.LOCKED_JOINT] = False
+            if limits.any():
+                self._fault(arm, POSITION_LIMIT, tuple(int(j) for j in np.flatnonzero(limits)))
+        if self.ticks % self.config.health_every_ticks == 0:
+            self._check_health()
+        return self.theta.copy()
+
+    def _check_health(self) -> None:
+        k = (self.ticks // self.config.health_every_ticks) % len(tb.SERVO_IDS)
+        servo_id = tb.SERVO_IDS[k]
+        low, high = self.config.voltage_range_v
+        for arm, port in enumerate(self.ports):
+            data, comm, _ = self.ph.readTxRx(port, servo_id, *tb.HEALTH_BLOCK)
+            if comm != self.sdk.COMM_SUCCESS:
+                continue  # counted by the next Sync Read if the servo is really gone
+            self.counts["health_reads"] += 1
+            volts = tb.decode(bytes(data[:2]), False) * tb.VOLTAGE_UNIT_V
+            celsius = float(data[2])
+            self.health[(arm, servo_id)] = (volts, celsius)
+            if celsius > self.config.temperature_limit_c or not low <= volts <= high:
+                self._fault(arm, SERVO_HEALTH, (k,))
+
+    def take_faults(self) -> list[tuple[int, str, tuple[int, ...]]]:
+        """The trips found since the last call: (arm, reason, joints)."""
+        out, self._faults = self._faults, []
+        return out
+
+    def write(self, torque: np.ndarray, operator_torque: np.ndarray | None = None) -> None:
+        if operator_torque is not None:
+            raise ValueError("a real backend has a real hand: no simulated operator torque")
+        torque = np.asarray(torque, dtype=float)
+        for arm, writer in enumerate(self._writes):
+            units = self.calibration.arms[arm].current_units(torque[arm])
+            units = np.clip(np.round(units), -self._clip[arm], self._clip[arm])
+            units[~np.isfinite(units)] = 0
+            for servo_id, u in zip(tb.SERVO_IDS, units.astype(int), strict=True):
+                writer.changeParam(servo_id, list(tb.encode(int(u), 2)))
+            writer.txPacket()
+        self.ticks += 1
+
+    @property
+    def time(self) -> float:
+        return self.ticks * CONTROL_PERIOD_S
+
+    # ---------------------------------------------------------------------------- recovery
+    def reboot(self, arm: int, servo_id: int) -> None:
+        """Clear a servo's latched hardware error: REBOOT, configure it again, torque on at
+        zero current. The session's arm still needs an explicit re-arm."""
+        port = self.ports[arm]
+        self._check(arm, servo_id, "reboot", self.ph.reboot(port, servo_id))
+        self._write(arm, servo_id, "return_delay_time", 0)
+        self._write(arm, servo_id, "operating_mode", tb.CURRENT_MODE)
+        self._write(arm, servo_id, "goal_current", 0)
+        self._write(arm, servo_id, "bus_watchdog", self.config.bus_watchdog_units)
+        self._write(arm, servo_id, "torque_enable", 1)
+        self.hardware_errors.pop((arm, servo_id), None)
+        self._tripped[arm].discard(SERVO_HARDWARE_ERROR)
+
+    def close(self) -> None:
+        """Zero Goal Current, then torque off on every servo of both arms (an arm held up
+        against gravity then falls: park it or support it first). Safe to call twice."""
+        for port in self.ports:
+            if not port.is_open:
+                continue
+            for servo_id in tb.SERVO_IDS:
+                for address, size in ((102, 2), (64, 1)):
+                    fn = self.ph.write2ByteTxRx if size == 2 else self.ph.write1ByteTxRx
+                    for _ in range(3):  # a reply lost now must not leave torque on
+                        comm, _ = fn(port, servo_id, address, 0)
+                        if comm == self.sdk.COMM_SUCCESS:
+                            break
+            port.closePort()
+        self.is_open = False
+
+    def report(self) -> dict:
+        return {
+            "ticks": self.ticks,
+            "counts": dict(self.counts),
+            "clock": {"overruns": self.clock.overruns, "missed_deadlines": self.clock.missed},
+            "hardware_errors": {
+                f"{ARM_NAMES[a]} servo {i}": tb.hardware_error_text(s) if s >= 0 else "unreadable"
+                for (a, i), s in self.hardware_errors.items()
+            },
+            "health": {
+                f"{ARM_NAMES[a]} servo {i}": {"volts": v, "celsius": c}
+                for (a, i), (v, c) in self.health.items()
+            },  # fmt: skip
+        }
+
+
+def shutdown(session, hold_s: float = 0.5) -> None:
+    """The end of every hardware run (normal exit, signal, exception): both arms to their safe
+    state (damped hold of the present pose), ``hold_s`` of holding, then zero current and
+    torque off. The hold lets the arms come to rest; at torque off an arm that is not parked
+    falls under gravity."""
+    session.emergency_stop()
+    try:
+        for _ in range(int(math.ceil(hold_s / CONTROL_PERIOD_S))):
+            session.tick()
+    finally:
+        session.arms.close()
