@@ -450,6 +450,16 @@ def main(argv: list[str] | None = None) -> int:
     from bilateral.link_cli import add_link_arguments, check_link_arguments, link_from_args
 
     add_link_arguments(parser)
+    from bilateral.dynamixel.options import add_backend_arguments
+
+    add_backend_arguments(parser)
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=15.0,
+        help="--backend dynamixel: length of each episode [s] (default 15; the person "
+        "guides the leader meanwhile)",
+    )
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
     try:
@@ -477,6 +487,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from bilateral.signals import graceful_stop
 
+    if args.backend == "dynamixel":
+        return _main_hardware(args, parser)
     link, period, watchdog = link_from_args(args, parser)
     session = BilateralSession(link=link, watchdog=watchdog, link_period=period)
     try:
@@ -507,6 +519,32 @@ def main(argv: list[str] | None = None) -> int:
             "was discarded",
             file=sys.stderr,
         )
+        return 130
+    return 0
+
+
+def _main_hardware(args, parser) -> int:
+    from bilateral.collect_hardware import MAX_SECONDS, collect_hardware
+    from bilateral.dynamixel.backend import DynamixelError
+    from bilateral.dynamixel.options import config_from_args
+    from bilateral.signals import graceful_stop
+
+    if args.link != "local":
+        parser.error("--backend dynamixel: the arms are local; --link is for the simulation")
+    if not 0.1 <= args.seconds <= MAX_SECONDS:
+        parser.error(f"--seconds {args.seconds}: expected 0.1..{MAX_SECONDS:.0f}")
+    config = config_from_args(args, parser)
+    try:
+        with graceful_stop() as stop:
+            summary = collect_hardware(
+                args.out, config, args.positions, args.per_position, args.seconds, stop
+            )
+    except (CollectorBusy, DynamixelError, OSError) as exc:
+        print(f"bilateral-collect: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{summary['total']['episodes']} episodes in {args.out / 'episodes'}")
+    if stop():
+        print(f"stopped by {stop.signal_name}: the arms were shut down", file=sys.stderr)
         return 130
     return 0
 

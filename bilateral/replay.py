@@ -90,6 +90,9 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
     placed = scene.placed()
     d_theta = np.sqrt(np.mean((theta - ep.theta[:, 1]) ** 2, axis=0))
     d_tau = np.sqrt(np.mean((tau_res - ep.tau_res[:, 1]) ** 2, axis=0))
+    # An episode of the real arms (bilateral.collect_hardware) records no outcome: the
+    # comparison is then of the signals alone.
+    known = bool(ep.attrs.get("outcome_known", True))
     recorded = {
         "lifted": bool(ep.attrs.get("success_lifted")),
         "placed": bool(ep.attrs.get("success_placed")),
@@ -102,9 +105,11 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
         "rms_tau_res_diff_Nm": dict(zip(spec.JOINT_LABELS, d_tau.tolist(), strict=True)),
         "max_rms_theta_diff_rad": float(d_theta[controlled].max()),
         "max_rms_tau_res_diff_Nm": float(d_tau[controlled].max()),
-        "recorded": recorded,
+        "recorded": recorded if known else None,
         "replayed": {"lifted": bool(lifted), "placed": bool(placed)},
-        "outcome_reproduced": recorded == {"lifted": bool(lifted), "placed": bool(placed)},
+        "outcome_reproduced": (
+            recorded == {"lifted": bool(lifted), "placed": bool(placed)} if known else None
+        ),
         "safety": {
             "counts": dict(follower.safety.counts),
             "events": [e.as_dict() for e in follower.safety.events],
@@ -194,10 +199,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"replayed {args.episode} ({rep['samples']} samples at 500 Hz)")
     print(f"  max RMS follower angle difference  {rep['max_rms_theta_diff_rad']:.5f} rad")
     print(f"  max RMS follower tau_res difference {rep['max_rms_tau_res_diff_Nm']:.4f} Nm")
-    print(
-        f"  recorded {rep['recorded']}, replayed {rep['replayed']}: "
-        f"{'reproduced' if rep['outcome_reproduced'] else 'NOT reproduced'}"
-    )
+    if rep["outcome_reproduced"] is None:
+        print(f"  outcome not recorded (real arms); replayed {rep['replayed']}")
+    else:
+        print(
+            f"  recorded {rep['recorded']}, replayed {rep['replayed']}: "
+            f"{'reproduced' if rep['outcome_reproduced'] else 'NOT reproduced'}"
+        )
     for out in (args.video, args.plot, args.json):
         if out is not None:
             print(f"  wrote {out}")

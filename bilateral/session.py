@@ -113,10 +113,6 @@ class WatchedReceiver:
         return None
 
 
-#: The object pose recorded when no simulated world stands behind the arms: unknown.
-UNKNOWN_OBJECT_POSE = np.full(7, np.nan)
-
-
 class BilateralSession:
     """A leader and a follower under 4-channel bilateral control.
 
@@ -136,6 +132,9 @@ class BilateralSession:
             raise ValueError("give the session a scene or an arm backend, not both")
         self.arms: ArmPair = arms if arms is not None else SimArms(scene or Scene())
         self.scene: Scene | None = self.arms.scene if self.arms.simulated else None
+        #: On a real backend nothing tracks the object: the pose recorded every tick is this
+        #: one, the nominal start pose where the person placed it (bilateral.collect_hardware).
+        self.untracked_object_pose = np.array([np.nan, np.nan, np.nan, 1.0, 0.0, 0.0, 0.0])
         self.params = params or ControllerParams.preset("simulation")
         self.dynamics = [ArmDynamics(), ArmDynamics()]
         self.bilateral = FourChannelBilateral(self.params, self.dynamics)
@@ -293,7 +292,7 @@ class BilateralSession:
                 ctl.tau_res,
                 self.tau,
                 self.operator_torque,
-                scene.object_qpos if scene is not None else UNKNOWN_OBJECT_POSE,
+                scene.object_qpos if scene is not None else self.untracked_object_pose,
             )
         if scene is not None:
             arms.follower_external = follower_external

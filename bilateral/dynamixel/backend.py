@@ -53,6 +53,10 @@ class DynamixelConfig:
     temperature_limit_c: float = 70.0
     voltage_range_v: tuple[float, float] = (10.0, 14.8)
     health_every_ticks: int = 50
+    #: Every this many ticks, alternately, one Sync Read of Torque Enable..Hardware Error
+    #: Status (64..70) and one of Bus Watchdog (98) on each arm: a servo that lost torque
+    #: (brown-out, reset) or whose watchdog expired is found within twice this many ticks.
+    status_every_ticks: int = 25
     start_pose_margin_rad: float = 0.05
     lockstep: bool = False
     fast_sync_read: bool = False
@@ -106,6 +110,8 @@ class DynamixelArms:
         self.missed = np.zeros(2, dtype=int)
         self.counts = {"reads": 0, "missed_reads": 0, "alerts": 0, "health_reads": 0}
         self.hardware_errors: dict[tuple[int, int], int] = {}
+        #: Servos found without torque or with an expired watchdog: (arm, id) -> what.
+        self.status_faults: dict[tuple[int, int], str] = {}
         self.health: dict[tuple[int, int], tuple[float, float]] = {}
         self._faults: list[tuple[int, str, tuple[int, ...]]] = []
         self._tripped: list[set[str]] = [set(), set()]
@@ -275,7 +281,32 @@ class DynamixelArms:
                 self._fault(arm, POSITION_LIMIT, tuple(int(j) for j in np.flatnonzero(limits)))
         if self.ticks % self.config.health_every_ticks == 0:
             self._check_health()
+        every = self.config.status_every_ticks
+        if self.ticks % every == every - 1:
+            self._check_status(watchdog=(self.ticks // every) % 2 == 1)
         return self.theta.copy()
+
+    def _check_status(self, watchdog: bool) -> None:
+        """Torque still on, no latched hardware error, Bus Watchdog not expired: a servo can
+        lose torque without an alert (a brown-out resets it)."""
+        address, length = (98, 1) if watchdog else (64, 7)
+        for arm, port in enumerate(self.ports):
+            group = self.sdk.GroupSyncRead(port, self.ph, address, length)
+            for servo_id in tb.SERVO_IDS:
+                group.addParam(servo_id)
+            if group.txRxPacket() != self.sdk.COMM_SUCCESS:
+                continue  # a lost reply: the Sync Read of the next tick counts it
+            for j, servo_id in enumerate(tb.SERVO_IDS):
+                if watchdog:
+                    if group.getData(servo_id, 98, 1) == 255:
+                        self.status_faults[(arm, servo_id)] = "bus watchdog expired"
+                        self._fault(arm, SERVO_HARDWARE_ERROR, (j,))
+                    continue
+                if group.getData(servo_id, 70, 1):
+                    self._alert(arm, servo_id)
+                elif group.getData(servo_id, 64, 1) == 0:
+                    self.status_faults[(arm, servo_id)] = "torque off (brown-out or reset)"
+                    self._fault(arm, SERVO_HARDWARE_ERROR, (j,))
 
     def _check_health(self) -> None:
         k = (self.ticks // self.config.health_every_ticks) % len(tb.SERVO_IDS)
@@ -326,6 +357,7 @@ class DynamixelArms:
         self._write(arm, servo_id, "bus_watchdog", self.config.bus_watchdog_units)
         self._write(arm, servo_id, "torque_enable", 1)
         self.hardware_errors.pop((arm, servo_id), None)
+        self.status_faults.pop((arm, servo_id), None)
         self._tripped[arm].discard(SERVO_HARDWARE_ERROR)
 
     def close(self) -> None:
