@@ -79,8 +79,11 @@ def _serve(args, parser) -> int:
     if args.ports_file:
         write_json_atomic(args.ports_file, info)
     print(f"emulated leader on {emulator.ports[0]}, follower on {emulator.ports[1]}", flush=True)
-    print(f"  try: bilateral-collect --backend dynamixel --ports {' '.join(emulator.ports)}"
-          f"{' --lockstep' if args.lockstep else ''} --out demos_hw", flush=True)  # fmt: skip
+    print(
+        f"  try: bilateral-collect --backend dynamixel --ports {' '.join(emulator.ports)}"
+        f"{' --lockstep' if args.lockstep else ''} --out demos_hw",
+        flush=True,
+    )
     try:
         emulator.serve(lambda: bool(stopped))
     finally:
@@ -152,8 +155,11 @@ def _calibrate(args, parser) -> int:
                 port, servo_id, tb.BY_NAME["present_position"].address
             )
             if comm != sdk.COMM_SUCCESS:
-                print(f"bilateral-dynamixel: error: {device} servo {servo_id}: "
-                      f"{ph.getTxRxResult(comm)}", file=sys.stderr)  # fmt: skip
+                print(
+                    f"bilateral-dynamixel: error: {device} servo {servo_id}: "
+                    f"{ph.getTxRxResult(comm)}",
+                    file=sys.stderr,
+                )
                 return 2
             raw.append(tb.decode(tb.encode(value, 4), True))
         port.closePort()
@@ -171,21 +177,43 @@ def main(argv: list[str] | None = None) -> int:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="two emulated arms on pseudo-terminals")
-    serve.add_argument("--baud", type=int, default=4_000_000, choices=sorted(tb.BAUD_RATES.values()),
-                       metavar="BPS", help="the wire model's rate [bit/s] (default 4000000)")  # fmt: skip
-    serve.add_argument("--lockstep", action="store_true",
-                       help="physics advances when both arms' Goal Current writes arrived "
-                       "(default: real time, 2 ms steps, wire time modelled)")  # fmt: skip
-    serve.add_argument("--positions", type=float, nargs="+", default=[2.0],
-                       help="object grid positions of successive episodes (default 2)")  # fmt: skip
+    serve.add_argument(
+        "--baud",
+        type=int,
+        default=4_000_000,
+        choices=sorted(tb.BAUD_RATES.values()),
+        metavar="BPS",
+        help="the wire model's rate [bit/s] (default 4000000)",
+    )
+    serve.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="physics advances when both arms' Goal Current writes arrived "
+        "(default: real time, 2 ms steps, wire time modelled)",
+    )
+    serve.add_argument(
+        "--positions",
+        type=float,
+        nargs="+",
+        default=[2.0],
+        help="object grid positions of successive episodes (default 2)",
+    )
     serve.add_argument("--seed", type=int, default=0, help="seed of the first episode's operator")
     serve.add_argument("--no-operator", action="store_true", help="no scripted hand on the leader")
-    serve.add_argument("--mount", type=Path,
-                       help="calibration TOML of the emulated servos' true mounting (default: "
-                       "raw 2048 at every joint's zero)")  # fmt: skip
-    serve.add_argument("--fault", action="append", default=[], metavar="KIND:ARM:SERVO:START[:TICKS]",
-                       help="inject a fault (kinds: drop late bad_crc silent overload brownout "
-                       "watchdog; ARM 0 leader, 1 follower; START in physics ticks); repeatable")  # fmt: skip
+    serve.add_argument(
+        "--mount",
+        type=Path,
+        help="calibration TOML of the emulated servos' true mounting (default: "
+        "raw 2048 at every joint's zero)",
+    )
+    serve.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND:ARM:SERVO:START[:TICKS]",
+        help="inject a fault (kinds: drop late bad_crc silent overload brownout "
+        "watchdog; ARM 0 leader, 1 follower; START in physics ticks); repeatable",
+    )
     serve.add_argument("--ports-file", type=Path, help="write the two port names here (JSON)")
     serve.add_argument("--report", type=Path, help="write the emulator's report here at exit")
     scan = sub.add_parser("scan", help="ping servos 1-20 on each port; read models and limits")
