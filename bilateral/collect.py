@@ -10,12 +10,19 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from bilateral.collection_dir import (  # noqa: F401  (re-exported: the collection's API)
+    CONTROLLED,
+    SUMMARY_FIELDS,
+    CollectorBusy,
+    collector_lock,
+    episode_metrics,
+    summarise,
+)
 from bilateral.operator import JointImpedanceOperator
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
@@ -23,7 +30,6 @@ from bilateral.storage import (
     EpisodeError,
     list_episodes,
     next_index,
-    process_alive,
     read_episode_attrs,
     write_episode,
     write_json_atomic,
@@ -37,44 +43,18 @@ from bilateral.task import (
     Variation,
     plan_demonstration,
 )
-from robot_model import seeds, spec
+from robot_model import seeds
 from robot_model.timing import CONTROL_RATE_HZ, ticks
 
 #: Most demonstrations of one position in one collection (a bound, not a limit of the format).
 MAX_PER_POSITION = 1000
-CONTROLLED = np.array([j for j in range(spec.N_JOINTS) if j != spec.LOCKED_JOINT])
 TAIL_S = 0.4  # recorded after the plan ends, arms at rest
-SUMMARY_FIELDS = (
-    "position",
-    "split",
-    "seed",
-    "success_lifted",
-    "success_placed",
-    "duration_s",
-    "rms_position_error_rad",
-    "rms_force_sum_Nm",
-)
 
 
 @dataclass
 class DemoResult:
     episode: object
     metrics: dict
-
-
-def episode_metrics(rec: EpisodeRecorder, lifted: bool, placed: bool) -> dict:
-    """The per-episode figures of summary.json."""
-    n = rec.n
-    theta, tau_res = rec.theta[:n], rec.tau_res[:n]
-    err = theta[:, 0, CONTROLLED] - theta[:, 1, CONTROLLED]
-    force = tau_res[:, 0, CONTROLLED] + tau_res[:, 1, CONTROLLED]
-    return {
-        "success_lifted": bool(lifted),
-        "success_placed": bool(placed),
-        "duration_s": round(n / CONTROL_RATE_HZ, 3),
-        "rms_position_error_rad": float(np.sqrt(np.mean(err**2))),
-        "rms_force_sum_Nm": float(np.sqrt(np.mean(force**2))),
-    }
 
 
 def run_demonstration(
@@ -212,91 +192,6 @@ def check_operator(
             f"{episode_dir} holds demonstrations collected with detour probability "
             f"{sorted(detours)}, not {float(detour_probability)}; collect into another directory"
         )
-
-
-def summarise(directory: Path) -> dict:
-    """summary.json content from every finished episode in ``directory/episodes``; an episode
-    that cannot be read is warned about and listed under ``unreadable`` (its file and why)."""
-    episodes, flows, detours, unreadable = [], set(), set(), []
-    for path in list_episodes(directory / "episodes"):
-        try:
-            attrs = read_episode_attrs(path)
-        except EpisodeError as exc:
-            print(f"warning: {exc}; left out of the summary", file=sys.stderr)
-            unreadable.append({"file": f"episodes/{path.name}", "error": str(exc)})
-            continue
-        row = {"file": f"episodes/{path.name}"}
-        for key in SUMMARY_FIELDS:
-            row[key] = attrs.get("object_position" if key == "position" else key)
-        flows.add(str(attrs.get("flow_through", "")))
-        probability = float(attrs.get("detour_probability", 0.0))
-        if probability > 0.0:
-            detours.add(probability)
-            row["detour_m"] = float(attrs["detour_m"])
-        episodes.append(row)
-    by_position = {}
-    for row in episodes:
-        stats = by_position.setdefault(
-            str(row["position"]), {"episodes": 0, "lifted": 0, "placed": 0}
-        )
-        stats["episodes"] += 1
-        stats["lifted"] += int(bool(row["success_lifted"]))
-        stats["placed"] += int(bool(row["success_placed"]))
-    for stats in by_position.values():
-        stats["lift_rate"] = stats["lifted"] / stats["episodes"]
-        stats["place_rate"] = stats["placed"] / stats["episodes"]
-    # Only datasets of the flowing or detouring operator name it: older summaries stay as they
-    # were.
-    operator = {"operator": {"flow_through": sorted(flows)}} if flows - {""} or detours else {}
-    if detours:
-        operator["operator"]["detour_probability"] = sorted(detours)
-        operator["operator"]["detoured"] = sum(1 for r in episodes if r.get("detour_m", 0.0))
-    return {
-        **operator,
-        "episodes": episodes,
-        **({"unreadable": unreadable} if unreadable else {}),
-        "by_position": by_position,
-        "total": {
-            "episodes": len(episodes),
-            "lifted": sum(int(bool(r["success_lifted"])) for r in episodes),
-            "placed": sum(int(bool(r["success_placed"])) for r in episodes),
-        },
-    }
-
-
-class CollectorBusy(RuntimeError):
-    """Another live collector writes to the same directory."""
-
-
-@contextmanager
-def collector_lock(out: Path):
-    """``OUT/.collect.lock`` holding this process's pid for the collection: a second collector
-    on the same directory is refused (CollectorBusy) while the first runs; a lock left by a
-    killed collector is taken over."""
-    out.mkdir(parents=True, exist_ok=True)
-    lock = out / ".collect.lock"
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                other = int(lock.read_text() or "0")
-            except (OSError, ValueError):
-                other = 0
-            if other and other != os.getpid() and process_alive(other):
-                raise CollectorBusy(
-                    f"{out} is being collected into by process {other} ({lock}); wait for it "
-                    "or collect into another directory"
-                ) from None
-            lock.unlink(missing_ok=True)  # left by a collector that is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        break
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
 
 
 def collect(

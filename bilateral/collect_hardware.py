@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bilateral.collect import collector_lock, episode_metrics, summarise
+from bilateral.collection_dir import collector_lock, episode_metrics, summarise
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.storage import next_index, write_episode, write_json_atomic

@@ -42,7 +42,10 @@ class DynamixelConfig:
     this many consecutive ticks, then the arm trips (3 ticks = 6 ms: shorter than the servos'
     Bus Watchdog). ``bus_watchdog_units``: the servos' own watchdog, 20 ms units (5 = 100 ms:
     a servo whose host went silent stops by itself). ``lockstep``: no wall clock (the emulator's
-    lockstep mode sets the pace)."""
+    lockstep mode sets the pace) and replies are waited for with the SDK's default latency
+    constant (16 ms), so a loaded machine does not turn a slow emulator into lost replies.
+    ``open_attempts``: each instruction of the open and close sequences is tried this often
+    before giving up (a lost status packet is common on a real bus)."""
 
     ports: tuple[str, str] = ("/dev/ttyUSB0", "/dev/ttyUSB1")
     baud: int = 4_000_000
@@ -60,6 +63,7 @@ class DynamixelConfig:
     start_pose_margin_rad: float = 0.05
     lockstep: bool = False
     fast_sync_read: bool = False
+    open_attempts: int = 3
 
     def __post_init__(self) -> None:
         if self.baud not in tb.BAUD_RATES.values():
@@ -97,7 +101,8 @@ class DynamixelArms:
         self.sdk = dynamixel_sdk
         # The SDK's reply timeout is a module constant: 16 ms would stall a missing reply for
         # about 34 ms, longer than the servos' own watchdog.
-        dynamixel_sdk.port_handler.LATENCY_TIMER = config.latency_timer_ms
+        latency = 16.0 if config.lockstep else config.latency_timer_ms
+        dynamixel_sdk.port_handler.LATENCY_TIMER = latency
         self.config = config
         self.calibration = config.calibration
         self.ph = dynamixel_sdk.PacketHandler(2.0)
@@ -134,12 +139,16 @@ class DynamixelArms:
         r = tb.BY_NAME[name]
         fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}
         raw = value & ((1 << (8 * r.size)) - 1)
-        self._check(
-            arm,
-            servo_id,
-            what or f"write {name}={value}",
-            fn[r.size](self.ports[arm], servo_id, r.address, raw),
-        )
+        result = self._retry(lambda: fn[r.size](self.ports[arm], servo_id, r.address, raw))
+        self._check(arm, servo_id, what or f"write {name}={value}", result)
+
+    def _retry(self, call):
+        """``call()`` until its communication succeeds, at most ``open_attempts`` times."""
+        for _ in range(self.config.open_attempts):
+            result = call()
+            if result[-2] == self.sdk.COMM_SUCCESS:
+                break
+        return result
 
     def open(self) -> None:
         """Ping and check every servo, configure it (Return Delay Time 0, current mode, Current
@@ -160,7 +169,12 @@ class DynamixelArms:
             if not port.setBaudRate(cfg.baud):
                 raise DynamixelError(f"{ARM_NAMES[arm]}: {cfg.ports[arm]} refuses {cfg.baud} bit/s")
             for j, (servo_id, model) in enumerate(zip(tb.SERVO_IDS, tb.SERVO_MODELS, strict=True)):
-                found = self._check(arm, servo_id, "ping", self.ph.ping(port, servo_id))
+                found = self._check(
+                    arm,
+                    servo_id,
+                    "ping",
+                    self._retry(lambda p=port, i=servo_id: self.ph.ping(p, i)),
+                )
                 if found != model:
                     raise DynamixelError(
                         f"{ARM_NAMES[arm]} servo {servo_id} (joint {j}): model {found}, "
@@ -181,7 +195,7 @@ class DynamixelArms:
             self._reads.append(group)
             self._writes.append(writer)
         for arm in (0, 1):
-            if not self._read_arm_blocking(arm):
+            if not any(self._read_arm_blocking(arm) for _ in range(cfg.open_attempts)):
                 raise DynamixelError(f"{ARM_NAMES[arm]}: no reading of the start pose")
         margin = cfg.start_pose_margin_rad
         for arm in (0, 1):

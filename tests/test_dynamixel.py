@@ -1,0 +1,306 @@
+"""The hardware path: ROBOTIS's dynamixel-sdk talking Protocol 2.0 over pseudo-terminals to
+this project's emulated servos, which the MuJoCo scene drives.
+
+The emulator runs in a thread (unit checks) or as the ``bilateral-dynamixel serve`` process
+(the commands); lockstep throughout, so the figures do not depend on the machine's load."""
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import dynamixel_sdk as sdk
+import numpy as np
+import pytest
+
+from bilateral.dynamixel import protocol as pr
+from bilateral.dynamixel import table as tb
+from bilateral.dynamixel.backend import DynamixelArms, DynamixelConfig, DynamixelError, shutdown
+from bilateral.dynamixel.calibration import ArmCalibration, Calibration, CalibrationError
+from bilateral.dynamixel.emulator import EmulatedPair, EmulatorConfig
+from bilateral.dynamixel.servo import Fault
+from bilateral.session import BilateralSession
+from bilateral.task import START_POSE
+from controllers.safety import SERVO_COMMUNICATION, SERVO_HARDWARE_ERROR
+
+PY = sys.executable
+
+
+@pytest.fixture
+def emulator(request):
+    """An emulated pair served from a thread; ``request.param``: EmulatorConfig kwargs."""
+    kwargs = getattr(request, "param", {})
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, **kwargs))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    yield emu
+    stop.set()
+    thread.join(2.0)
+    emu.close()
+
+
+def open_port(name: str):
+    port = sdk.PortHandler(name)
+    assert port.openPort() and port.setBaudRate(4_000_000)
+    return port, sdk.PacketHandler(2.0)
+
+
+# ------------------------------------------------------------------------------ framing
+def test_crc_and_stuffing_agree_with_the_sdk():
+    ph = sdk.PacketHandler(2.0)
+    rng = random.Random(1)
+    for _ in range(200):
+        n = rng.randrange(0, 40)
+        data = bytes(rng.choice([0xFF, 0xFD, rng.randrange(256)]) for _ in range(n))
+        assert pr.crc16(data) == ph.updateCRC(0, list(data), len(data))
+        length = n + 3
+        raw = [0xFF, 0xFF, 0xFD, 0, 5, length & 0xFF, length >> 8, pr.WRITE, *data, 0, 0]
+        assert bytes(ph.addStuffing(raw)[:-2]) == pr.build(5, pr.WRITE, data)[:-2]
+        assert pr.Parser().feed(pr.build(5, pr.WRITE, data))[0].params == data
+
+
+def test_the_parser_drops_garbage_and_bad_crcs_and_keeps_what_follows():
+    good = pr.build(3, pr.PING)
+    bad = bytearray(pr.build(4, pr.PING))
+    bad[-1] ^= 0xFF
+    parser = pr.Parser()
+    packets = parser.feed(b"\x00\x13" + bytes(bad) + good[:5]) + parser.feed(good[5:])
+    assert [p.servo_id for p in packets] == [3]
+    assert parser.crc_errors == 1 and parser.garbage == 2
+
+
+# ------------------------------------------------------------------------- control table
+def test_the_control_table_rules_reach_the_sdk(emulator):
+    port, ph = open_port(emulator.ports[1])
+    assert ph.ping(port, 3) == (tb.XM540, sdk.COMM_SUCCESS, 0)
+    assert ph.read1ByteTxRx(port, 9, 9)[0] == 250  # Return Delay Time default: 500 us
+    assert ph.write1ByteTxRx(port, 9, 9, 0) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write2ByteTxRx(port, 9, 132, 5)[1] == tb.ERR_ACCESS  # read-only
+    assert ph.write1ByteTxRx(port, 9, 8, 9)[1] == tb.ERR_DATA_RANGE  # no such baud rate
+    assert ph.write1ByteTxRx(port, 9, 64, 1) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write1ByteTxRx(port, 9, 11, 0)[1] == tb.ERR_ACCESS  # EEPROM with torque on
+    assert ph.write2ByteTxRx(port, 9, 102, 1194)[1] == tb.ERR_DATA_LIMIT  # over Current Limit
+    assert ph.write2ByteTxRx(port, 9, 102, (-1193) & 0xFFFF) == (sdk.COMM_SUCCESS, 0)
+    found, comm = ph.broadcastPing(port)
+    assert comm == sdk.COMM_SUCCESS and sorted(found) == list(tb.SERVO_IDS)
+    bulk = sdk.GroupBulkRead(port, ph)
+    for i in tb.SERVO_IDS:
+        bulk.addParam(i, *tb.HEALTH_BLOCK)
+    assert bulk.txRxPacket() == sdk.COMM_SUCCESS and bulk.getData(2, 146, 1) == 30
+    reader = sdk.GroupSyncRead(port, ph, *tb.PRESENT_BLOCK)
+    for i in tb.SERVO_IDS:
+        reader.addParam(i)
+    assert reader.txRxPacket() == sdk.COMM_SUCCESS
+    slow = [reader.getData(i, 132, 4) for i in tb.SERVO_IDS]
+    assert reader.fastSyncRead() == sdk.COMM_SUCCESS
+    assert [reader.getData(i, 132, 4) for i in tb.SERVO_IDS] == slow
+    expected = np.round(START_POSE / (2 * np.pi / 4096)) + 2048
+    assert slow == expected.astype(int).tolist()
+
+
+# ------------------------------------------------------------------------------ teleop
+def run_teleop(emu, seconds: float, **config):
+    arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True, **config))
+    arms.open()
+    session = BilateralSession(arms=arms)
+    session.reset()
+    trips = []
+    for k in range(int(seconds / 0.002)):
+        session.tick()
+        for e in session.controller.safety.events[len(trips) :]:
+            trips.append((k, e.arm, e.reason))
+    return arms, session, trips
+
+
+def test_teleoperated_pick_and_place_through_the_emulator_succeeds(emulator):
+    arms, session, trips = run_teleop(emulator, 9.5)
+    shutdown(session)
+    episode = emulator.episodes[-1]
+    assert episode["lifted"] and episode["placed"]
+    assert trips == []
+    assert arms.counts["missed_reads"] <= 5  # the thread shares the interpreter
+    assert not any(s.torque_on for bus in emulator.buses for s in bus.servos.values())
+
+
+FAULT_AT = 400
+
+
+@pytest.mark.parametrize(
+    ("kind", "ticks", "reason", "max_ticks_to_trip"),
+    [
+        ("drop", 2, None, None),  # repeated reading, no trip
+        ("drop", 20, SERVO_COMMUNICATION, 5),  # more than 3 missed ticks
+        ("bad_crc", 20, SERVO_COMMUNICATION, 5),
+        ("silent", 1, SERVO_COMMUNICATION, 5),
+        ("late", 2, None, None),
+        ("overload", 1, SERVO_HARDWARE_ERROR, 2),  # the alert bit of the next reply
+        ("brownout", 1, SERVO_HARDWARE_ERROR, 51),  # found by the torque-enable status read
+        ("watchdog", 1, SERVO_HARDWARE_ERROR, 51),
+    ],
+)
+def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, max_ticks_to_trip):
+    fault = Fault(kind, 1, 5, FAULT_AT, ticks)
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        arms, session, trips = run_teleop(emu, 1.2)
+        follower = [(k, r) for k, arm, r in trips if arm == 1]
+        if reason is None:
+            assert follower == []
+            assert not session.controller.safety.safe.any()
+        else:
+            assert follower and follower[0][1] == reason, follower
+            assert 0 <= follower[0][0] - FAULT_AT <= max_ticks_to_trip, follower
+            assert [arm for _, arm, _ in trips] == [1]  # the leader keeps going
+        if kind == "overload":
+            port, ph = arms.ports[1], arms.ph
+            assert arms.hardware_errors == {(1, 5): tb.HW_OVERLOAD}
+            assert (
+                ph.write1ByteTxRx(port, 5, 64, 1)[1] == tb.ALERT_BIT | tb.ERR_ACCESS
+            )  # reboot first
+            arms.reboot(1, 5)
+            assert emu.buses[1].servos[5].torque_on
+            assert emu.buses[1].servos[5].get("hardware_error_status") == 0
+        shutdown(session)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
+def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
+    mount = Calibration()
+    mount.arms[1].offsets_counts[3] = 2048 + 1400  # joint 3 reads about 2.1 rad too far
+    arms = DynamixelArms(
+        DynamixelConfig(ports=tuple(emulator.ports), lockstep=True, calibration=mount)
+    )
+    with pytest.raises(DynamixelError, match=r"follower joint 3 .* outside"):
+        arms.open()
+    assert not any(s.torque_on for bus in emulator.buses for s in bus.servos.values())
+    assert all(s.get("return_delay_time") == 0 for s in emulator.buses[0].servos.values())
+
+
+# ----------------------------------------------------------------------------- commands
+def serve(tmp_path, *extra):
+    ports_file = tmp_path / "ports.json"
+    proc = subprocess.Popen(
+        [PY, "-m", "bilateral.dynamixel.cli", "serve", "--lockstep", "--ports-file",
+         str(ports_file), "--report", str(tmp_path / "report.json"), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    for _ in range(300):
+        if ports_file.exists():
+            return proc, json.loads(ports_file.read_text())["ports"]
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(proc.stdout.read().decode())
+
+
+def stop_server(proc, tmp_path) -> dict:
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(10)
+    return json.loads((tmp_path / "report.json").read_text())
+
+
+def test_collect_on_the_emulated_arms_gives_an_episode_that_replay_reproduces(tmp_path):
+    proc, ports = serve(tmp_path)
+    try:
+        done = subprocess.run(
+            [PY, "-m", "bilateral.collect", "--backend", "dynamixel", "--ports", *ports,
+             "--lockstep", "--positions", "2", "--per-position", "1", "--seconds", "9.5",
+             "--out", str(tmp_path / "demos")],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        report = stop_server(proc, tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert report["episodes"][0]["lifted"] and report["episodes"][0]["placed"]
+    assert not any(v for arm in report["torque_enabled"] for v in arm.values())
+    episode = tmp_path / "demos" / "episodes" / "episode_00000.h5"
+    out = tmp_path / "replay.json"
+    done = subprocess.run(
+        [PY, "-m", "bilateral.replay", str(episode), "--json", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rep = json.loads(out.read_text())
+    from bilateral.storage import read_episode_attrs
+
+    attrs = read_episode_attrs(episode)
+    assert rep["max_rms_theta_diff_rad"] < 0.01, (attrs["safety"], attrs["backend_report"])
+    assert rep["replayed"] == {"lifted": True, "placed": True}
+    assert rep["outcome_reproduced"] is None  # the real arms record no outcome
+
+
+def test_sigterm_mid_run_leaves_torque_off_on_every_emulated_servo(tmp_path):
+    proc, ports = serve(tmp_path)
+    try:
+        collector = subprocess.Popen(
+            [PY, "-m", "bilateral.collect", "--backend", "dynamixel", "--ports", *ports,
+             "--lockstep", "--positions", "2", "--per-position", "1", "--seconds", "60",
+             "--out", str(tmp_path / "demos")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        time.sleep(4.0)
+        collector.send_signal(signal.SIGTERM)
+        assert collector.wait(60) == 130
+    finally:
+        report = stop_server(proc, tmp_path)
+    assert report["ticks"] > 500  # it was running, and held after the signal
+    assert not any(v for arm in report["torque_enabled"] for v in arm.values())
+    assert not list((tmp_path / "demos" / "episodes").glob("*.h5"))
+
+
+def test_calibration_round_trip_through_the_emulator(tmp_path):
+    rng = np.random.default_rng(3)
+    mount = Calibration(
+        tuple(ArmCalibration(rng.integers(1500, 2600, 8), rng.choice([-1, 1], 8)) for _ in (0, 1))
+    )
+    mount.save(tmp_path / "mount.toml")
+    base = Calibration(tuple(ArmCalibration(directions=a.directions) for a in mount.arms))
+    base.save(tmp_path / "base.toml")
+    proc, ports = serve(tmp_path, "--mount", str(tmp_path / "mount.toml"), "--no-operator")
+    try:
+        done = subprocess.run(
+            [PY, "-m", "bilateral.dynamixel.cli", "calibrate", "--ports", *ports,
+             "--base", str(tmp_path / "base.toml"), "--out", str(tmp_path / "cal.toml")],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        found = Calibration.load(tmp_path / "cal.toml")
+        for arm in (0, 1):
+            assert (
+                np.abs(found.arms[arm].offsets_counts - mount.arms[arm].offsets_counts).max() <= 1
+            )
+        arms = DynamixelArms(DynamixelConfig(ports=tuple(ports), lockstep=True, calibration=found))
+        arms.open()
+        assert np.abs(arms.theta - START_POSE).max() <= 2 * np.pi / 4096 * 1.01
+        arms.close()
+    finally:
+        stop_server(proc, tmp_path)
+
+
+def test_bad_calibration_files_and_options_are_clear_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[leader]\ndirections = [1, 1, 1, 2, 1, 1, 1, 1]\n[follower]\n")
+    with pytest.raises(CalibrationError, match=r"bad.toml: \[leader\] directions"):
+        Calibration.load(bad)
+    done = subprocess.run(
+        [PY, "-m", "bilateral.collect", "--backend", "dynamixel", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and "--ports" in done.stderr
+    done = subprocess.run(
+        [PY, "-m", "bilateral.collect", "--backend", "dynamixel", "--ports", "/dev/null", "/x",
+         "--calibration", str(bad), "--out", str(tmp_path / "o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and "bad.toml" in done.stderr
+    with pytest.raises(ValueError, match="fault kind"):
+        Fault("melt", 0, 2, 0)
