@@ -87,7 +87,13 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
         if k % 10 == 0:
             lifted = lifted or scene.lifted()
     lifted = lifted or scene.lifted()
-    placed = scene.placed()
+    return compare(ep, path, theta, tau_res, lifted, scene.placed(), follower.safety)
+
+
+def compare(ep: Episode, path, theta, tau_res, lifted, placed, safety) -> ReplayResult:
+    """The replay's figures against the recording (``lifted``/``placed`` None: not observed,
+    the real arms)."""
+    n = ep.n_samples
     d_theta = np.sqrt(np.mean((theta - ep.theta[:, 1]) ** 2, axis=0))
     d_tau = np.sqrt(np.mean((tau_res - ep.tau_res[:, 1]) ** 2, axis=0))
     # An episode of the real arms (bilateral.collect_hardware) records no outcome: the
@@ -106,13 +112,15 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
         "max_rms_theta_diff_rad": float(d_theta[controlled].max()),
         "max_rms_tau_res_diff_Nm": float(d_tau[controlled].max()),
         "recorded": recorded if known else None,
-        "replayed": {"lifted": bool(lifted), "placed": bool(placed)},
+        "replayed": None if lifted is None else {"lifted": bool(lifted), "placed": bool(placed)},
         "outcome_reproduced": (
-            recorded == {"lifted": bool(lifted), "placed": bool(placed)} if known else None
+            recorded == {"lifted": bool(lifted), "placed": bool(placed)}
+            if known and lifted is not None
+            else None
         ),
         "safety": {
-            "counts": dict(follower.safety.counts),
-            "events": [e.as_dict() for e in follower.safety.events],
+            "counts": dict(safety.counts),
+            "events": [e.as_dict() for e in safety.events],
         },
     }
     return ReplayResult(theta, tau_res, lifted, placed, report)
@@ -167,7 +175,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", type=Path, help="PNG overlaying recorded and replayed signals")
     parser.add_argument("--json", type=Path, help="JSON with the comparison figures")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from bilateral.dynamixel.options import add_backend_arguments
+
+    add_backend_arguments(parser)
     args = parser.parse_args(argv)
+    if args.backend == "dynamixel" and args.video is not None:
+        parser.error("--video renders the simulation; not with --backend dynamixel")
+    config = None
+    if args.backend == "dynamixel":
+        from bilateral.dynamixel.options import config_from_args
+
+        config = config_from_args(args, parser)
     for out in (args.video, args.plot, args.json):
         _check_output(parser, out, args.force)
     try:
@@ -180,8 +198,17 @@ def main(argv: list[str] | None = None) -> int:
         from bilateral.signals import graceful_stop
 
         with graceful_stop() as stop:
-            result = replay(ep, args.episode, video, stop)
+            if config is None:
+                result = replay(ep, args.episode, video, stop)
+            else:
+                from bilateral.dynamixel.backend import DynamixelArms
+                from bilateral.replay_hardware import replay_on_arms
+
+                result = replay_on_arms(ep, DynamixelArms(config), args.episode, stop)
     except EpisodeError as exc:
+        print(f"bilateral-replay: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # DynamixelError: the arms could not be opened or driven
         print(f"bilateral-replay: error: {exc}", file=sys.stderr)
         return 2
     if result is None:
@@ -200,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  max RMS follower angle difference  {rep['max_rms_theta_diff_rad']:.5f} rad")
     print(f"  max RMS follower tau_res difference {rep['max_rms_tau_res_diff_Nm']:.4f} Nm")
     if rep["outcome_reproduced"] is None:
-        print(f"  outcome not recorded (real arms); replayed {rep['replayed']}")
+        print(f"  outcome not compared (real arms); replayed {rep['replayed'] or 'unobserved'}")
     else:
         print(
             f"  recorded {rep['recorded']}, replayed {rep['replayed']}: "

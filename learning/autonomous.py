@@ -229,8 +229,19 @@ def main(argv: list[str] | None = None) -> int:
     from bilateral.link_cli import add_link_arguments, check_link_arguments, link_from_args
 
     add_link_arguments(parser)
+    from bilateral.dynamixel.options import add_backend_arguments
+
+    add_backend_arguments(parser)
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
+    if args.backend == "dynamixel":
+        # The policies read the 64 x 64 camera image at 50 Hz, and no camera driver ships with
+        # this package: on the real arms a policy would act blind. Refused, not guessed.
+        parser.error(
+            "--backend dynamixel: a policy needs the camera, and no camera driver ships with "
+            "this package (collect and replay run on the real arms; see README, Running on "
+            "the real arms)"
+        )
     try:
         grid_to_xy(args.position)
     except PositionError as exc:

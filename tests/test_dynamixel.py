@@ -189,6 +189,7 @@ def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
 # ----------------------------------------------------------------------------- commands
 def serve(tmp_path, *extra):
     ports_file = tmp_path / "ports.json"
+    ports_file.unlink(missing_ok=True)
     proc = subprocess.Popen(
         [PY, "-m", "bilateral.dynamixel.cli", "serve", "--lockstep", "--ports-file",
          str(ports_file), "--report", str(tmp_path / "report.json"), *extra],
@@ -236,6 +237,21 @@ def test_collect_on_the_emulated_arms_gives_an_episode_that_replay_reproduces(tm
     assert rep["max_rms_theta_diff_rad"] < 0.01, (attrs["safety"], attrs["backend_report"])
     assert rep["replayed"] == {"lifted": True, "placed": True}
     assert rep["outcome_reproduced"] is None  # the real arms record no outcome
+    # The same episode replayed on the emulated follower, through the hardware path.
+    proc, ports = serve(tmp_path, "--no-operator")
+    try:
+        done = subprocess.run(
+            [PY, "-m", "bilateral.replay", str(episode), "--backend", "dynamixel", "--ports",
+             *ports, "--lockstep", "--json", str(tmp_path / "replay_hw.json")],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        report = stop_server(proc, tmp_path)
+    assert done.returncode == 0, done.stderr
+    rep = json.loads((tmp_path / "replay_hw.json").read_text())
+    assert rep["max_rms_theta_diff_rad"] < 0.01 and rep["replayed"] is None
+    assert report["episodes"][0]["lifted"] and report["episodes"][0]["placed"]
+    assert not any(v for arm in report["torque_enabled"] for v in arm.values())
 
 
 def test_sigterm_mid_run_leaves_torque_off_on_every_emulated_servo(tmp_path):

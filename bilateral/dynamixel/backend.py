@@ -164,7 +164,13 @@ class DynamixelArms:
     def _open(self) -> None:
         sdk, cfg = self.sdk, self.config
         for arm, port in enumerate(self.ports):
-            if not port.openPort():
+            try:
+                opened = port.openPort()
+            except Exception as exc:  # pyserial's SerialException: no such device, no access
+                raise DynamixelError(
+                    f"{ARM_NAMES[arm]}: cannot open {cfg.ports[arm]} ({exc})"
+                ) from None
+            if not opened:
                 raise DynamixelError(f"{ARM_NAMES[arm]}: cannot open {cfg.ports[arm]}")
             if not port.setBaudRate(cfg.baud):
                 raise DynamixelError(f"{ARM_NAMES[arm]}: {cfg.ports[arm]} refuses {cfg.baud} bit/s")
@@ -378,7 +384,7 @@ class DynamixelArms:
         """Zero Goal Current, then torque off on every servo of both arms (an arm held up
         against gravity then falls: park it or support it first). Safe to call twice."""
         for port in self.ports:
-            if not port.is_open:
+            if not port.is_open or port.ser is None:
                 continue
             for servo_id in tb.SERVO_IDS:
                 for address, size in ((102, 2), (64, 1)):
