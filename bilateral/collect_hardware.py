@@ -6,7 +6,9 @@ so its recorded pose is the nominal start pose at ``--positions`` (where the per
 ``object_pose_tracked`` false) and its outcome is not known (``outcome_known`` false:
 bilateral-replay then compares the signals only); no camera is attached, so the frames are
 black (a camera driver is not part of this package). Each episode opens the arms (torque on at
-zero current) and ends with the shutdown sequence (hold, zero current, torque off).
+zero current) and ends with the shutdown sequence (hold, zero current, torque off). The
+controller is the ``hardware`` preset (controllers.params: the observer subtracts a share of
+the modelled friction, robust to a plant with less of it).
 """
 
 from __future__ import annotations
@@ -38,9 +40,10 @@ def record_episode(arms, recorder: EpisodeRecorder, position: float, seconds: fl
     """One episode on ``arms`` (opened here, shut down here); the Episode, or None when
     ``stop()`` became true (the arms are shut down either way)."""
     from bilateral.dynamixel.backend import shutdown
+    from controllers.params import ControllerParams
 
     arms.open()
-    session = BilateralSession(arms=arms)
+    session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
     session.untracked_object_pose = nominal_object_pose(position)
     try:
         session.reset()

@@ -52,7 +52,14 @@ SIMULATION_GAINS = {
     "Kd": (80.0, 56.0, 176.0, 48.0, 68.0, 72.0, 48.0, 72.0),
     "g": (60.0, 40.0, 80.0, 50.0, 60.0, 60.0, 60.0, 60.0),
 }
-PRESETS = ("reference", "simulation")
+#: The share of the modelled friction (Coulomb and viscous) the reaction-force observer subtracts
+#: on the real arms. Subtracting all of it over-compensates a plant with less friction than
+#: modelled, and the force loop then pushes along the motion (teleoperation lifted 13 of 22 on
+#: a plant with half the friction); 0.75 lifts 22 of 22 on plants with half and 1.5 times the
+#: friction, +-20 % masses and a tick of bus delay, and the released pair settles instead of
+#: drifting (results/hardware_friction). The operator then feels a quarter of the friction.
+HARDWARE_FRICTION_SHARE = 0.75
+PRESETS = ("reference", "simulation", "hardware")
 
 #: The loosest safety limits the specification allows (robot_model.spec, the servos' rated
 #: speed and torque). A file may tighten each of them, never loosen it.
@@ -244,11 +251,18 @@ class ControllerParams:
 
     @classmethod
     def preset(cls, name: str) -> ControllerParams:
-        """Named parameter sets: ``reference`` (the lab's gains) or ``simulation`` (see below)."""
+        """Named parameter sets: ``reference`` (the lab's gains), ``simulation`` (see
+        SIMULATION_GAINS) or ``hardware`` (the simulation gains, the observer subtracting
+        HARDWARE_FRICTION_SHARE of the modelled friction: the real arms' default)."""
         if name == "reference":
             return cls()
         if name == "simulation":
             return cls(**SIMULATION_GAINS)
+        if name == "hardware":
+            share = HARDWARE_FRICTION_SHARE
+            return cls(
+                **SIMULATION_GAINS, coulomb=spec.COULOMB_FRICTION * share, D=_arr(_D) * share
+            )
         raise ParameterError(f"unknown controller preset {name!r}; expected one of {PRESETS}")
 
     @classmethod

@@ -24,6 +24,7 @@ from bilateral.dynamixel.emulator import EmulatedPair, EmulatorConfig
 from bilateral.dynamixel.servo import Fault
 from bilateral.session import BilateralSession
 from bilateral.task import START_POSE
+from controllers.params import ControllerParams
 from controllers.safety import SERVO_COMMUNICATION, SERVO_HARDWARE_ERROR
 
 PY = sys.executable
@@ -106,7 +107,7 @@ def test_the_control_table_rules_reach_the_sdk(emulator):
 def run_teleop(emu, seconds: float, **config):
     arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True, **config))
     arms.open()
-    session = BilateralSession(arms=arms)
+    session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
     session.reset()
     trips = []
     for k in range(int(seconds / 0.002)):
@@ -320,3 +321,64 @@ def test_bad_calibration_files_and_options_are_clear_errors(tmp_path):
     assert done.returncode == 2 and "bad.toml" in done.stderr
     with pytest.raises(ValueError, match="fault kind"):
         Fault("melt", 0, 2, 0)
+
+
+def test_bulk_write_reaches_each_servo_and_a_hot_servo_trips_its_arm(emulator):
+    port, ph = open_port(emulator.ports[0])
+    bulk = sdk.GroupBulkWrite(port, ph)
+    bulk.addParam(4, 65, 1, [1])  # LED of servo 4
+    bulk.addParam(6, 9, 1, [7])  # Return Delay Time of servo 6
+    assert bulk.txPacket() == sdk.COMM_SUCCESS
+    time.sleep(0.05)
+    assert emulator.buses[0].servos[4].get("led") == 1
+    assert emulator.buses[0].servos[6].get("return_delay_time") == 7
+    port.closePort()
+    arms, session, trips = run_teleop(emulator, 0.2)
+    emulator.buses[0].servos[7].set("present_temperature", 75)  # over the 70 C limit
+    for _ in range(8 * 50 + 1):
+        session.tick()
+    shutdown(session)
+    events = [(e.arm, e.reason) for e in session.controller.safety.events]
+    assert (0, "servo temperature or voltage out of range") in events
+    assert arms.health[(0, 7)][1] == 75.0
+
+
+def test_the_real_time_emulator_answers_no_sooner_than_the_wire_allows():
+    emu = EmulatedPair(EmulatorConfig(lockstep=False, baud=1_000_000, operator=False))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        port, ph = open_port(emu.ports[0])
+        port.setBaudRate(1_000_000)
+        reader = sdk.GroupSyncRead(port, ph, *tb.PRESENT_BLOCK)
+        for i in tb.SERVO_IDS:
+            reader.addParam(i)
+        ph.write1ByteTxRx(port, 2, 9, 0)
+        took = []
+        for _ in range(5):
+            start = time.perf_counter()
+            assert reader.txRxPacket() == sdk.COMM_SUCCESS
+            took.append(time.perf_counter() - start)
+        # request 22 bytes, eight replies of 21, 10 bits a byte at 1 Mbps, plus servo 3-9's
+        # default 500 us Return Delay Time each
+        wire = 10 * (22 + 8 * 21) / 1e6 + 7 * 500e-6
+        assert min(took) >= wire
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
+def test_the_deadline_clock_counts_an_overrun_and_skips_the_deadlines_it_lost():
+    from bilateral.dynamixel.clock import DeadlineClock
+
+    clock = DeadlineClock()
+    clock.start()
+    start = time.perf_counter()
+    for _ in range(5):
+        clock.wait()
+    assert time.perf_counter() - start >= 5 * 0.002 - 1e-4  # absolute deadlines
+    time.sleep(0.009)  # lose four deadlines
+    clock.wait()
+    assert clock.overruns >= 1 and clock.missed >= 3

@@ -11,6 +11,7 @@ from bilateral.operator import JointImpedanceOperator
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.task import START_POSE
+from controllers.params import HARDWARE_FRICTION_SHARE, ControllerParams
 from sim import GRID_POSITIONS
 from sim.scene import STATED_MISMATCH, PlantMismatch, Scene, SceneConfig
 
@@ -88,3 +89,22 @@ def test_letting_go_of_the_leader_in_stiff_contact_stays_bounded():
     assert max(energy[-500:]) < 1e-3
     assert session.controller.safety.events == []
     assert session.scene.tcp_position(1)[2] < 0.3  # it did not fly off the block
+
+
+@pytest.mark.parametrize("friction", [0.5, 1.5])
+def test_the_hardware_preset_teleoperates_plants_with_other_friction_and_a_tick_of_delay(friction):
+    """results/hardware_friction: with the simulation preset a plant with half the friction
+    lifts 13 of 22; the hardware preset (a quarter of the modelled friction left in tau^res)
+    lifts every one, with the bus's tick of delay."""
+    plant = PlantMismatch(friction_scale=friction, actuation_delay_ticks=1)
+    params = ControllerParams.preset("hardware")
+    session = BilateralSession(scene=Scene(SceneConfig(mismatch=plant)), params=params)
+    recorder = EpisodeRecorder(20 * 500)
+    lifted = [
+        run_demonstration(session, None, recorder, p, 1001).metrics["success_lifted"]
+        for p in GRID_POSITIONS
+    ]
+    assert sum(lifted) == len(GRID_POSITIONS)
+    base = ControllerParams.preset("simulation")
+    assert np.allclose(params.coulomb, base.coulomb * HARDWARE_FRICTION_SHARE)
+    assert np.allclose(params.Kp, base.Kp)
