@@ -42,6 +42,8 @@ SERVO_COMMUNICATION = "servo communication lost"
 SERVO_HARDWARE_ERROR = "servo hardware error"
 SERVO_HEALTH = "servo temperature or voltage out of range"
 POSITION_LIMIT = "measured angle beyond the joint limit"
+#: Autonomous mode on the real arms: the camera delivered no new frame for 5 policy steps.
+CAMERA_STALLED = "camera stalled"
 #: The trips an unattended re-arm may clear (the link came back); every other reason needs an
 #: explicit re-arm by a person.
 LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND, BUS_ERROR})

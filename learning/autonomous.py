@@ -226,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, help="MP4 of the run")
     parser.add_argument("--json", type=Path, help="JSON report (outcome, guard events)")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    parser.add_argument(
+        "--camera",
+        type=Path,
+        help="--backend dynamixel: the frame file a camera process publishes the 64x64 policy "
+        "view into (bilateral.frames; bilateral-dynamixel serve --camera for the emulator)",
+    )
     from bilateral.link_cli import add_link_arguments, check_link_arguments, link_from_args
 
     add_link_arguments(parser)
@@ -235,13 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
     if args.backend == "dynamixel":
-        # The policies read the 64 x 64 camera image at 50 Hz, and no camera driver ships with
-        # this package: on the real arms a policy would act blind. Refused, not guessed.
-        parser.error(
-            "--backend dynamixel: a policy needs the camera, and no camera driver ships with "
-            "this package (collect and replay run on the real arms; see README, Running on "
-            "the real arms)"
-        )
+        return _main_hardware(args, parser)
     try:
         grid_to_xy(args.position)
     except PositionError as exc:
@@ -292,6 +292,49 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"guard events: {rep['guard_events'] or 'none'}")
     return 130 if stop() else 0
+
+
+def _main_hardware(args, parser) -> int:
+    """``--backend dynamixel``: the policy on the real follower, frames from ``--camera``."""
+    from bilateral.dynamixel.backend import DynamixelArms, DynamixelError
+    from bilateral.dynamixel.options import config_from_args
+    from bilateral.frames import FrameError, SharedFrameCamera
+    from bilateral.signals import graceful_stop
+    from learning.autonomous_hardware import run_policy_on_arms
+    from learning.checkpoint import CheckpointError
+    from learning.runner import load_policy
+
+    if args.camera is None:
+        parser.error("--backend dynamixel needs --camera FILE: the policy reads the camera")
+    if args.video is not None or args.interpolate or args.link != "local":
+        parser.error("--backend dynamixel: --video, --interpolate and --link are simulation-only")
+    if args.json is not None and args.json.exists() and not args.force:
+        parser.exit(2, f"bilateral-run: error: {args.json} exists; pass --force to overwrite\n")
+    config = config_from_args(args, parser)
+    try:
+        policy, state = load_policy(args.policy)
+        camera = SharedFrameCamera(args.camera)
+    except (CheckpointError, FrameError) as exc:
+        print(f"bilateral-run: error: {exc}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(1)
+    try:
+        with graceful_stop() as stop:
+            report = run_policy_on_arms(policy, state, DynamixelArms(config), camera, stop)
+    except DynamixelError as exc:
+        print(f"bilateral-run: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        camera.close()
+    report["position"] = float(args.position)
+    if args.json is not None:
+        write_json_atomic(args.json, report)
+    trips = report["controller_events"]["events"]
+    print(f"{report['policy_steps']} policy steps on the real follower; {len(trips)} trips")
+    if stop():
+        print(f"stopped by {stop.signal_name}: the arms were shut down", file=sys.stderr)
+        return 130
+    return 0
 
 
 if __name__ == "__main__":

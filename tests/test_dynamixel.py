@@ -382,3 +382,57 @@ def test_the_deadline_clock_counts_an_overrun_and_skips_the_deadlines_it_lost():
     time.sleep(0.009)  # lose four deadlines
     clock.wait()
     assert clock.overruns >= 1 and clock.missed >= 3
+
+
+def test_a_policy_drives_the_emulated_follower_from_the_emulated_camera(tmp_path):
+    """bilateral-run --backend dynamixel: the chunked fixture policy, frames from the
+    emulator's policy camera through a frame file, the emulator's world says the outcome."""
+    from tests.fixtures import CHUNKED_CHECKPOINT
+
+    camera = tmp_path / "camera"
+    proc, ports = serve(tmp_path, "--no-operator", "--camera", str(camera))
+    try:
+        done = subprocess.run(
+            [PY, "-m", "learning.autonomous", "--backend", "dynamixel", "--ports", *ports,
+             "--lockstep", "--camera", str(camera), "--policy", str(CHUNKED_CHECKPOINT),
+             "--position", "2", "--json", str(tmp_path / "run.json")],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        report = stop_server(proc, tmp_path)
+    assert done.returncode == 0, done.stderr
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["policy_steps"] > 400 and run["camera"]["error"] is None
+    assert [e["reason"] for e in run["controller_events"]["events"]] == ["emergency stop"]
+    assert report["episodes"][0]["lifted"] and report["episodes"][0]["placed"]
+    assert not any(v for arm in report["torque_enabled"] for v in arm.values())
+    done = subprocess.run(
+        [PY, "-m", "learning.autonomous", "--backend", "dynamixel", "--ports", *ports,
+         "--policy", str(CHUNKED_CHECKPOINT), "--position", "2"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and "--camera" in done.stderr
+
+
+def test_frame_files_give_whole_frames_and_a_stalled_camera_is_an_error(tmp_path):
+    from bilateral.frames import FrameError, FramePublisher, SharedFrameCamera
+
+    path = tmp_path / "frames"
+    publisher = FramePublisher(path)
+    publisher.publish(np.full((64, 64, 3), 7, np.uint8))
+    camera = SharedFrameCamera(path, stale_after=3)
+    out = np.zeros((64, 64, 3), np.uint8)
+    assert camera.read(out) == 2 and (out == 7).all()
+    publisher.publish(np.full((64, 64, 3), 9, np.uint8))
+    assert camera.read(out) == 4 and (out == 9).all()
+    camera.read(out)
+    camera.read(out)
+    with pytest.raises(FrameError, match="no new frame for 3 reads"):
+        camera.read(out)
+    with pytest.raises(ValueError, match="64 x 64 x 3"):
+        publisher.publish(np.zeros((32, 32, 3), np.uint8))
+    (tmp_path / "junk").write_bytes(b"x" * 100)
+    with pytest.raises(FrameError, match="junk: 100 bytes, not a frame file"):
+        SharedFrameCamera(tmp_path / "junk")
+    with pytest.raises(FrameError, match="cannot open"):
+        SharedFrameCamera(tmp_path / "missing")

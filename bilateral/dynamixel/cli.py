@@ -60,6 +60,7 @@ def _serve(args, parser) -> int:
             seed=args.seed,
             operator=not args.no_operator,
             faults=faults,
+            camera=args.camera,
         )
         if args.mount:
             from bilateral.dynamixel.calibration import Calibration
@@ -213,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KIND:ARM:SERVO:START[:TICKS]",
         help="inject a fault (kinds: drop late bad_crc silent overload brownout "
         "watchdog; ARM 0 leader, 1 follower; START in physics ticks); repeatable",
+    )
+    serve.add_argument(
+        "--camera",
+        type=Path,
+        help="publish the scene's 64x64 policy camera into this frame file at 50 Hz "
+        "(bilateral.frames; e.g. /dev/shm/crane_x7_camera) for bilateral-run --camera",
     )
     serve.add_argument("--ports-file", type=Path, help="write the two port names here (JSON)")
     serve.add_argument("--report", type=Path, help="write the emulator's report here at exit")

@@ -25,6 +25,7 @@ import select
 import time
 import tty
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from bilateral.dynamixel import table as tb
 from bilateral.dynamixel.calibration import ArmCalibration, Calibration
 from bilateral.dynamixel.servo import Fault, ServoBus
 from robot_model import spec
-from robot_model.timing import CONTROL_PERIOD_S
+from robot_model.timing import CONTROL_PERIOD_S, TICKS_PER_FRAME
 
 
 @dataclass
@@ -51,6 +52,9 @@ class EmulatorConfig:
     perturbation: bool = False
     mount: Calibration = field(default_factory=Calibration)
     faults: tuple[Fault, ...] = ()
+    #: When set, the scene's 64 x 64 policy camera is published here at 50 Hz of simulated
+    #: time (bilateral.frames): the camera a policy on the emulated arms reads.
+    camera: Path | None = None
 
     def __post_init__(self) -> None:
         if self.baud not in tb.BAUD_RATES.values():
@@ -90,6 +94,14 @@ class EmulatedPair:
         self.events: list[str] = []
         self.ticks = 0
         self._was_on = False
+        self._camera = self._publisher = None
+        if self.config.camera is not None:
+            from bilateral.frames import FramePublisher
+            from sim.render import Camera
+
+            self._camera = Camera(self.scene.model, "policy", 64)
+            self._publisher = FramePublisher(self.config.camera)
+            self._frame = np.zeros((64, 64, 3), np.uint8)
         self._start_world(reset=False)
 
     # ------------------------------------------------------------------------------- world
@@ -136,6 +148,12 @@ class EmulatedPair:
             )
         self._next = self._episode(len(self.episodes))
         self._update_present()
+        self._publish_frame()
+
+    def _publish_frame(self) -> None:
+        if self._publisher is not None:
+            self._camera.render(self.scene.data, out=self._frame)
+            self._publisher.publish(self._frame)
 
     def _update_present(self) -> None:
         q, v = self.scene.true_angles(), self.scene.true_velocities()
@@ -182,6 +200,9 @@ class EmulatedPair:
             bus.tick += 1
             self.events += bus.apply_tick_faults()
         self._update_present()
+        episode_tick = self.episodes[-1]["ticks"] if self.episodes else self.ticks
+        if episode_tick % TICKS_PER_FRAME == 0:
+            self._publish_frame()
 
     def _torque_transition(self) -> None:
         on = any(s.torque_on for bus in self.buses for s in bus.servos.values())
@@ -280,6 +301,9 @@ class EmulatedPair:
         }
 
     def close(self) -> None:
+        if self._publisher is not None:
+            self._publisher.close()
+            self._camera.close()
         for master, _, slave in self._ptys:
             for fd in (master, slave):
                 try:
