@@ -355,6 +355,13 @@ def main(argv: list[str] | None = None) -> int:
         help="--backend dynamixel: length of each episode [s] (default 15; the person "
         "guides the leader meanwhile)",
     )
+    parser.add_argument(
+        "--camera",
+        type=Path,
+        help="--backend dynamixel: the frame file a camera process publishes into "
+        "(bilateral.frames; bilateral-dynamixel serve --camera for the emulator); without "
+        "it the frames are black",
+    )
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
     try:
@@ -428,13 +435,16 @@ def _main_hardware(args, parser) -> int:
         parser.error("--backend dynamixel: the arms are local; --link is for the simulation")
     if not 0.1 <= args.seconds <= MAX_SECONDS:
         parser.error(f"--seconds {args.seconds}: expected 0.1..{MAX_SECONDS:.0f}")
+    from bilateral.frames import FrameError, SharedFrameCamera
+
     config = config_from_args(args, parser)
     try:
+        camera = SharedFrameCamera(args.camera) if args.camera is not None else None
         with graceful_stop() as stop:
             summary = collect_hardware(
-                args.out, config, args.positions, args.per_position, args.seconds, stop
+                args.out, config, args.positions, args.per_position, args.seconds, stop, camera
             )
-    except (CollectorBusy, DynamixelError, OSError) as exc:
+    except (CollectorBusy, DynamixelError, FrameError, OSError) as exc:
         print(f"bilateral-collect: error: {exc}", file=sys.stderr)
         return 2
     print(f"{summary['total']['episodes']} episodes in {args.out / 'episodes'}")

@@ -4,11 +4,11 @@ the leader, the follower acts, the logger records both arms at 500 Hz.
 What differs from the simulation: the episode lasts ``--seconds``; nothing tracks the object,
 so its recorded pose is the nominal start pose at ``--positions`` (where the person placed it;
 ``object_pose_tracked`` false) and its outcome is not known (``outcome_known`` false:
-bilateral-replay then compares the signals only); no camera is attached, so the frames are
-black (a camera driver is not part of this package). Each episode opens the arms (torque on at
-zero current) and ends with the shutdown sequence (hold, zero current, torque off). The
-controller is the ``hardware`` preset (controllers.params: the observer subtracts a share of
-the modelled friction, robust to a plant with less of it).
+bilateral-replay then compares the signals only); the frames come from ``--camera FILE`` (a
+frame file, bilateral.frames) at 50 Hz, or are black without one. Each episode opens the
+arms (torque on at zero current) and ends with the shutdown sequence (hold, zero current,
+torque off). The controller is the ``hardware`` preset (controllers.params: the observer
+subtracts a share of the modelled friction, robust to a plant with less of it).
 """
 
 from __future__ import annotations
@@ -36,8 +36,11 @@ def nominal_object_pose(position: float) -> np.ndarray:
     return np.array([x, y, SceneConfig().object_half_size[2], 1.0, 0.0, 0.0, 0.0])
 
 
-def record_episode(arms, recorder: EpisodeRecorder, position: float, seconds: float, stop=None):
-    """One episode on ``arms`` (opened here, shut down here); the Episode, or None when
+def record_episode(
+    arms, recorder: EpisodeRecorder, position: float, seconds: float, stop=None, camera=None
+):
+    """One episode on ``arms`` (opened here, shut down here), frames from ``camera``
+    (:class:`bilateral.frames.SharedFrameCamera`, or None: black); the Episode, or None when
     ``stop()`` became true (the arms are shut down either way)."""
     from bilateral.dynamixel.backend import shutdown
     from controllers.params import ControllerParams
@@ -52,7 +55,9 @@ def record_episode(arms, recorder: EpisodeRecorder, position: float, seconds: fl
             if stop is not None and stop():
                 return None
             if recorder.frame_due():
-                recorder.frame_taken(session.time)  # no camera: a black frame
+                if camera is not None:
+                    camera.read(recorder.frame_slot())
+                recorder.frame_taken(session.time)
             session.tick(recorder=recorder)
     finally:
         shutdown(session)
@@ -63,6 +68,7 @@ def record_episode(arms, recorder: EpisodeRecorder, position: float, seconds: fl
         "object_pose_tracked": False,
         "outcome_known": False,
         "backend": "dynamixel",
+        "camera": str(camera.path) if camera is not None else "none (black frames)",
         "backend_report": arms.report(),
         "seed": 0,
         "flow_through": "",
@@ -80,7 +86,9 @@ def record_episode(arms, recorder: EpisodeRecorder, position: float, seconds: fl
     return recorder.episode(attrs)
 
 
-def collect_hardware(out: Path, config, positions, per_position: int, seconds: float, stop=None):
+def collect_hardware(
+    out: Path, config, positions, per_position: int, seconds: float, stop=None, camera=None
+):
     """``per_position`` episodes at each of ``positions`` on the arms of ``config``."""
     from bilateral.dynamixel.backend import DynamixelArms
 
@@ -93,7 +101,9 @@ def collect_hardware(out: Path, config, positions, per_position: int, seconds: f
         for position in positions:
             for _ in range(per_position):
                 print(f"episode {done + 1}: object at {position}; {seconds:.0f} s", file=sys.stderr)
-                episode = record_episode(DynamixelArms(config), recorder, position, seconds, stop)
+                episode = record_episode(
+                    DynamixelArms(config), recorder, position, seconds, stop, camera
+                )
                 if episode is None:
                     break
                 episode.attrs["split"] = "train"

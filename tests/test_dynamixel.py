@@ -211,12 +211,13 @@ def stop_server(proc, tmp_path) -> dict:
 
 
 def test_collect_on_the_emulated_arms_gives_an_episode_that_replay_reproduces(tmp_path):
-    proc, ports = serve(tmp_path)
+    camera = tmp_path / "camera"
+    proc, ports = serve(tmp_path, "--camera", str(camera))
     try:
         done = subprocess.run(
             [PY, "-m", "bilateral.collect", "--backend", "dynamixel", "--ports", *ports,
              "--lockstep", "--positions", "2", "--per-position", "1", "--seconds", "9.5",
-             "--out", str(tmp_path / "demos")],
+             "--camera", str(camera), "--out", str(tmp_path / "demos")],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
@@ -232,9 +233,12 @@ def test_collect_on_the_emulated_arms_gives_an_episode_that_replay_reproduces(tm
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     rep = json.loads(out.read_text())
-    from bilateral.storage import read_episode_attrs
+    from bilateral.storage import read_episode, read_episode_attrs
 
     attrs = read_episode_attrs(episode)
+    images = read_episode(episode).images
+    assert images.shape[0] == 475 and images[-1].mean() > 20  # the emulator's camera, not black
+    assert np.abs(images[0].astype(int) - images[-1]).mean() > 1  # the scene changed
     assert rep["max_rms_theta_diff_rad"] < 0.01, (attrs["safety"], attrs["backend_report"])
     assert rep["replayed"] == {"lifted": True, "placed": True}
     assert rep["outcome_reproduced"] is None  # the real arms record no outcome
