@@ -59,7 +59,7 @@ SIMULATION_GAINS = {
 #: friction, +-20 % masses and a tick of bus delay, and the released pair settles instead of
 #: drifting (results/hardware_friction). The operator then feels a quarter of the friction.
 HARDWARE_FRICTION_SHARE = 0.75
-PRESETS = ("reference", "simulation", "hardware")
+PRESETS = ("reference", "simulation", "hardware", "position")
 
 #: The loosest safety limits the specification allows (robot_model.spec, the servos' rated
 #: speed and torque). A file may tighten each of them, never loosen it.
@@ -252,12 +252,22 @@ class ControllerParams:
     @classmethod
     def preset(cls, name: str) -> ControllerParams:
         """Named parameter sets: ``reference`` (the lab's gains), ``simulation`` (see
-        SIMULATION_GAINS) or ``hardware`` (the simulation gains, the observer subtracting
-        HARDWARE_FRICTION_SHARE of the modelled friction: the real arms' default)."""
+        SIMULATION_GAINS), ``hardware`` (the simulation gains, the observer subtracting
+        HARDWARE_FRICTION_SHARE of the modelled friction: the real arms' default) or
+        ``position`` (position control of one arm: no force term, Kf = 0, and the position
+        gains doubled, since the 4-channel law's position part (J/2)(Kp e + Kd de) splits the
+        correction between two arms; the follower then tracks a position command with the
+        bilateral pair's bandwidth and does not yield to a push, which a zero force command
+        in the 4-channel law would: its force term -Kf/2 tau^res gives way)."""
         if name == "reference":
             return cls()
         if name == "simulation":
             return cls(**SIMULATION_GAINS)
+        if name == "position":  # the follower alone under position control (see docstring)
+            gains = dict(SIMULATION_GAINS)
+            gains["Kp"] = tuple(2.0 * k for k in gains["Kp"])
+            gains["Kd"] = tuple(2.0 * k for k in gains["Kd"])
+            return cls(**gains, Kf=np.zeros(spec.N_JOINTS))
         if name == "hardware":
             share = HARDWARE_FRICTION_SHARE
             return cls(

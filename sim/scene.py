@@ -135,6 +135,9 @@ class SceneConfig:
     camera_fovy: float = 42.0  # deg, about the RealSense D435i colour camera
     #: The plant against the controller's model (default: exactly the model).
     mismatch: PlantMismatch = field(default_factory=PlantMismatch)
+    #: Optional pad to wipe (sim.wipe.WipePad): the force-relevant task; its height is set
+    #: per episode with sim.wipe.set_pad_height.
+    wipe_pad: object | None = None
 
 
 def _look_at(pos, target) -> str:
@@ -206,6 +209,34 @@ def scene_mjcf(config: SceneConfig | None = None) -> str:
             contype="0",
             conaffinity="2",
         )
+    if cfg.wipe_pad is not None:
+        pad = cfg.wipe_pad
+        pad.validate()
+        attrs = {}
+        if pad.stiffness_n_per_m is not None:  # direct stiffness and critical-ish damping
+            damping = pad.damping_n_s_per_m or 2.0 * math.sqrt(pad.stiffness_n_per_m)
+            attrs["solref"] = f"{-pad.stiffness_n_per_m} {-damping}"
+        # A mocap body: its height changes per episode (a moved world geom would keep its
+        # compiled bounding volume, and the collision mid-phase would miss it).
+        pad_body = ET.SubElement(
+            world,
+            "body",
+            name="wipe_pad_body",
+            mocap="true",
+            pos=mjcf._fmt((*pad.center_xy, pad.nominal_top_m - pad.half_thickness_m)),
+        )
+        ET.SubElement(
+            pad_body,
+            "geom",
+            name="wipe_pad",
+            type="box",
+            size=mjcf._fmt((*pad.half_xy, pad.half_thickness_m)),
+            rgba="0.92 0.92 0.88 1",
+            contype="0",
+            conaffinity="2",
+            friction="0.4 0.005 0.0001",
+            **attrs,
+        )
     ET.SubElement(
         world,
         "camera",
@@ -236,7 +267,24 @@ def scene_mjcf(config: SceneConfig | None = None) -> str:
         group="3",
     )
     world.append(mjcf.arm_body("leader_", LEADER_BASE, collide=False, rgba="0.75 0.8 0.95 1"))
-    world.append(mjcf.arm_body("follower_", (0.0, 0.0, 0.0), collide=True))
+    follower = mjcf.arm_body("follower_", (0.0, 0.0, 0.0), collide=True)
+    if cfg.wipe_pad is not None:  # the wiper the follower holds: a block below the fingers
+        gripper = follower.find(".//body[@name='follower_gripper_base']")
+        radius = cfg.wipe_pad.wiper_radius_m
+        ET.SubElement(
+            gripper,
+            "geom",
+            name="follower_wiper",
+            type="sphere",
+            size=repr(radius),
+            pos=mjcf._fmt((0.0, 0.0, spec.TCP_OFFSET[2] + cfg.wipe_pad.wiper_below_tcp_m - radius)),
+            mass=repr(cfg.wipe_pad.wiper_mass_kg),
+            rgba="0.2 0.35 0.8 1",
+            contype="2",
+            conaffinity="0",
+            friction="0.4 0.005 0.0001",
+        )
+    world.append(follower)
     obj = ET.SubElement(world, "body", name="object", pos=f"{GRID_X} 0 {cfg.object_half_size[2]}")
     ET.SubElement(obj, "freejoint", name="object_joint")
     ET.SubElement(

@@ -1,0 +1,158 @@
+"""The force task: a pad of unknown height to wipe (sim.wipe, bilateral.wipe_task), in MuJoCo
+with the bilateral pair."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from bilateral.session import BilateralSession
+from bilateral.task import START_POSE
+from bilateral.wipe_task import WipeOperator, demo_force, run_wipe
+from controllers.hybrid import HybridController
+from controllers.params import ControllerParams
+from robot_model import spec
+from robot_model.dynamics import ArmDynamics
+from robot_model.kinematics import solve_ik, top_down_rotation
+from sim.scene import Scene, SceneConfig
+from sim.wipe import (
+    EVAL_HEIGHTS,
+    InkTracker,
+    WipeError,
+    WipePad,
+    check_force,
+    set_pad_height,
+)
+
+PAD = WipePad()
+
+
+@pytest.fixture(scope="module")
+def session():
+    return BilateralSession(scene=Scene(SceneConfig(wipe_pad=PAD)))
+
+
+def pad_top_in_world(scene) -> float:
+    geom = scene.model.geom("wipe_pad").id
+    return float(scene.data.geom_xpos[geom][2] + scene.model.geom_size[geom][2])
+
+
+def test_the_height_moves_the_surface_and_survives_a_reset():
+    scene = Scene(SceneConfig(wipe_pad=PAD))
+    for height in (-0.005, 0.0, 0.025, 0.045):
+        set_pad_height(scene, PAD, height)
+        scene.reset()
+        mujoco.mj_forward(scene.model, scene.data)
+        assert pad_top_in_world(scene) == pytest.approx(PAD.nominal_top_m + height, abs=1e-9)
+
+
+def test_a_scene_without_a_pad_is_the_pick_and_place_scene():
+    from sim.scene import scene_mjcf
+
+    assert "wipe_pad" not in scene_mjcf(SceneConfig())
+    assert "follower_wiper" in scene_mjcf(SceneConfig(wipe_pad=PAD))
+
+
+def _press_along(
+    scene, height: float, xs: np.ndarray, depth_m: float, erase_n: float = 1.5
+) -> InkTracker:
+    """Drive the follower's wiper (stiff PD, gravity compensated) over ``xs`` at ``depth_m``
+    into the pad; the tracker's record."""
+    dyn = ArmDynamics()
+    set_pad_height(scene, PAD, height)
+    q0 = START_POSE.copy()
+    q0[spec.GRIPPER] = spec.LOWER_LIMIT[spec.GRIPPER]
+    scene.reset(2.0, q0, q0)
+    scene.object_qpos[:3] = (0.45, -0.32, 0.025)
+    mujoco.mj_forward(scene.model, scene.data)
+    ink = InkTracker(scene, PAD, erase_n)
+    z = PAD.top(height) + PAD.wiper_below_tcp_m - depth_m
+    kp = np.array([60, 120, 60, 60, 20, 20, 10, 2.0])
+    q = q0
+    path = [xs[0]] * 12 + list(xs) + [xs[-1]] * 8  # settle onto the first point, dwell at the end
+    for x in path:
+        q = solve_ik(dyn, np.array([x, 0.0, z]), top_down_rotation(0.0), q)
+        for _ in range(25):
+            qf, vf = scene.true_angles()[1], scene.true_velocities()[1]
+            tau = dyn.gravity(qf) + kp * (q - qf) - 0.1 * kp * vf
+            scene.step(np.stack([dyn.gravity(scene.true_angles()[0]), tau]))
+            ink.update()
+    return ink
+
+
+def test_a_known_trajectory_erases_the_cells_it_presses_and_no_others():
+    scene = Scene(SceneConfig(wipe_pad=PAD))
+    cell = PAD.stroke_length_m / PAD.cells
+    # press along the first half of the stroke only (cells 0-9), from the cell's middle
+    xs = PAD.stroke_start_x + cell * (0.5 + np.linspace(0, 9, 19))
+    ink = _press_along(scene, 0.02, xs, depth_m=0.005)
+    assert ink.erased[:10].all() and not ink.erased[10:].any()
+    assert 3.0 < np.median(ink.forces[-100:]) < 8.0  # 5 mm into a 1000 N/m pad
+    hover = _press_along(scene, 0.02, xs, depth_m=-0.003)  # 3 mm above: no contact
+    assert not hover.erased.any() and max(hover.forces) == 0.0
+    light = _press_along(scene, 0.02, xs, depth_m=0.005, erase_n=12.0)  # under the threshold
+    assert not light.erased.any() and 0.5 < max(light.forces) < 12.0
+
+
+def test_the_operator_feels_contact_at_the_pad_and_not_before(session):
+    original = WipeOperator.torque
+    for height in (0.0, 0.04):
+        log = []
+
+        def torque(self, t, q, v, log=log):
+            tau = original(self, t, q, v)
+            log.append((self.phase, self.z_tool))
+            return tau
+
+        WipeOperator.torque = torque
+        try:
+            result = run_wipe(session, PAD, height, 3.0)
+        finally:
+            WipeOperator.torque = original
+        first_press = next(k for k, (phase, _) in enumerate(log) if phase == "press")
+        first_touch = int(np.argmax(np.array(result.forces) > 0.05))
+        assert result.contact_detected
+        # detected within 100 ms of the first touch (a hand's reaction), never before it
+        assert 0 <= first_press - first_touch <= 50, (first_touch, first_press)
+        contact_tool_z = PAD.top(height) + PAD.wiper_below_tcp_m
+        assert log[first_press][1] == pytest.approx(contact_tool_z, abs=0.006)
+
+
+@pytest.mark.parametrize("height", [EVAL_HEIGHTS[0], 0.02, EVAL_HEIGHTS[-1]])
+def test_the_operator_wipes_at_the_ends_and_the_middle_of_the_range(session, height):
+    force = demo_force(1000)
+    result = run_wipe(session, PAD, height, force, seed=1000)
+    assert result.success(force), result.as_dict(force)
+    assert abs(result.mean_stroke_force_n - force) < 0.25 * force
+
+
+def test_the_position_controller_holds_a_pose_against_a_push_where_the_4_channel_law_yields():
+    deflection = {}
+    for preset in ("position", "simulation"):
+        scene = Scene()
+        scene.reset(2.0, START_POSE, START_POSE)
+        follower = HybridController(ControllerParams.preset(preset), n_arms=1,
+                                    dynamics=[ArmDynamics()])  # fmt: skip
+        follower.reset(scene.measured_angles()[1:])
+        push = np.zeros(8)
+        push[1] = 1.5  # Nm on the shoulder tilt, as a hand would
+        held = START_POSE[None]
+        for _ in range(750):
+            follower.observe(scene.measured_angles()[1:])
+            tau = follower.control(held, np.zeros((1, 8)), np.zeros((1, 8)))[0]
+            scene.step(np.stack([np.zeros(8), tau]), follower_external=push)
+        deflection[preset] = abs(scene.true_angles()[1, 1] - START_POSE[1])
+    assert deflection["position"] < 0.01  # holds
+    assert deflection["simulation"] > 5 * deflection["position"]  # a zero force command yields
+
+
+def test_bad_wiping_options_are_clear_errors(session):
+    with pytest.raises(WipeError, match=r"pad height 0.06 m: expected -0.005..0.045"):
+        run_wipe(session, PAD, 0.06, 3.0)
+    with pytest.raises(WipeError, match=r"target force -1.0 N: expected > 0"):
+        run_wipe(session, PAD, 0.0, -1.0)
+    with pytest.raises(WipeError, match="target force nan"):
+        check_force(float("nan"))
+    with pytest.raises(WipeError, match="stiffness_n_per_m -5"):
+        SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5)) and Scene(
+            SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5))
+        )
