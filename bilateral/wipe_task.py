@@ -183,31 +183,27 @@ def _min_jerk(s: float) -> float:
 
 @dataclass
 class WipeResult:
-    erased_fraction: float
-    peak_force_n: float
-    rms_force_error_n: float
-    no_contact_fraction: float
-    mean_stroke_force_n: float
+    metrics: dict  # sim.wipe.stroke_metrics
     trips: int
     contact_detected: bool
     forces: np.ndarray  # (N,) normal force of the hand on the pad per tick [N]
+    tool_xz: np.ndarray  # (N, 2) the follower's tool point [m]
     phases: list[str]
 
+    def __getattr__(self, name):  # erased_fraction, peak_force_n, ... from the metrics
+        metrics = self.__dict__.get("metrics", {})
+        if name in metrics:
+            return metrics[name]
+        raise AttributeError(name)
+
     def success(self, force_n: float) -> bool:
-        """>= 90 % of the ink erased, peak normal force <= 3 F*, no safety trip."""
-        return self.erased_fraction >= 0.9 and self.peak_force_n <= 3.0 * force_n and not self.trips
+        from sim.wipe import wipe_success
+
+        return wipe_success(self.metrics, force_n, self.trips)
 
     def as_dict(self, force_n: float) -> dict:
-        return {
-            "success": self.success(force_n),
-            "erased_fraction": round(self.erased_fraction, 4),
-            "peak_force_n": round(self.peak_force_n, 3),
-            "rms_force_error_n": round(self.rms_force_error_n, 3),
-            "no_contact_fraction": round(self.no_contact_fraction, 4),
-            "mean_stroke_force_n": round(self.mean_stroke_force_n, 3),
-            "trips": self.trips,
-            "contact_detected": self.contact_detected,
-        }
+        return {"success": self.success(force_n), **self.metrics, "trips": self.trips,
+                "contact_detected": self.contact_detected}  # fmt: skip
 
 
 #: The operator's target force and its per-demonstration spread (issue: about 3 N, +-15 %).
@@ -233,7 +229,7 @@ def run_wipe(
     import mujoco
 
     from bilateral.task import START_POSE
-    from sim.wipe import InkTracker, check_force, pad_offset, set_pad_height
+    from sim.wipe import InkTracker, check_force, pad_offset, set_pad_height, stroke_metrics
 
     check_force(force_n)
     scene = session.scene
@@ -252,7 +248,7 @@ def run_wipe(
         force_n=force_n,
     )
     ink = InkTracker(scene, pad, 0.5 * force_n, offset)
-    phases = []
+    phases, tool = [], []
     if recorder is not None:
         recorder.reset()
     for _ in range(ticks(operator.duration)):
@@ -264,21 +260,19 @@ def run_wipe(
         session.tick(operator, recorder=recorder)
         ink.update()
         phases.append(operator.phase)
+        tcp = scene.tcp_position(1)
+        tool.append((tcp[0], tcp[2]))
         if operator.phase == "rest" and len(phases) > 1 and phases[-2] != "rest":
             rest_until = len(phases) + ticks(operator.timing.rest_s)
         if operator.phase == "rest" and len(phases) >= locals().get("rest_until", 1 << 30):
             break
-    forces = np.array(ink.forces)
-    stroke = np.array([p == "stroke" for p in phases])
-    on_stroke = forces[stroke] if stroke.any() else np.zeros(1)
+    forces, tool_xz = np.array(ink.forces), np.array(tool)
+    metrics = stroke_metrics(forces, tool_xz, pad, height, offset, force_n, ink.erased_fraction())
     return WipeResult(
-        erased_fraction=ink.erased_fraction(),
-        peak_force_n=float(forces.max()) if forces.size else 0.0,
-        rms_force_error_n=float(np.sqrt(np.mean((on_stroke - force_n) ** 2))),
-        no_contact_fraction=float(np.mean(on_stroke < 0.1 * force_n)),
-        mean_stroke_force_n=float(on_stroke.mean()),
+        metrics,
         trips=len(session.controller.safety.events),
         contact_detected=operator.contact_z is not None,
         forces=forces,
+        tool_xz=tool_xz,
         phases=phases,
     )

@@ -41,6 +41,12 @@ from learning.config import ENCODERS, IMAGE_FEATURES, JOINT_FEATURES, Config, Co
 from learning.config import TrainConfig as _BaseTrainConfig
 
 IMAGE_ENTRIES = ("tokens", "first")
+#: Which of the follower's signals go in and which of the leader's come out (``signals``):
+#: ``bilateral`` (theta, omega, tau^res in and out: the paper's), ``position`` (theta, omega
+#: in and out: the follower then runs under position control), ``force-input`` (all three
+#: in, theta and omega out: force seen but not commanded).
+SIGNALS = ("bilateral", "position", "force-input")
+FORCE = slice(16, 24)  # tau^res in the 24 features (controllers.hybrid.pack_response)
 CHUNKED_PRESETS = ("cpu", "table", "gpu", "smoke")
 
 
@@ -78,6 +84,13 @@ class ChunkedConfig:
     mlp_hidden: int = 512  # image_entry "first": the MLP to the 32 features
     ss_channels: tuple[int, ...] = (16, 16, 16, 16)  # spatial softmax's four 3x3 convolutions
     ss_temperature: float = 0.1
+    #: SIGNALS: which follower signals go in, which leader signals come out.
+    signals: str = "bilateral"
+
+    @property
+    def commands_force(self) -> bool:
+        """Whether the policy's tau^res output commands the follower (bilateral control)."""
+        return self.signals == "bilateral"
 
     def image_tokens(self) -> int:
         return 16 if self.image_entry == "tokens" else 0
@@ -85,6 +98,8 @@ class ChunkedConfig:
     def validate(self) -> None:
         if self.encoder not in ENCODERS:
             raise ConfigError(f"[model] encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.signals not in SIGNALS:
+            raise ConfigError(f"[model] signals must be one of {SIGNALS}, got {self.signals!r}")
         if self.image_entry not in IMAGE_ENTRIES:
             raise ConfigError(
                 f"[model] image_entry must be one of {IMAGE_ENTRIES}, got {self.image_entry!r}"
@@ -238,6 +253,15 @@ class ChunkedTransformer(nn.Module):
         for name in ("in_mean", "in_std", "out_mean", "out_std"):
             init = torch.zeros if "mean" in name else torch.ones
             self.register_buffer(name, init(JOINT_FEATURES))
+        # ``signals``: features kept on the way in and out (1) or zeroed (0); from the config,
+        # not stored (older checkpoints are "bilateral": all kept).
+        keep_in, keep_out = torch.ones(JOINT_FEATURES), torch.ones(JOINT_FEATURES)
+        if cfg.signals == "position":
+            keep_in[FORCE] = 0.0
+        if not cfg.commands_force:
+            keep_out[FORCE] = 0.0
+        self.register_buffer("keep_in", keep_in, persistent=False)
+        self.register_buffer("keep_out", keep_out, persistent=False)
         #: ``residual``: the fitted skip (normalised input -> normalised output), zero if off.
         self.register_buffer("skip_gain", torch.zeros(JOINT_FEATURES))
         self.register_buffer("skip_bias", torch.zeros(JOINT_FEATURES))
@@ -277,13 +301,19 @@ class ChunkedTransformer(nn.Module):
         chunk = self.head(self.norm(self.decoder(queries, memory)))
         if self.cfg.residual:
             chunk = chunk + (self.skip_gain * x_norm + self.skip_bias)[:, None]
-        return chunk
+        return chunk * self.keep_out
 
     def normalise(self, joints_raw: torch.Tensor) -> torch.Tensor:
-        return (joints_raw - self.in_mean) / self.in_std
+        """Normalised features; the signals the policy does not take (``signals``) are 0."""
+        return (joints_raw - self.in_mean) / self.in_std * self.keep_in
+
+    def normalise_target(self, chunk_raw: torch.Tensor) -> torch.Tensor:
+        """The training target, normalised; the signals the policy does not output are 0."""
+        return (chunk_raw - self.out_mean) / self.out_std * self.keep_out
 
     def denormalise(self, chunk_norm: torch.Tensor) -> torch.Tensor:
-        return chunk_norm * self.out_std + self.out_mean
+        """Denormalised chunk; a signal the policy does not output is 0 (no force command)."""
+        return (chunk_norm * self.out_std + self.out_mean) * self.keep_out
 
     @torch.no_grad()
     def predict_chunk(self, joints_raw: torch.Tensor, images: torch.Tensor) -> torch.Tensor:

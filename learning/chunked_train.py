@@ -163,7 +163,7 @@ class ChunkTrainer(Trainer):
         )
         pred = self.policy.forward_normalised(self.policy.normalise(x), image_in)
         y, mask = chunk_targets(self.targets, self.lengths, rows, steps, self.config.model.chunk)
-        return pred, (y - self.policy.out_mean) / self.policy.out_std, mask
+        return pred, self.policy.normalise_target(y), mask
 
     def input_noise(self, epoch: int, step: int, n: int) -> torch.Tensor:
         """The step's (n, 24) input noise [the features' units], from (seed, epoch, step):

@@ -152,3 +152,50 @@ class InkTracker:
 
     def erased_fraction(self) -> float:
         return float(self.erased.mean())
+
+
+def stroke_metrics(
+    forces: np.ndarray,
+    tool_xz: np.ndarray,
+    pad: WipePad,
+    height: float,
+    offset_xy,
+    force_n: float,
+    erased_fraction: float,
+) -> dict:
+    """The figures of one wipe, the same for the operator and a policy.
+
+    The stroke is every tick from the first to the last one at which the tool point is over
+    the stroke (its x within the stroke's) and within 5 mm of where the wiper touches the pad:
+    ``rms_force_error_n`` against F* and ``no_contact_fraction`` (under F*/10) are over those
+    ticks. ``forces`` (N,) [N], ``tool_xz`` (N, 2) the follower's tool point [m]."""
+    start = pad.stroke_start_x + float(offset_xy[0])
+    touch_z = pad.top(height) + pad.wiper_below_tcp_m
+    over = (tool_xz[:, 0] >= start - 0.005) & (tool_xz[:, 0] <= start + pad.stroke_length_m + 0.005)
+    near = tool_xz[:, 1] <= touch_z + 0.005
+    ticks = np.flatnonzero(over & near)
+    window = forces[ticks[0] : ticks[-1] + 1] if ticks.size else np.zeros(1)
+    return {
+        "erased_fraction": round(float(erased_fraction), 4),
+        "peak_force_n": round(float(forces.max()) if forces.size else 0.0, 3),
+        "rms_force_error_n": round(float(np.sqrt(np.mean((window - force_n) ** 2))), 3),
+        "no_contact_fraction": round(float(np.mean(window < 0.1 * force_n)), 4),
+        "mean_stroke_force_n": round(float(window.mean()), 3),
+        "stroke_ticks": int(window.size if ticks.size else 0),
+    }
+
+
+def wipe_success(metrics: dict, force_n: float, trips: int) -> bool:
+    """>= 90 % of the ink erased, peak normal force <= 3 F*, no safety trip (the task's rule)."""
+    return (
+        metrics["erased_fraction"] >= 0.9 and metrics["peak_force_n"] <= 3 * force_n and not trips
+    )
+
+
+def force_height_slope(heights, mean_forces) -> float:
+    """Least-squares slope of the mean stroke force against the pad height [N/cm] (ideal 0)."""
+    h = np.asarray(heights, float) * 100.0
+    f = np.asarray(mean_forces, float)
+    if h.size < 2 or np.ptp(h) == 0:
+        return float("nan")
+    return float(np.polyfit(h, f, 1)[0])
