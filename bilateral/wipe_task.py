@@ -222,10 +222,18 @@ def demo_force(seed: int | None) -> float:
 
 
 def run_wipe(
-    session, pad, height: float, force_n: float, seed: int | None = None, recorder=None, stop=None
+    session,
+    pad,
+    height: float,
+    force_n: float,
+    seed: int | None = None,
+    recorder=None,
+    stop=None,
+    camera=None,
 ) -> WipeResult:
     """One teleoperated wipe of the pad at ``height`` [m] with target force ``force_n`` [N] on
-    a session whose scene has ``pad`` (sim.wipe.WipePad); ``seed`` perturbs the pad's place."""
+    a session whose scene has ``pad`` (sim.wipe.WipePad); ``seed`` perturbs the pad's place.
+    ``recorder`` logs it, with the 50 Hz frames of ``camera`` (sim.render.AsyncCamera)."""
     import mujoco
 
     from bilateral.task import START_POSE
@@ -256,6 +264,8 @@ def run_wipe(
             session.emergency_stop()
             break
         if recorder is not None and recorder.frame_due():
+            if camera is not None:
+                camera.request(scene.data, recorder.frame_slot())
             recorder.frame_taken(scene.time)
         session.tick(operator, recorder=recorder)
         ink.update()
@@ -266,6 +276,8 @@ def run_wipe(
             rest_until = len(phases) + ticks(operator.timing.rest_s)
         if operator.phase == "rest" and len(phases) >= locals().get("rest_until", 1 << 30):
             break
+    if camera is not None:
+        camera.wait()
     forces, tool_xz = np.array(ink.forces), np.array(tool)
     metrics = stroke_metrics(forces, tool_xz, pad, height, offset, force_n, ink.erased_fraction())
     return WipeResult(

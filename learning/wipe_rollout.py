@@ -1,0 +1,119 @@
+"""A policy performing the force task: the pad at a height it is not told, 50 Hz policy steps
+on the follower's filtered (theta, omega, tau^res) and the 64 x 64 frame, the same loop as
+:func:`learning.autonomous.run_policy`.
+
+The follower's controller follows from the policy's ``signals`` (learning.chunked.SIGNALS):
+a policy that commands force (``bilateral``) drives the follower through the hybrid law with
+the leader's predicted (theta, omega, tau^res), as in teleoperation; one that does not
+(``position``, ``force-input``) drives it under position control (the ``position`` preset:
+no force term), the controller such a policy's demonstrations would be replayed with. The
+figures are those of the operator's wipes (sim.wipe.stroke_metrics) at the nominal F* = 3 N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bilateral.recorder import TICKS_PER_FRAME
+from bilateral.wipe_task import PARKED_OBJECT_XY, TARGET_FORCE_N
+from controllers.hybrid import HybridController, unpack_response
+from controllers.params import ControllerParams
+from controllers.safety import CommandGuard
+from learning.autonomous import INITIAL_JOINT_NOISE_RAD
+from learning.runner import PolicyRunner
+from robot_model import spec
+from robot_model.dynamics import ArmDynamics
+
+
+def policy_signals(state: dict) -> str:
+    """The checkpoint's ``signals`` (``bilateral`` for every family or checkpoint without)."""
+    model = (state.get("config") or {}).get("model") or {}
+    return str(model.get("signals", "bilateral"))
+
+
+def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> dict:
+    """One rollout at pad ``height`` [m]; ``seed`` perturbs the pad's place and the start
+    pose. The report: success, the stroke figures, the normal force per tick."""
+    import mujoco
+
+    from bilateral.task import START_POSE
+    from sim.render import Camera
+    from sim.scene import Scene, SceneConfig
+    from sim.wipe import (
+        InkTracker,
+        WipePad,
+        pad_offset,
+        set_pad_height,
+        stroke_metrics,
+        wipe_success,
+    )
+
+    pad = pad or WipePad()
+    signals = policy_signals(state)
+    commands_force = signals == "bilateral"
+    params = ControllerParams.preset("simulation" if commands_force else "position")
+    scene = Scene(SceneConfig(wipe_pad=pad))
+    offset = pad_offset(pad, seed)
+    set_pad_height(scene, pad, height, offset)
+    rng = np.random.default_rng(seed)
+    start = START_POSE.copy()
+    start[spec.GRIPPER] = spec.LOWER_LIMIT[spec.GRIPPER]
+    q0 = start + rng.uniform(-1.0, 1.0, 8) * INITIAL_JOINT_NOISE_RAD
+    q0[spec.LOCKED_JOINT] = 0.0
+    q0[spec.GRIPPER] = start[spec.GRIPPER]
+    scene.reset(2.0, start, q0)
+    scene.object_qpos[:3] = (*PARKED_OBJECT_XY, scene.config.object_half_size[2])
+    mujoco.mj_forward(scene.model, scene.data)
+    follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
+    follower.reset(scene.measured_angles()[1:])
+    leader_gravity = ArmDynamics().gravity(start)
+    leader_kp = 0.5 * params.J * params.Kp
+    camera = Camera(scene.model, "policy", 64)
+    guard = CommandGuard(
+        spec.LOWER_LIMIT,
+        spec.UPPER_LIMIT,
+        params.velocity_limit,
+        params.torque_clip,
+        period_s=TICKS_PER_FRAME * params.Ts,
+    )
+    runner = PolicyRunner(policy, state)
+    runner.reset()
+    ink = InkTracker(scene, pad, 0.5 * TARGET_FORCE_N, offset)
+    frame = np.zeros((64, 64, 3), np.uint8)
+    torque = np.zeros((2, 8))
+    cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
+    guard.reset(cmd[0])
+    tool = []
+    for k in range(runner.steps * TICKS_PER_FRAME):
+        measured = scene.measured_angles()
+        r = follower.observe(measured[1:])
+        runner.observe(r.theta[0], r.omega[0], r.tau_res[0])
+        if k % TICKS_PER_FRAME == 0:
+            camera.render(scene.data, out=frame)
+            cmd = guard(*unpack_response(runner.act(frame)))
+            if not commands_force:
+                cmd = (cmd[0], cmd[1], np.zeros(8))
+        tau = follower.control(cmd[0][None], cmd[1][None], cmd[2][None])
+        torque[1] = tau[0]
+        torque[0] = leader_gravity + leader_kp * (start - measured[0])
+        scene.step(torque)
+        ink.update()
+        tcp = scene.tcp_position(1)
+        tool.append((tcp[0], tcp[2]))
+    camera.close()
+    forces = np.array(ink.forces)
+    metrics = stroke_metrics(
+        forces, np.array(tool), pad, height, offset, TARGET_FORCE_N, ink.erased_fraction()
+    )
+    trips = len(follower.safety.events)
+    return {
+        "height_m": float(height),
+        "seed": int(seed),
+        "signals": signals,
+        "controller": "hybrid (4-channel command)" if commands_force else "position preset",
+        "success": wipe_success(metrics, TARGET_FORCE_N, trips),
+        **metrics,
+        "trips": trips,
+        "guard_events": dict(guard.counts),
+        "force_n_every_10_ticks": np.round(forces[::10], 3).tolist(),
+    }

@@ -1,0 +1,205 @@
+"""The force task end to end: the operator's wipes, the demonstrations, the policies' wipes in
+Table I's layout (11 pad heights x trials), and the report.
+
+    python tools/wipe.py operator --trials 5 --json OUT.json
+    python tools/wipe.py collect --out DATA [--per-height 5 --val-per-height 1 --seed 0]
+    bilateral-train --family chunked --data DATA --config CONFIG.toml --out RUN --seed S
+    python tools/wipe.py evaluate --policy RUN/best.pt --out EVAL [--trials 5 --workers 2]
+    python tools/wipe.py report --eval NAME=EVAL [NAME=EVAL ...] --out REPORT
+
+``CONFIG.toml`` sets ``[model] signals`` (bilateral, position, force-input: learning.chunked).
+``evaluate`` resumes: a rollout already in ``EVAL/rollouts/`` is not run again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+import numpy as np  # noqa: E402
+
+from bilateral.storage import write_json_atomic  # noqa: E402
+from sim.wipe import DEMO_HEIGHTS, EVAL_HEIGHTS, force_height_slope  # noqa: E402
+
+#: Evaluation seeds: trial t at height index i (distinct from every demonstration's seed).
+EVAL_SEED_BASE = 50_000
+
+
+def trial_seed(height_index: int, trial: int) -> int:
+    return EVAL_SEED_BASE + 100 * height_index + trial
+
+
+def _operator(args) -> int:
+    from bilateral.session import BilateralSession
+    from bilateral.wipe_task import demo_force, run_wipe
+    from sim.scene import Scene, SceneConfig
+    from sim.wipe import WipePad
+
+    pad = WipePad()
+    session = BilateralSession(scene=Scene(SceneConfig(wipe_pad=pad)))
+    rows = []
+    for i, height in enumerate(EVAL_HEIGHTS):
+        for t in range(args.trials):
+            seed = trial_seed(i, t)
+            force = demo_force(seed)
+            result = run_wipe(session, pad, height, force, seed)
+            rows.append({"height_m": height, "seed": seed, "target_force_n": round(force, 3),
+                         **result.as_dict(force)})  # fmt: skip
+        ok = sum(r["success"] for r in rows if r["height_m"] == height)
+        print(f"height {height * 100:+.1f} cm: {ok}/{args.trials}", flush=True)
+    summary = _summary(rows, args.trials)
+    write_json_atomic(args.json, {"rollouts": rows, **summary})
+    print(f"operator: {summary['success_rate']:.1%}; wrote {args.json}")
+    return 0
+
+
+def _collect(args) -> int:
+    from bilateral.collect_wipe import collect_wipe
+
+    summary = collect_wipe(args.out, DEMO_HEIGHTS, args.per_height, args.val_per_height,
+                           args.seed, progress=not args.no_progress)  # fmt: skip
+    for height, cell in summary["by_height"].items():
+        print(f"height {float(height) * 100:+.1f} cm: {cell['success']}/{cell['episodes']}")
+    return 0
+
+
+def _one(job) -> dict:
+    import torch
+
+    from learning.runner import load_policy
+    from learning.wipe_rollout import run_wipe_policy
+
+    torch.set_num_threads(1)
+    policy_path, height, seed = job
+    policy, state = load_policy(policy_path)
+    return run_wipe_policy(policy, state, height, seed)
+
+
+def _evaluate(args) -> int:
+    out = args.out
+    (out / "rollouts").mkdir(parents=True, exist_ok=True)
+    jobs, rows = [], []
+    for i, height in enumerate(EVAL_HEIGHTS):
+        for t in range(args.trials):
+            path = out / "rollouts" / f"h{i:02d}_t{t}.json"
+            if path.exists():
+                rows.append(json.loads(path.read_text()))
+            else:
+                jobs.append((path, (str(args.policy), height, trial_seed(i, t))))
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        for (path, _), row in zip(jobs, pool.map(_one, [j for _, j in jobs]), strict=True):
+            write_json_atomic(path, row)
+            rows.append(row)
+            print(f"{path.name}: {'success' if row['success'] else 'failure'}", flush=True)
+    summary = _summary(rows, args.trials)
+    write_json_atomic(out / "success.json", {"policy": str(args.policy), **summary})
+    print(f"{args.policy}: {summary['success_rate']:.1%}; wrote {out / 'success.json'}")
+    return 0
+
+
+def _summary(rows: list[dict], trials: int) -> dict:
+    by_height = {}
+    for height in EVAL_HEIGHTS:
+        cell = [r for r in rows if abs(r["height_m"] - height) < 1e-9]
+        by_height[f"{height * 100:+.1f}"] = {
+            "success": sum(r["success"] for r in cell),
+            "trials": len(cell),
+            "mean_stroke_force_n": round(float(np.mean([r["mean_stroke_force_n"] for r in cell])), 3),
+            "rms_force_error_n": round(float(np.mean([r["rms_force_error_n"] for r in cell])), 3),
+            "no_contact_fraction": round(float(np.mean([r["no_contact_fraction"] for r in cell])), 4),
+            "peak_force_n": round(float(max(r["peak_force_n"] for r in cell)), 3),
+        }
+    slope = force_height_slope(
+        [float(h) / 100 for h in by_height], [c["mean_stroke_force_n"] for c in by_height.values()]
+    )
+    return {
+        "trials_per_height": trials,
+        "success_rate": sum(r["success"] for r in rows) / max(1, len(rows)),
+        "force_height_slope_n_per_cm": round(slope, 4),
+        "by_height": by_height,
+    }
+
+
+def _report(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for item in args.eval:
+        name, _, path = item.partition("=")
+        if not path:
+            raise SystemExit(f"wipe report: --eval {item!r}: expected NAME=EVAL_DIR")
+        runs.setdefault(name, []).append(Path(path))
+    heights = [f"{h * 100:+.1f}" for h in EVAL_HEIGHTS]
+    lines = ["| policy (seed) | " + " | ".join(heights) + " | mean | slope [N/cm] |",
+             "|---" * (len(heights) + 3) + "|"]  # fmt: skip
+    fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), sharey=True, squeeze=False)
+    for col, (name, paths) in enumerate(runs.items()):
+        for path in paths:
+            s = json.loads((path / "success.json").read_text())
+            cells = [100 * c["success"] / max(1, c["trials"]) for c in s["by_height"].values()]
+            lines.append(f"| {name} ({path.name}) | " + " | ".join(f"{c:.0f}" for c in cells)
+                         + f" | {100 * s['success_rate']:.1f} | "
+                         f"{s['force_height_slope_n_per_cm']:+.2f} |")  # fmt: skip
+        ax = axes[0, col]
+        rows = [json.loads(p.read_text()) for p in sorted((paths[0] / "rollouts").glob("*.json"))]
+        cmap = plt.get_cmap("viridis")
+        for i, height in enumerate(EVAL_HEIGHTS):
+            traces = [np.array(r["force_n_every_10_ticks"]) for r in rows
+                      if abs(r["height_m"] - height) < 1e-9]  # fmt: skip
+            if traces:
+                n = min(len(t) for t in traces)
+                mean = np.mean([t[:n] for t in traces], axis=0)
+                ax.plot(np.arange(n) * 0.02, mean, color=cmap(i / 10), lw=0.8,
+                        label=f"{height * 100:+.1f} cm")  # fmt: skip
+        ax.axhline(3.0, color="k", ls="--", lw=0.8)
+        ax.set_title(f"{name} ({paths[0].name})")
+        ax.set_xlabel("time [s]")
+    axes[0, 0].set_ylabel("normal force on the pad [N] (mean of the trials)")
+    axes[0, -1].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(args.out / "force_by_height.png", dpi=110)
+    (args.out / "table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="wipe", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    op = sub.add_parser("operator", help="the operator's wipes at the 11 evaluation heights")
+    op.add_argument("--trials", type=int, default=5, help="wipes per height (default 5)")
+    op.add_argument("--json", type=Path, required=True, help="results file")
+    col = sub.add_parser("collect", help="demonstrations at 0, 1, 2, 3, 4 cm")
+    col.add_argument("--out", type=Path, required=True, help="dataset directory")
+    col.add_argument("--per-height", type=int, default=5, help="demonstrations per height")
+    col.add_argument("--val-per-height", type=int, default=1, help="of those, validation")
+    col.add_argument("--seed", type=int, default=0, help="base seed")
+    col.add_argument("--no-progress", action="store_true")
+    ev = sub.add_parser("evaluate", help="a policy at the 11 heights x --trials")
+    ev.add_argument("--policy", type=Path, required=True, help="checkpoint")
+    ev.add_argument("--out", type=Path, required=True, help="evaluation directory (resumed)")
+    ev.add_argument("--trials", type=int, default=5, help="rollouts per height (default 5)")
+    ev.add_argument("--workers", type=int, default=2, help="parallel rollouts (default 2)")
+    rep = sub.add_parser("report", help="the table and the force plot of several evaluations")
+    rep.add_argument("--eval", nargs="+", required=True, metavar="NAME=EVAL_DIR")
+    rep.add_argument("--out", type=Path, required=True, help="report directory")
+    args = parser.parse_args(argv)
+    for name in ("trials", "per_height", "workers"):
+        value = getattr(args, name, None)
+        if value is not None and not 1 <= value <= 64:
+            parser.error(f"--{name.replace('_', '-')} {value}: expected 1..64")
+    return {"operator": _operator, "collect": _collect, "evaluate": _evaluate,
+            "report": _report}[args.command](args)  # fmt: skip
+
+
+if __name__ == "__main__":
+    sys.exit(main())
