@@ -39,8 +39,8 @@ class WipeTiming:
     #: Held above the stroke's start: the arm comes to rest and the hand learns what it feels
     #: without contact (the baseline the contact is detected against).
     settle_s: float = 0.4
-    descent_speed_m_s: float = 0.03
-    max_descend_s: float = 3.5
+    descent_speed_m_s: float = 0.02
+    max_descend_s: float = 5.0
     press_s: float = 0.6
     stroke_s: float = 3.0
     lift_s: float = 0.8
@@ -59,6 +59,8 @@ class WipeOperator:
     stroke_length_m: float
     force_n: float = 3.0
     above_m: float = 0.12
+    #: The hand starts and ends its stroke this far beyond the ink, as a person wiping does.
+    overshoot_m: float = 0.006
     contact_force_n: float = 1.0
     admittance_m_per_n_s: float = 0.02
     felt_lowpass_hz: float = 20.0
@@ -66,6 +68,9 @@ class WipeOperator:
 
     def __post_init__(self) -> None:
         self.rotation = top_down_rotation(0.0)
+        x0, y0 = self.stroke_start
+        self.stroke_start = (x0 - self.overshoot_m, y0)
+        self.stroke_length_m = self.stroke_length_m + 2 * self.overshoot_m
         self.start_q = np.array(self.start_q, dtype=float)
         self.start_q[spec.GRIPPER] = spec.LOWER_LIMIT[spec.GRIPPER]  # fingers closed: the wiper
         self.start_p = self.dynamics.tcp_pose(self.start_q).translation.copy()

@@ -157,3 +157,71 @@ def test_bad_wiping_options_are_clear_errors(session):
         SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5)) and Scene(
             SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5))
         )
+
+
+def test_policy_signals_mask_what_goes_in_and_what_comes_out():
+    """A position policy cannot see tau^res; neither it nor a force-input policy commands force."""
+    import torch
+
+    from learning.chunked import ChunkedConfig, ChunkedTransformer
+
+    torch.manual_seed(0)
+    x = torch.randn(3, 24)
+    images = torch.randint(0, 255, (3, 64, 64, 3), dtype=torch.uint8)
+    changed = x.clone()
+    changed[:, 16:] += 5.0  # another tau^res
+    out = {}
+    for signals in ("bilateral", "position", "force-input"):
+        torch.manual_seed(1)
+        model = ChunkedTransformer(ChunkedConfig(signals=signals, d_model=32, heads=2,
+                                                 feedforward=64, chunk=4))  # fmt: skip
+        model.eval()
+        a, b = model.predict_chunk(x, images), model.predict_chunk(changed, images)
+        out[signals] = (a, b)
+    a, b = out["bilateral"]
+    assert not torch.allclose(a, b) and a[..., 16:].abs().sum() > 0
+    a, b = out["position"]
+    assert torch.equal(a, b) and not a[..., 16:].any()
+    a, b = out["force-input"]
+    assert not torch.allclose(a[..., :16], b[..., :16]) and not a[..., 16:].any()
+    with pytest.raises(ValueError, match="signals must be one of"):
+        ChunkedConfig(signals="torque").validate()
+
+
+def test_a_position_policy_runs_the_wipe_under_position_control(tmp_path):
+    """The plumbing end to end on two demonstrations and a smoke-sized policy: collected
+    episodes train, the rollout picks the position preset from the checkpoint's signals."""
+    from bilateral.collect_wipe import collect_wipe
+    from learning.runner import load_policy
+    from learning.train import main as train
+    from learning.wipe_rollout import run_wipe_policy
+
+    summary = collect_wipe(tmp_path / "data", [0.0, 0.02], 1, 0, seed=3, progress=False)
+    assert [c["success"] for c in summary["by_height"].values()] == [1, 1]
+    config = tmp_path / "position.toml"
+    config.write_text(
+        '[model]\nsignals = "position"\n[train]\nepochs = 1\nsamples_per_epoch = 64\n'
+    )
+    assert (
+        train(
+            [
+                "--family",
+                "chunked",
+                "--preset",
+                "smoke",
+                "--config",
+                str(config),
+                "--data",
+                str(tmp_path / "data"),
+                "--out",
+                str(tmp_path / "run"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    policy, state = load_policy(tmp_path / "run" / "best.pt")
+    report = run_wipe_policy(policy, state, 0.01, 7)
+    assert report["signals"] == "position" and report["controller"] == "position preset"
+    assert set(report) >= {"success", "erased_fraction", "peak_force_n", "no_contact_fraction"}
+    assert len(report["force_n_every_10_ticks"]) == state["seq_len"]

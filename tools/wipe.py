@@ -44,7 +44,7 @@ def _operator(args) -> int:
     session = BilateralSession(scene=Scene(SceneConfig(wipe_pad=pad)))
     rows = []
     for i, height in enumerate(EVAL_HEIGHTS):
-        for t in range(args.trials):
+        for t in range(args.first_trial, args.first_trial + args.trials):
             seed = trial_seed(i, t)
             force = demo_force(seed)
             result = run_wipe(session, pad, height, force, seed)
@@ -102,6 +102,10 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _mean(rows: list[dict], key: str, digits: int) -> float:
+    return round(float(np.mean([r[key] for r in rows])), digits) if rows else float("nan")
+
+
 def _summary(rows: list[dict], trials: int) -> dict:
     by_height = {}
     for height in EVAL_HEIGHTS:
@@ -109,9 +113,9 @@ def _summary(rows: list[dict], trials: int) -> dict:
         by_height[f"{height * 100:+.1f}"] = {
             "success": sum(r["success"] for r in cell),
             "trials": len(cell),
-            "mean_stroke_force_n": round(float(np.mean([r["mean_stroke_force_n"] for r in cell])), 3),
-            "rms_force_error_n": round(float(np.mean([r["rms_force_error_n"] for r in cell])), 3),
-            "no_contact_fraction": round(float(np.mean([r["no_contact_fraction"] for r in cell])), 4),
+            "mean_stroke_force_n": _mean(cell, "mean_stroke_force_n", 3),
+            "rms_force_error_n": _mean(cell, "rms_force_error_n", 3),
+            "no_contact_fraction": _mean(cell, "no_contact_fraction", 4),
             "peak_force_n": round(float(max(r["peak_force_n"] for r in cell)), 3),
         }
     slope = force_height_slope(
@@ -177,6 +181,12 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     op = sub.add_parser("operator", help="the operator's wipes at the 11 evaluation heights")
     op.add_argument("--trials", type=int, default=5, help="wipes per height (default 5)")
+    op.add_argument(
+        "--first-trial",
+        type=int,
+        default=0,
+        help="index of the first trial (its seeds follow from it; default 0)",
+    )
     op.add_argument("--json", type=Path, required=True, help="results file")
     col = sub.add_parser("collect", help="demonstrations at 0, 1, 2, 3, 4 cm")
     col.add_argument("--out", type=Path, required=True, help="dataset directory")
