@@ -59,7 +59,10 @@ SIMULATION_GAINS = {
 #: friction, +-20 % masses and a tick of bus delay, and the released pair settles instead of
 #: drifting (results/hardware_friction). The operator then feels a quarter of the friction.
 HARDWARE_FRICTION_SHARE = 0.75
-PRESETS = ("reference", "simulation", "hardware", "position")
+#: The presets of the bilateral pair (both arms under the 4-channel law); ``position`` is the
+#: follower alone under position control (autonomous mode of a policy without force output).
+BILATERAL_PRESETS = ("reference", "simulation", "hardware")
+PRESETS = (*BILATERAL_PRESETS, "position")
 
 #: The loosest safety limits the specification allows (robot_model.spec, the servos' rated
 #: speed and torque). A file may tighten each of them, never loosen it.

@@ -9,10 +9,10 @@ import pytest
 
 from bilateral.analysis import JOINTS, joint_models
 from controllers.linear_model import bilateral_pair, is_stable
-from controllers.params import PRESETS
+from controllers.params import BILATERAL_PRESETS
 
 
-@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("preset", BILATERAL_PRESETS)
 def test_default_gains_are_stable(preset):
     from controllers.params import ControllerParams
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from bilateral.analysis import JOINTS, contact_damping, joint_models
 from controllers.linear_model import analyse_joint
-from controllers.params import PRESETS, ControllerParams
+from controllers.params import BILATERAL_PRESETS, ControllerParams
 from robot_model import spec
 
 OMEGA = np.logspace(-1, np.log10(2000.0), 300)  # rad/s
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
         "--preset",
-        choices=PRESETS,
+        choices=BILATERAL_PRESETS,
         default="simulation",
         help="gain preset plotted in the Bode figures (both are analysed)",
     )
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.contact_stiffness > 0:
         parser.error("--contact-stiffness must be > 0")
     args.out.mkdir(parents=True, exist_ok=True)
-    results = {name: analyse(name, args.contact_stiffness) for name in PRESETS}
+    results = {name: analyse(name, args.contact_stiffness) for name in BILATERAL_PRESETS}
     _bode(
         args.out / "bode_position.png",
         results[args.preset],

@@ -97,7 +97,11 @@ def _evaluate(args) -> int:
             rows.append(row)
             print(f"{path.name}: {'success' if row['success'] else 'failure'}", flush=True)
     summary = _summary(rows, args.trials)
-    write_json_atomic(out / "success.json", {"policy": str(args.policy), **summary})
+    # Each rollout's row (its force trace stays in the git-ignored rollouts/ cache).
+    table = sorted(({k: v for k, v in r.items() if k != "force_n_every_10_ticks"} for r in rows),
+                   key=lambda r: (r["height_m"], r["seed"]))  # fmt: skip
+    write_json_atomic(out / "success.json", {"policy": str(args.policy), **summary,
+                                             "rollouts": table})  # fmt: skip
     print(f"{args.policy}: {summary['success_rate']:.1%}; wrote {out / 'success.json'}")
     return 0
 
