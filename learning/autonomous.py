@@ -27,9 +27,8 @@ from bilateral.storage import write_json_atomic
 from bilateral.task import START_POSE
 from controllers.hybrid import HybridController, pack_response, unpack_response
 from controllers.params import ControllerParams
-from controllers.safety import CommandGuard
 from learning.dataset import joint_features
-from learning.runner import PolicyRunner
+from learning.runner import PolicyRunner, command_guard
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 
@@ -91,13 +90,7 @@ def run_policy(
     leader_gravity = ArmDynamics().gravity(START_POSE)
     leader_kp = 0.5 * params.J * params.Kp
     camera = Camera(scene.model, "policy", 64)
-    guard = CommandGuard(
-        spec.LOWER_LIMIT,
-        spec.UPPER_LIMIT,
-        params.velocity_limit,
-        params.torque_clip,
-        period_s=TICKS_PER_FRAME * params.Ts,
-    )
+    guard = command_guard(params)
     runner = PolicyRunner(policy, state, image_lowpass_hz=image_lowpass_hz)
     runner.reset()
     steps = runner.steps

@@ -17,8 +17,8 @@ import numpy as np
 from bilateral.recorder import TICKS_PER_FRAME
 from controllers.hybrid import HybridController, unpack_response
 from controllers.params import ControllerParams
-from controllers.safety import CAMERA_STALLED, CommandGuard
-from learning.runner import PolicyRunner
+from controllers.safety import CAMERA_STALLED
+from learning.runner import PolicyRunner, command_guard
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 from robot_model.timing import CONTROL_PERIOD_S
@@ -46,13 +46,7 @@ def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None
         leader_start = start[0].copy()
         leader_gravity = ArmDynamics().gravity(leader_start)
         leader_kp = 0.5 * params.J * params.Kp
-        guard = CommandGuard(
-            spec.LOWER_LIMIT,
-            spec.UPPER_LIMIT,
-            params.velocity_limit,
-            params.torque_clip,
-            period_s=TICKS_PER_FRAME * params.Ts,
-        )
+        guard = command_guard(params)
         runner.reset()
         frame = np.zeros((64, 64, 3), np.uint8)
         torque = np.zeros((2, spec.N_JOINTS))

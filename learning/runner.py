@@ -21,12 +21,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bilateral.recorder import TICKS_PER_FRAME
 from controllers.filters import SignalLowPass
+from controllers.params import ControllerParams
+from controllers.safety import CommandGuard
 from learning.checkpoint import CheckpointError, load_checkpoint, runner_settings
 from learning.config import Config, ConfigError
 from learning.dataset import N_FEATURES, joint_features
 from learning.families import config_from_dict, family_of_state, get_family
 from learning.lstm_stepper import LSTMStepper, check_image_lowpass_hz
+from robot_model import spec
 
 __all__ = [
     "LSTMStepper",
@@ -141,3 +145,15 @@ class PolicyRunner:
         """One 50 Hz policy step on the latest filtered features and the 64x64x3 uint8 frame
         -> the predicted leader (theta, omega, tau^res) (24,), denormalised [rad, rad/s, Nm]."""
         return self.stepper.act(self.features, frame)
+
+
+def command_guard(params: ControllerParams) -> CommandGuard:
+    """The guard between a policy and the follower's controller: joint limits, the controller's
+    velocity and torque limits, one policy step (10 ticks) between commands."""
+    return CommandGuard(
+        spec.LOWER_LIMIT,
+        spec.UPPER_LIMIT,
+        params.velocity_limit,
+        params.torque_clip,
+        period_s=TICKS_PER_FRAME * params.Ts,
+    )

@@ -18,9 +18,8 @@ from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.wipe_task import PARKED_OBJECT_XY, TARGET_FORCE_N
 from controllers.hybrid import HybridController, unpack_response
 from controllers.params import ControllerParams
-from controllers.safety import CommandGuard
 from learning.autonomous import INITIAL_JOINT_NOISE_RAD
-from learning.runner import PolicyRunner
+from learning.runner import PolicyRunner, command_guard
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
 
@@ -69,13 +68,7 @@ def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> 
     leader_gravity = ArmDynamics().gravity(start)
     leader_kp = 0.5 * params.J * params.Kp
     camera = Camera(scene.model, "policy", 64)
-    guard = CommandGuard(
-        spec.LOWER_LIMIT,
-        spec.UPPER_LIMIT,
-        params.velocity_limit,
-        params.torque_clip,
-        period_s=TICKS_PER_FRAME * params.Ts,
-    )
+    guard = command_guard(params)
     runner = PolicyRunner(policy, state)
     runner.reset()
     ink = InkTracker(scene, pad, 0.5 * TARGET_FORCE_N, offset)
