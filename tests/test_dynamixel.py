@@ -440,3 +440,25 @@ def test_frame_files_give_whole_frames_and_a_stalled_camera_is_an_error(tmp_path
         SharedFrameCamera(tmp_path / "junk")
     with pytest.raises(FrameError, match="cannot open"):
         SharedFrameCamera(tmp_path / "missing")
+
+
+def test_negative_raw_positions_decode_signed():
+    """A mount whose joint 3 reads below raw 0 at the start pose (-1.92 rad from offset 100):
+    an unsigned decode would read about 4.3e9 counts and the open would refuse the pose."""
+    mount = Calibration()
+    mount.arms[1].offsets_counts[3] = 100
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, operator=False, mount=mount))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        assert emu.buses[1].servos[5].get("present_position") < 0
+        arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True,
+                                             calibration=mount))  # fmt: skip
+        arms.open()
+        assert np.abs(arms.theta - START_POSE).max() <= 2 * np.pi / 4096 * 1.01
+        arms.close()
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from bilateral.dynamixel import table as tb
-from bilateral.dynamixel.options import add_port_arguments
+from bilateral.dynamixel.options import add_baud_argument, add_port_arguments
 
 LIMIT_REGISTERS = (
     "operating_mode",
@@ -178,14 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="two emulated arms on pseudo-terminals")
-    serve.add_argument(
-        "--baud",
-        type=int,
-        default=4_000_000,
-        choices=sorted(tb.BAUD_RATES.values()),
-        metavar="BPS",
-        help="the wire model's rate [bit/s] (default 4000000)",
-    )
+    add_baud_argument(serve, "the wire model's rate")
     serve.add_argument(
         "--lockstep",
         action="store_true",

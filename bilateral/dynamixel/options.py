@@ -19,13 +19,17 @@ def add_port_arguments(parser: argparse.ArgumentParser, ports_required: bool = F
         help="the two USB-RS485 adapters, one per arm (e.g. /dev/ttyUSB0 /dev/ttyUSB1; "
         "bilateral-dynamixel serve prints the emulator's)",
     )
+    add_baud_argument(parser)
+
+
+def add_baud_argument(parser: argparse.ArgumentParser, what: str = "bus rate") -> None:
     parser.add_argument(
         "--baud",
         type=int,
         default=4_000_000,
         choices=sorted(tb.BAUD_RATES.values()),
         metavar="BPS",
-        help="bus rate [bit/s] (default 4000000: 500 Hz needs 3-4 Mbps, see BENCHMARKS.md)",
+        help=f"{what} [bit/s] (default 4000000: 500 Hz needs 3-4 Mbps, see BENCHMARKS.md)",
     )
 
 
