@@ -12,6 +12,8 @@ figures are those of the operator's wipes (sim.wipe.stroke_metrics) at the nomin
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bilateral.recorder import TICKS_PER_FRAME
@@ -30,9 +32,20 @@ def policy_signals(state: dict) -> str:
     return str(model.get("signals", "bilateral"))
 
 
-def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> dict:
+def rollout_steps(runner_steps: int, horizon_scale: float) -> int:
+    """50 Hz steps of a rollout: ``horizon_scale`` times the checkpoint's padded demonstration
+    length (``runner_steps``), rounded up."""
+    if not (math.isfinite(horizon_scale) and 0.1 <= horizon_scale <= 10.0):
+        raise ValueError(f"horizon scale {horizon_scale}: expected 0.1..10")
+    return math.ceil(runner_steps * horizon_scale - 1e-9)
+
+
+def run_wipe_policy(
+    policy, state: dict, height: float, seed: int, pad=None, horizon_scale: float = 1.0
+) -> dict:
     """One rollout at pad ``height`` [m]; ``seed`` perturbs the pad's place and the start
-    pose. The report: success, the stroke figures, the normal force per tick."""
+    pose; it lasts ``horizon_scale`` times the demonstrations' padded length (1: as Table I's
+    evaluation). The report: success, the stroke figures, the normal force per tick."""
     import mujoco
 
     from bilateral.task import START_POSE
@@ -70,6 +83,7 @@ def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> 
     camera = Camera(scene.model, "policy", 64)
     guard = command_guard(params)
     runner = PolicyRunner(policy, state)
+    steps = rollout_steps(runner.steps, horizon_scale)
     runner.reset()
     ink = InkTracker(scene, pad, 0.5 * TARGET_FORCE_N, offset)
     frame = np.zeros((64, 64, 3), np.uint8)
@@ -77,7 +91,7 @@ def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> 
     cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
     guard.reset(cmd[0])
     tool = []
-    for k in range(runner.steps * TICKS_PER_FRAME):
+    for k in range(steps * TICKS_PER_FRAME):
         measured = scene.measured_angles()
         r = follower.observe(measured[1:])
         runner.observe(r.theta[0], r.omega[0], r.tau_res[0])
@@ -104,6 +118,8 @@ def run_wipe_policy(policy, state: dict, height: float, seed: int, pad=None) -> 
         "seed": int(seed),
         "signals": signals,
         "controller": "hybrid (4-channel command)" if commands_force else "position preset",
+        "horizon_scale": float(horizon_scale),
+        "policy_steps": steps,
         "success": wipe_success(metrics, TARGET_FORCE_N, trips),
         **metrics,
         "trips": trips,

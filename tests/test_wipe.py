@@ -225,3 +225,32 @@ def test_a_position_policy_runs_the_wipe_under_position_control(tmp_path):
     assert report["signals"] == "position" and report["controller"] == "position preset"
     assert set(report) >= {"success", "erased_fraction", "peak_force_n", "no_contact_fraction"}
     assert len(report["force_n_every_10_ticks"]) == state["seq_len"]
+    assert report["policy_steps"] == state["seq_len"] and report["horizon_scale"] == 1.0
+    # A longer horizon only lengthens the rollout: the same rollout, then more of it.
+    longer = run_wipe_policy(policy, state, 0.01, 7, horizon_scale=1.5)
+    steps = -(-3 * state["seq_len"] // 2)
+    assert longer["policy_steps"] == steps and len(longer["force_n_every_10_ticks"]) == steps
+    assert longer["force_n_every_10_ticks"][: state["seq_len"]] == report["force_n_every_10_ticks"]
+
+
+def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, capsys):
+    import json
+
+    from learning.wipe_rollout import rollout_steps
+    from tools.wipe import main as wipe
+
+    (tmp_path / "eval" / "rollouts").mkdir(parents=True)
+    row = {"height_m": -0.005, "seed": 50_000, "success": False, "horizon_scale": 1.0}
+    (tmp_path / "eval" / "rollouts" / "h00_t0.json").write_text(json.dumps(row))
+    args = ["evaluate", "--policy", "p.pt", "--out", str(tmp_path / "eval"), "--trials", "1"]
+    assert wipe([*args, "--horizon-scale", "1.5"]) == 2
+    assert "run with --horizon-scale 1.0, not 1.5" in capsys.readouterr().err
+    assert not (tmp_path / "eval" / "success.json").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        wipe([*args, "--horizon-scale", "0"])
+    assert exit_info.value.code == 2 and "--horizon-scale 0.0: expected 0.1..10" in (
+        capsys.readouterr().err
+    )
+    assert rollout_steps(595, 1.5) == 893 and rollout_steps(595, 1.0) == 595
+    with pytest.raises(ValueError, match="horizon scale nan"):
+        rollout_steps(595, float("nan"))

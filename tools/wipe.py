@@ -5,16 +5,19 @@ Table I's layout (11 pad heights x trials), and the report.
     python tools/wipe.py collect --out DATA [--per-height 5 --val-per-height 1 --seed 0]
     bilateral-train --family chunked --data DATA --config CONFIG.toml --out RUN --seed S
     python tools/wipe.py evaluate --policy RUN/best.pt --out EVAL [--trials 5 --workers 2]
+                                  [--horizon-scale 1.0]
     python tools/wipe.py report --eval NAME=EVAL [NAME=EVAL ...] --out REPORT
 
 ``CONFIG.toml`` sets ``[model] signals`` (bilateral, position, force-input: learning.chunked).
-``evaluate`` resumes: a rollout already in ``EVAL/rollouts/`` is not run again.
+``evaluate`` resumes: a rollout already in ``EVAL/rollouts/`` is not run again (one of another
+``--horizon-scale`` is refused).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -75,9 +78,9 @@ def _one(job) -> dict:
     from learning.wipe_rollout import run_wipe_policy
 
     torch.set_num_threads(1)
-    policy_path, height, seed = job
+    policy_path, height, seed, horizon_scale = job
     policy, state = load_policy(policy_path)
-    return run_wipe_policy(policy, state, height, seed)
+    return run_wipe_policy(policy, state, height, seed, horizon_scale=horizon_scale)
 
 
 def _evaluate(args) -> int:
@@ -88,9 +91,16 @@ def _evaluate(args) -> int:
         for t in range(args.trials):
             path = out / "rollouts" / f"h{i:02d}_t{t}.json"
             if path.exists():
-                rows.append(json.loads(path.read_text()))
+                row = json.loads(path.read_text())
+                if row.get("horizon_scale", 1.0) != args.horizon_scale:
+                    print(f"wipe evaluate: {path} was run with --horizon-scale "
+                          f"{row.get('horizon_scale', 1.0)}, not {args.horizon_scale}: "
+                          "choose another --out", file=sys.stderr)  # fmt: skip
+                    return 2
+                rows.append(row)
             else:
-                jobs.append((path, (str(args.policy), height, trial_seed(i, t))))
+                jobs.append((path, (str(args.policy), height, trial_seed(i, t),
+                                    args.horizon_scale)))  # fmt: skip
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for (path, _), row in zip(jobs, pool.map(_one, [j for _, j in jobs]), strict=True):
             write_json_atomic(path, row)
@@ -100,7 +110,8 @@ def _evaluate(args) -> int:
     # Each rollout's row (its force trace stays in the git-ignored rollouts/ cache).
     table = sorted(({k: v for k, v in r.items() if k != "force_n_every_10_ticks"} for r in rows),
                    key=lambda r: (r["height_m"], r["seed"]))  # fmt: skip
-    write_json_atomic(out / "success.json", {"policy": str(args.policy), **summary,
+    write_json_atomic(out / "success.json", {"policy": str(args.policy),
+                                             "horizon_scale": args.horizon_scale, **summary,
                                              "rollouts": table})  # fmt: skip
     print(f"{args.policy}: {summary['success_rate']:.1%}; wrote {out / 'success.json'}")
     return 0
@@ -203,6 +214,13 @@ def main(argv=None) -> int:
     ev.add_argument("--out", type=Path, required=True, help="evaluation directory (resumed)")
     ev.add_argument("--trials", type=int, default=5, help="rollouts per height (default 5)")
     ev.add_argument("--workers", type=int, default=2, help="parallel rollouts (default 2)")
+    ev.add_argument(
+        "--horizon-scale",
+        type=float,
+        default=1.0,
+        help="rollout length as a multiple of the checkpoint's padded demonstration length, "
+        "rounded up to a 50 Hz step (default 1, as Table I's evaluation; 0.1..10)",
+    )
     rep = sub.add_parser("report", help="the table and the force plot of several evaluations")
     rep.add_argument("--eval", nargs="+", required=True, metavar="NAME=EVAL_DIR")
     rep.add_argument("--out", type=Path, required=True, help="report directory")
@@ -211,6 +229,9 @@ def main(argv=None) -> int:
         value = getattr(args, name, None)
         if value is not None and not 1 <= value <= 64:
             parser.error(f"--{name.replace('_', '-')} {value}: expected 1..64")
+    scale = getattr(args, "horizon_scale", 1.0)
+    if not (math.isfinite(scale) and 0.1 <= scale <= 10.0):
+        parser.error(f"--horizon-scale {scale}: expected 0.1..10")
     return {"operator": _operator, "collect": _collect, "evaluate": _evaluate,
             "report": _report}[args.command](args)  # fmt: skip
 
