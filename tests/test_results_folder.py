@@ -136,7 +136,13 @@ def test_eval_is_refused_until_the_models_and_object_ratio_are_committed(repo, c
     out = capsys.readouterr().out
     assert "--policy results/wo_test/models/mlp-wo-s16-e600.pt" in out
     assert "--seed 0 --trials 5" in out
+    assert "--out results/wo_test/table1_e600\n" in out
     assert "reach_error/e600 --force" in out
+    # Another evaluation seed writes beside the seed-0 table, never over it.
+    assert main(["eval", *ARGS, "--eval-seed", "3", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "--seed 3 --trials 5" in out and "--out results/wo_test/table1_e600_eval3\n" in out
+    assert "failure_classes_e600_eval3.json" in out and "reach_error/e600_eval3 --force" in out
 
 
 @pytest.mark.parametrize(

@@ -17,8 +17,9 @@ Stages, in the order a folder runs them:
   ``bilateral-average``) of each run to ``models/VARIANT-sSEED-eEPOCHS.pt`` and their object
   ratio (``tools/research/image_reliance.py``) to ``object_ratio/prediction_eEPOCHS.json``;
   commit both before ``eval``.
-- ``eval``: Table I's 11 positions x ``--trials`` at ``--eval-seed`` (``bilateral-eval``),
-  then ``tools/research/failure_classes.py`` and ``tools/research/reach_error.py`` on the
+- ``eval``: Table I's 11 positions x ``--trials`` at ``--eval-seed`` (``bilateral-eval``)
+  into ``table1_eEPOCHS`` (``table1_eEPOCHS_evalSEED`` at a seed other than 0), then
+  ``tools/research/failure_classes.py`` and ``tools/research/reach_error.py`` on the
   rollouts. Refused until the averages and their object ratio are committed, so the rollouts
   cannot be seen before the rollout-free figures are on record.
 - ``validate``: the averages at the training positions (``bilateral-select``).
@@ -90,6 +91,12 @@ class Folder:
     def tail_epochs(self) -> list[int]:
         """The epochs the tail average takes: the last ``tail`` epochs every ``every``."""
         return list(range(self.epochs - self.tail, self.epochs + 1, self.every))
+
+    @property
+    def eval_suffix(self) -> str:
+        """What names this evaluation's outputs: ``eEPOCHS`` at evaluation seed 0, with
+        ``_evalSEED`` after it at another seed (so one seed's table never overwrites another's)."""
+        return f"e{self.epochs}" + (f"_eval{self.eval_seed}" if self.eval_seed else "")
 
     @property
     def object_ratio(self) -> Path:
@@ -239,7 +246,7 @@ def evaluate(f: Folder, dry_run: bool) -> None:
     for path in [*(f.model(s) for s in f.seeds), f.object_ratio]:
         if not _committed(path):
             raise FolderError(f"{path} is not committed: commit it before the rollouts")
-    table = f.folder / f"table1_e{f.epochs}"
+    table = f.folder / f"table1_{f.eval_suffix}"
     _run(
         [
             _script("bilateral-eval"),
@@ -264,7 +271,7 @@ def evaluate(f: Folder, dry_run: bool) -> None:
         if not dry_run:
             for index, target in enumerate(named):
                 shutil.copytree(table / "rollouts" / f"model{index}", target)
-        classes = f.folder / f"failure_classes_e{f.epochs}.json"
+        classes = f.folder / f"failure_classes_{f.eval_suffix}.json"
         if not dry_run:
             classes.unlink(missing_ok=True)
         _run(
@@ -283,7 +290,7 @@ def evaluate(f: Folder, dry_run: bool) -> None:
                 "tools/research/reach_error.py",
                 *map(str, named),
                 "--out",
-                str(f.folder / "reach_error" / f"e{f.epochs}"),
+                str(f.folder / "reach_error" / f.eval_suffix),
                 "--force",
             ],
             dry_run,
