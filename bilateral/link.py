@@ -155,6 +155,9 @@ class Link:
 
 #: Who receives what each sender sends.
 PEER = {LEADER: FOLLOWER, FOLLOWER: LEADER, POLICY: FOLLOWER}
+#: Refusal reason: a classic message abandoned with parts missing when a part of another
+#: message of its sender arrived (a part lost, or parts reordered by jitter).
+INCOMPLETE = "incomplete message"
 
 
 class LocalLink(Link):
@@ -278,6 +281,8 @@ class CanLink(Link):
         sender, seq, part, signals, raw = decoded
         pending = self._parts.setdefault((receiver, sender), {})
         if pending.get("seq") != seq:
+            if len(pending) > 1:
+                stats.reject(INCOMPLETE)
             pending.clear()
             pending["seq"] = seq
         pending[part] = (signals, raw)

@@ -19,7 +19,7 @@ from bilateral.acceptance import (
 )
 from bilateral.codec import BASE_ID, FOLLOWER, LEADER, POLICY, STALE, FrameCodec, LinkStats, Message
 from bilateral.faults import Faults, FaultyLink
-from bilateral.link import CanLink, LocalLink
+from bilateral.link import INCOMPLETE, CanLink, LocalLink
 from bilateral.session import BUS_ERROR, STALE_COMMAND, BilateralSession, Watchdog
 from bilateral.task import START_POSE
 
@@ -203,6 +203,21 @@ def test_parts_of_two_messages_never_make_one_command():
         link.send_raw(LEADER, arbitration_id, data, fd=False)
     assert link.receive(FOLLOWER, 12) is None
     assert link.stats[FOLLOWER].rejected == {"error or remote frame": 1, "bad message crc": 1}
+    link.close()
+
+
+def test_a_classic_message_left_incomplete_is_counted_when_the_next_one_starts():
+    """Half of one message, then the whole next one: the next is applied, the first counted."""
+    codec = FrameCodec(False)
+    first = codec.encode(Message(LEADER, 3, 10, VALUES))
+    second = codec.encode(Message(LEADER, 4, 12, -VALUES))
+    link = CanLink("virtual", _channel(), fd=False)
+    for arbitration_id, data in [*first[:5], *second]:
+        link.send_raw(LEADER, arbitration_id, data, fd=False)
+    msg = link.receive(FOLLOWER, 12)
+    assert msg is not None and msg.tick == 12
+    assert np.allclose(msg.values, -VALUES, atol=1e-3)
+    assert link.stats[FOLLOWER].rejected == {INCOMPLETE: 1}
     link.close()
 
 
