@@ -254,3 +254,29 @@ def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, caps
     assert rollout_steps(595, 1.5) == 893 and rollout_steps(595, 1.0) == 595
     with pytest.raises(ValueError, match="horizon scale nan"):
         rollout_steps(595, float("nan"))
+
+
+def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
+    """Success per height and the failure figures, from success.json's rows: a rollout over
+    3 F* (9 N) and one that never touched (< 0.5 N) are counted once each."""
+    import json
+
+    from tools.wipe import _summary
+    from tools.wipe import main as wipe
+
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    rows = []
+    for i, height in enumerate(EVAL_HEIGHTS):
+        peak = {0: 0.2, 1: 9.5}.get(i, 4.0)  # height 0 untouched, height 1 over 3 F*
+        rows.append({"height_m": height, "seed": i, "success": i >= 2, "erased_fraction": 0.5,
+                     "peak_force_n": peak, "rms_force_error_n": 2.0, "no_contact_fraction": 0.25,
+                     "mean_stroke_force_n": 3.0 + 0.1 * i})  # 0.1 N a 0.5 cm step  # fmt: skip
+    (tmp_path / "eval").mkdir()
+    summary = {"policy": "p.pt", **_summary(rows, 1), "rollouts": rows}
+    (tmp_path / "eval" / "success.json").write_text(json.dumps(summary))
+    (tmp_path / "eval" / "rollouts").mkdir()
+    assert wipe(["report", "--eval", f"b={tmp_path / 'eval'}", "--out", str(tmp_path / "r")]) == 0
+    table = (tmp_path / "r" / "table.md").read_text().splitlines()
+    assert table[2] == "| b (eval) | 0 | 0 | " + " | ".join(["100"] * 9) + " | 81.8 | +0.20 |"
+    assert table[-1] == "| b (eval) | 0.50 | 1 | 1 | 2.0 | 0.25 |"
+    assert (tmp_path / "r" / "force_by_height.png").stat().st_size > 0

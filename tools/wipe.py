@@ -27,8 +27,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 import numpy as np  # noqa: E402
 
 from bilateral.storage import write_json_atomic  # noqa: E402
+from bilateral.wipe_task import TARGET_FORCE_N  # noqa: E402
 from sim.wipe import DEMO_HEIGHTS, EVAL_HEIGHTS, force_height_slope  # noqa: E402
 
+#: A rollout whose peak normal force stays under this never touched the pad [N].
+UNTOUCHED_PEAK_N = 0.5
 #: Evaluation seeds: trial t at height index i (distinct from every demonstration's seed).
 EVAL_SEED_BASE = 50_000
 
@@ -144,6 +147,19 @@ def _summary(rows: list[dict], trials: int) -> dict:
     }
 
 
+def _failure_figures(rows: list[dict]) -> str:
+    """Over an evaluation's rollouts: mean ink erased, rollouts over 3 F*, rollouts that never
+    touch, mean RMS force error [N], mean share of the stroke without contact."""
+    over = sum(r["peak_force_n"] > 3 * TARGET_FORCE_N for r in rows)
+    untouched = sum(r["peak_force_n"] < UNTOUCHED_PEAK_N for r in rows)
+    mean = {k: np.mean([r[k] for r in rows])
+            for k in ("erased_fraction", "rms_force_error_n", "no_contact_fraction")}  # fmt: skip
+    return (
+        f"{mean['erased_fraction']:.2f} | {over} | {untouched} | "
+        f"{mean['rms_force_error_n']:.1f} | {mean['no_contact_fraction']:.2f}"
+    )
+
+
 def _report(args) -> int:
     import matplotlib
 
@@ -160,6 +176,9 @@ def _report(args) -> int:
     heights = [f"{h * 100:+.1f}" for h in EVAL_HEIGHTS]
     lines = ["| policy (seed) | " + " | ".join(heights) + " | mean | slope [N/cm] |",
              "|---" * (len(heights) + 3) + "|"]  # fmt: skip
+    figures = ["", "| policy (seed) | ink erased (mean) | rollouts over 3 F* | rollouts never "
+               f"touching (peak < {UNTOUCHED_PEAK_N} N) | RMS force error [N] | stroke without "
+               "contact |", "|---|---|---|---|---|---|"]  # fmt: skip
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), sharey=True, squeeze=False)
     for col, (name, paths) in enumerate(runs.items()):
         for path in paths:
@@ -168,6 +187,7 @@ def _report(args) -> int:
             lines.append(f"| {name} ({path.name}) | " + " | ".join(f"{c:.0f}" for c in cells)
                          + f" | {100 * s['success_rate']:.1f} | "
                          f"{s['force_height_slope_n_per_cm']:+.2f} |")  # fmt: skip
+            figures.append(f"| {name} ({path.name}) | " + _failure_figures(s["rollouts"]) + " |")
         ax = axes[0, col]
         rows = [json.loads(p.read_text()) for p in sorted((paths[0] / "rollouts").glob("*.json"))]
         cmap = plt.get_cmap("viridis")
@@ -186,6 +206,7 @@ def _report(args) -> int:
     axes[0, -1].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     fig.savefig(args.out / "force_by_height.png", dpi=110)
+    lines += figures
     (args.out / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
