@@ -1,6 +1,7 @@
-"""Every claim's evidence can be found: the relative links of the user documents resolve, and
-each `results/NAME` that a document, tool or module cites is either at the tip or has its row in
-the index of results/README.md (which says at which commit a removed folder is whole)."""
+"""Every claim's evidence can be found: the relative links of the user documents resolve (to a
+heading where they name one), and each `results/NAME` that a document, tool or module cites is
+either at the tip or has its row in the index of results/README.md (which says at which commit
+a removed folder is whole)."""
 
 import re
 from pathlib import Path
@@ -44,14 +45,44 @@ def indexed_folders() -> set[str]:
     return set(re.findall(r"^\| `([A-Za-z0-9_]+)` \|", text, flags=re.MULTILINE))
 
 
+def heading_anchors(path: Path) -> set[str]:
+    """The anchors GitHub gives a Markdown file's headings (outside code blocks)."""
+    anchors, fenced = set(), False
+    for line in path.read_text().splitlines():
+        if line.startswith("```"):
+            fenced = not fenced
+        match = None if fenced else re.match(r"#{1,6} (.+)", line)
+        if match:
+            text = re.sub(r"[^\w\- ]", "", match.group(1).strip().lower())
+            anchors.add(text.replace(" ", "-"))
+    return anchors
+
+
+def test_heading_anchors_follow_github(tmp_path):
+    doc = tmp_path / "doc.md"
+    doc.write_text(
+        "# Benchmarks\n## The demo's history\n### Chunked (family `chunked`, `cpu` preset)\n"
+        "```sh\n# a shell comment, not a heading\n```\n"
+    )
+    assert heading_anchors(doc) == {
+        "benchmarks",
+        "the-demos-history",
+        "chunked-family-chunked-cpu-preset",
+    }
+
+
 def test_every_relative_link_of_the_documents_resolves():
     broken = []
     for doc in DOCUMENTS:
         for target in LINK.findall(doc.read_text()):
-            if re.match(r"[a-z]+:", target) or target.startswith("#"):
+            if re.match(r"[a-z]+:", target):
                 continue
-            if not (doc.parent / target.split("#")[0]).exists():
+            name, _, anchor = target.partition("#")
+            path = doc.parent / name if name else doc
+            if not path.exists():
                 broken.append(f"{doc.relative_to(ROOT)}: {target}")
+            elif anchor and path.suffix == ".md" and anchor not in heading_anchors(path):
+                broken.append(f"{doc.relative_to(ROOT)}: {target} (no such heading)")
     assert broken == []
 
 
