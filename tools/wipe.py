@@ -203,7 +203,8 @@ def _report(args) -> int:
         ax.set_title(f"{name} ({paths[0].name})")
         ax.set_xlabel("time [s]")
     axes[0, 0].set_ylabel("normal force on the pad [N] (mean of the trials)")
-    axes[0, -1].legend(fontsize=6, ncol=2)
+    if axes[0, -1].get_legend_handles_labels()[0]:  # an evaluation without force traces has none
+        axes[0, -1].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     fig.savefig(args.out / "force_by_height.png", dpi=110)
     lines += figures
