@@ -242,6 +242,6 @@ def test_soak_tool_reports_the_run(tmp_path):
     assert report["episodes"] == 1 and report["nan_values"] == 0
     assert report["success_rate"] == 1.0 and report["max_torque_over_clip"] <= 1.0
     assert report["link_trip_events"][LINK_TIMEOUT] == 2  # the outage, on both sides
-    assert report["frames_rejected"][STALE] > 0  # the jitter reordered frames
+    assert report["messages_rejected"][STALE] > 0  # the jitter reordered messages
     again = subprocess.run(args, capture_output=True, text=True)
     assert again.returncode == 2 and "exists" in again.stderr  # never overwritten

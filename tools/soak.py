@@ -4,11 +4,12 @@
 
 Every episode is a full teleoperated pick-and-place (the simulated operator, a fresh grid
 position and seed each time) in one long-lived session over CAN-FD (or classic CAN at 250 Hz,
-``--classic``) on python-can's ``virtual`` bus, with delay, jitter, frame loss and one outage per
-episode (relative to its start). The
+``--classic``) on python-can's ``virtual`` bus, with delay, jitter, message loss and one outage
+per episode (relative to its start); the faults act on whole messages (a classic message is ten
+frames), so the counts below are of messages. The
 watchdog re-arms link trips unattended (``rearm_after``), as an unattended run would. Reported
 (JSON and a summary on stdout): episodes, success rate, NaN count in the recorded signals,
-largest |torque| / clip, safety trips by reason, link timeouts and stale commands, frames
+largest |torque| / clip, safety trips by reason, link timeouts and stale commands, messages
 rejected by reason (stale or reordered, bad crc, ...), resyncs and bus errors, the applied
 command's largest age, and the process's memory growth (resident set size, first episode ->
 last). Progress every episode.
@@ -125,9 +126,9 @@ def soak(
         "max_torque_over_clip": worst,
         "safety_trips_by_reason": trips,
         "link_trip_events": link_trips,
-        "frames_rejected": rejected,
-        "frames_sent": sum(stats[str(s)]["sent"] for s in (LEADER, FOLLOWER)),
-        "frames_dropped_by_faults": sum(
+        "messages_rejected": rejected,
+        "messages_sent": sum(stats[str(s)]["sent"] for s in (LEADER, FOLLOWER)),
+        "messages_dropped_by_faults": sum(
             stats[str(s)]["dropped"] + stats[str(s)]["outage_dropped"] for s in (LEADER, FOLLOWER)
         ),
         "resyncs": sum(stats[str(s)]["resyncs"] for s in (LEADER, FOLLOWER)),
