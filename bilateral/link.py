@@ -156,7 +156,7 @@ class Link:
 #: Who receives what each sender sends.
 PEER = {LEADER: FOLLOWER, FOLLOWER: LEADER, POLICY: FOLLOWER}
 #: Refusal reason: a classic message abandoned with parts missing when a part of another
-#: message of its sender arrived (a part lost, or parts reordered by jitter).
+#: message of its sender arrived (a part lost or corrupted on the bus).
 INCOMPLETE = "incomplete message"
 
 
