@@ -101,6 +101,7 @@ class LinkStats:
     rejected: dict = field(default_factory=dict)
     dropped: int = 0  # by fault injection
     outage_dropped: int = 0
+    frames_lost: int = 0  # single CAN frames lost by fault injection (Faults.frame_loss)
     resyncs: int = 0  # a sender's new epoch adopted (restart or new episode)
     bus_errors: int = 0
     max_age_ticks: int = 0  # oldest accepted message (receive tick - send tick)
@@ -122,6 +123,7 @@ class LinkStats:
             "rejected": dict(self.rejected),
             "dropped": self.dropped,
             "outage_dropped": self.outage_dropped,
+            "frames_lost": self.frames_lost,
             "resyncs": self.resyncs,
             "bus_errors": self.bus_errors,
             "age_ticks": {

@@ -1,4 +1,5 @@
-"""Seeded fault injection on any link: fixed delay, jitter, frame loss and outages."""
+"""Seeded fault injection on any link: fixed delay, jitter, message loss and outages, and on a
+CAN link the loss of single frames (one part of a classic message)."""
 
 from __future__ import annotations
 
@@ -15,22 +16,39 @@ from robot_model.timing import CONTROL_PERIOD_S
 
 @dataclass
 class Faults:
-    """Seeded fault injection on a link (ms and s; loss as a fraction 0..1)."""
+    """Seeded fault injection on a link (ms and s; losses as fractions 0..1).
+
+    ``loss`` drops whole messages before they reach the bus; ``frame_loss`` drops single CAN
+    frames on it (a CAN link only): on CAN-FD a message is one frame, on classic CAN one of
+    its ten parts, so the receiver is left with an incomplete message."""
 
     delay_ms: float = 0.0
     jitter_ms: float = 0.0
     loss: float = 0.0
     outages: tuple[tuple[float, float], ...] = ()  # (start s, duration s)
     seed: int = 0
+    frame_loss: float = 0.0
+
+    def injects(self) -> bool:
+        """Whether any fault is configured (none: the link is used bare)."""
+        return bool(self.delay_ms or self.jitter_ms or self.loss or self.outages or self.frame_loss)
 
     def validate(self) -> None:
-        numbers = (self.delay_ms, self.jitter_ms, self.loss, *(x for o in self.outages for x in o))
+        numbers = (
+            self.delay_ms,
+            self.jitter_ms,
+            self.loss,
+            self.frame_loss,
+            *(x for o in self.outages for x in o),
+        )
         if not all(math.isfinite(x) for x in numbers):
             raise ValueError(f"fault parameters must be finite, got {self}")
         if self.delay_ms < 0 or self.jitter_ms < 0:
             raise ValueError("delay and jitter must be >= 0 ms")
         if not 0.0 <= self.loss < 1.0:
             raise ValueError(f"loss must be a fraction in [0, 1), got {self.loss}")
+        if not 0.0 <= self.frame_loss < 1.0:
+            raise ValueError(f"frame loss must be a fraction in [0, 1), got {self.frame_loss}")
         for start, duration in self.outages:
             if start < 0 or duration <= 0:
                 raise ValueError(f"outage ({start}, {duration}): start >= 0 s, duration > 0 s")
@@ -42,12 +60,21 @@ class FaultyLink(Link):
     Messages are stamped by the inner link before they are delayed, so jitter really reorders
     them and the receiver's freshness check sees it. Outage times are relative to the start of
     the episode (the session's tick restarts at every reset), so an outage recurs in every
-    episode of a run; :meth:`reset` drops the messages still delayed."""
+    episode of a run; :meth:`reset` drops the messages still delayed. Frame loss draws from
+    its own seeded stream, so adding it leaves the message faults of a seed as they were."""
 
     def __init__(self, inner: Link, faults: Faults, tick_s: float = CONTROL_PERIOD_S) -> None:
         faults.validate()
         self.inner, self.faults, self.tick_s = inner, faults, tick_s
         self._rng = np.random.default_rng(faults.seed)
+        if faults.frame_loss:
+            if not hasattr(inner, "lose_frame"):
+                raise ValueError(
+                    f"frame loss acts on CAN frames; {type(inner).__name__} has none "
+                    "(use a CAN link)"
+                )
+            frame_rng = np.random.default_rng([faults.seed, 1])
+            inner.lose_frame = lambda: frame_rng.random() < faults.frame_loss
         self._queue: deque = deque()
         self.stats = inner.stats
         self.acceptance = inner.acceptance

@@ -24,6 +24,7 @@ state, raises :class:`BusError` (the session puts both sides into the safe state
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +218,8 @@ class CanLink(Link):
         self._sender_bus = {LEADER: LEADER, FOLLOWER: FOLLOWER, POLICY: LEADER}
         #: Classic CAN reassembly, keyed by (receiver, sender): parts of two senders never mix.
         self._parts: dict[tuple[int, int], dict] = {}
+        #: Fault injection (bilateral.faults): ``lose_frame()`` true drops the frame being sent.
+        self.lose_frame: Callable[[], bool] | None = None
 
     def _bus_error(self, side: int, what: str, exc: Exception) -> BusError:
         self.stats[side].bus_errors += 1
@@ -226,6 +229,9 @@ class CanLink(Link):
         side = self._sender_bus[msg.sender]
         bus = self._bus[side]
         for arbitration_id, data in self.codec.encode(msg):
+            if self.lose_frame is not None and self.lose_frame():
+                self.stats[PEER[msg.sender]].frames_lost += 1
+                continue
             frame = self._can.Message(
                 timestamp=max(msg.tick, 0) * CONTROL_PERIOD_S,
                 arbitration_id=arbitration_id,

@@ -43,9 +43,7 @@ def make_link(
         link = CanLink(interface, channel, fd, can_log, session=session, allowed=allowed)
     else:
         raise ValueError(f"unknown link {kind!r}; expected 'local' or 'can'")
-    if faults is not None and (
-        faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages
-    ):
+    if faults is not None and faults.injects():
         link = FaultyLink(link, faults)
     return link
 
@@ -70,11 +68,20 @@ def add_link_arguments(parser) -> None:
     group.add_argument(
         "--classic",
         action="store_true",
-        help="classic CAN frames (8 per message, sent at 250 Hz) instead of CAN-FD",
+        help="classic CAN frames (10 per message, sent at 250 Hz) instead of CAN-FD",
     )
     group.add_argument("--delay-ms", type=float, default=0.0, help="one-way delay [ms]")
     group.add_argument("--jitter-ms", type=float, default=0.0, help="+- uniform jitter [ms]")
-    group.add_argument("--loss", type=float, default=0.0, help="frame loss [%%]")
+    group.add_argument(
+        "--loss", type=float, default=0.0, help="loss of whole messages [%%] (default 0)"
+    )
+    group.add_argument(
+        "--frame-loss",
+        type=float,
+        default=0.0,
+        help="loss of single CAN frames on the bus [%%] (default 0; needs --link can): with "
+        "--classic one of a message's 10 parts, which leaves it incomplete",
+    )
     group.add_argument(
         "--outage",
         type=float,
@@ -144,8 +151,11 @@ def check_link_arguments(args, parser) -> None:
         if not (math.isfinite(start) and math.isfinite(duration)) or start < 0 or duration <= 0:
             parser.error(f"--outage {start} {duration}: expected a finite start >= 0 s and "
                          "duration > 0 s")  # fmt: skip
-    if not 0.0 <= args.loss < 100.0 or not math.isfinite(args.loss):
-        parser.error(f"--loss {args.loss}: expected a percentage in [0, 100)")
+    for flag, value in (("--loss", args.loss), ("--frame-loss", args.frame_loss)):
+        if not 0.0 <= value < 100.0 or not math.isfinite(value):
+            parser.error(f"{flag} {value}: expected a percentage in [0, 100)")
+    if args.frame_loss and args.link != "can":
+        parser.error("--frame-loss drops CAN frames: it needs --link can")
     if not 0 <= args.session_id <= 255:
         parser.error(f"--session-id {args.session_id}: expected 0..255")
     if args.fault_seed < 0:
@@ -166,6 +176,7 @@ def link_from_args(args, parser, mode: str = "teleoperation") -> tuple[Link | No
         args.loss / 100.0,
         tuple((float(a), float(b)) for a, b in args.outage),
         args.fault_seed,
+        args.frame_loss / 100.0,
     )
     try:
         faults.validate()
@@ -176,7 +187,7 @@ def link_from_args(args, parser, mode: str = "teleoperation") -> tuple[Link | No
         )
     except ValueError as exc:
         parser.error(str(exc))
-    injected = bool(faults.delay_ms or faults.jitter_ms or faults.loss or faults.outages)
+    injected = faults.injects()
     can_log = getattr(args, "can_log", None)
     if can_log is not None:
         if args.link != "can":
@@ -210,18 +221,21 @@ def link_spec(args, parser) -> dict | None:
     if link is None:
         return None
     link.close()
+    faults = {
+        "delay_ms": args.delay_ms,
+        "jitter_ms": args.jitter_ms,
+        "loss": args.loss / 100.0,
+        "outages": [list(map(float, o)) for o in args.outage],
+        "seed": args.fault_seed,
+    }
+    if args.frame_loss:  # absent when off: cached rollouts from before it stay resumable
+        faults["frame_loss"] = args.frame_loss / 100.0
     return {
         "kind": args.link,
         "interface": args.can_interface,
         "fd": not args.classic,
         "session": args.session_id,
-        "faults": {
-            "delay_ms": args.delay_ms,
-            "jitter_ms": args.jitter_ms,
-            "loss": args.loss / 100.0,
-            "outages": [list(map(float, o)) for o in args.outage],
-            "seed": args.fault_seed,
-        },
+        "faults": faults,
         "watchdog": [watchdog.timeout_ticks, watchdog.rearm_after, watchdog.max_age_ticks],
     }
 

@@ -26,7 +26,8 @@ FORCE = ["bilateral-replay", "bilateral-train", "bilateral-run", "bilateral-eval
 NO_PROGRESS = ["bilateral-collect", "bilateral-train", "bilateral-eval", "bilateral-select",
                "bilateral-attribution", "bilateral-export"]  # fmt: skip
 VIDEO_PATH = ["bilateral-replay", "bilateral-run"]
-RUN_OPTIONS = ["--interpolate", "--link", "--delay-ms", "--outage", "--watchdog-ms", "--max-age-ms"]
+RUN_OPTIONS = ["--interpolate", "--link", "--delay-ms", "--frame-loss", "--outage", "--watchdog-ms",
+               "--max-age-ms"]  # fmt: skip
 
 
 def _help(command: str) -> str:

@@ -5,8 +5,10 @@
 Every episode is a full teleoperated pick-and-place (the simulated operator, a fresh grid
 position and seed each time) in one long-lived session over CAN-FD (or classic CAN at 250 Hz,
 ``--classic``) on python-can's ``virtual`` bus, with delay, jitter, message loss and one outage
-per episode (relative to its start); the faults act on whole messages (a classic message is ten
-frames), so the counts below are of messages. The
+per episode (relative to its start); these act on whole messages (a classic message is ten
+frames), so the counts below are of messages. ``--frame-loss`` also drops single frames on the
+bus (with ``--classic``, one part of a message, which the receiver counts as an incomplete
+message); those are counted as frames. The
 watchdog re-arms link trips unattended (``rearm_after``), as an unattended run would. Reported
 (JSON and a summary on stdout): episodes, success rate, NaN count in the recorded signals,
 largest |torque| / clip, safety trips by reason, link timeouts and stale commands, messages
@@ -131,6 +133,7 @@ def soak(
         "messages_dropped_by_faults": sum(
             stats[str(s)]["dropped"] + stats[str(s)]["outage_dropped"] for s in (LEADER, FOLLOWER)
         ),
+        "frames_lost_by_faults": sum(stats[str(s)]["frames_lost"] for s in (LEADER, FOLLOWER)),
         "resyncs": sum(stats[str(s)]["resyncs"] for s in (LEADER, FOLLOWER)),
         "bus_errors": sum(stats[str(s)]["bus_errors"] for s in (LEADER, FOLLOWER)),
         "max_command_age_ticks": int(max_age),
@@ -146,7 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write the report here (never overwritten)")
     parser.add_argument("--delay-ms", type=float, default=4.0, help="one-way delay (default 4)")
     parser.add_argument("--jitter-ms", type=float, default=3.0, help="+- jitter (default 3)")
-    parser.add_argument("--loss", type=float, default=2.0, help="frame loss [%%] (default 2)")
+    parser.add_argument("--loss", type=float, default=2.0, help="message loss [%%] (default 2)")
+    parser.add_argument(
+        "--frame-loss",
+        type=float,
+        default=0.0,
+        help="loss of single CAN frames [%%] (default 0): with --classic, one part of a message",
+    )
     parser.add_argument(
         "--outage",
         type=float,
@@ -173,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         "loss": args.loss / 100.0,
         "outages": (tuple(args.outage),),
     }
+    if args.frame_loss:
+        faults["frame_loss"] = args.frame_loss / 100.0
     try:
         from bilateral.faults import Faults
 
