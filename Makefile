@@ -2,6 +2,9 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
+# Test processes (pytest-xdist, whole files per process so module fixtures are built once);
+# `make test TEST_WORKERS=0` runs the suite in this process alone.
+TEST_WORKERS ?= 2
 
 .PHONY: demo test lint format bench setup clean
 
@@ -12,7 +15,7 @@ demo: setup
 	$(PY) tools/demo.py --out runs
 
 test: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: setup
 	$(VENV)/bin/ruff check .
