@@ -11,8 +11,15 @@ have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
 have_lib 'libEGL.so.1' || need_pkgs+=(libegl1)
 have_lib 'libGL.so.1' || need_pkgs+=(libgl1)
 have_lib 'libgbm.so.1' || need_pkgs+=(libgbm1)
-ls /usr/lib/*/dri/swrast_dri.so /usr/lib/*/dri/llvmpipe_dri.so /usr/lib/*/dri/libdril_dri.so \
-    >/dev/null 2>&1 || need_pkgs+=(libgl1-mesa-dri)
+# Mesa's software rasteriser: any one of its driver files will do (names differ by release).
+have_dri() {
+    local f
+    for f in /usr/lib/*/dri/swrast_dri.so /usr/lib/*/dri/llvmpipe_dri.so /usr/lib/*/dri/libdril_dri.so; do
+        [ -e "$f" ] && return 0
+    done
+    return 1
+}
+have_dri || need_pkgs+=(libgl1-mesa-dri)
 have_lib 'libEGL_mesa.so.0' || need_pkgs+=(libegl-mesa0)
 if [ ${#need_pkgs[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
