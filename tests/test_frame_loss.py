@@ -134,3 +134,20 @@ def test_a_classic_soak_with_lost_frames_lifts_and_counts_them(tmp_path):
     lost, sent = report["frames_lost_by_faults"], report["messages_sent"] * CLASSIC_PARTS
     assert 0.005 < lost / sent < 0.015
     assert report["messages_rejected"][INCOMPLETE] > 0.5 * lost
+
+
+def test_evaluation_workers_build_the_frame_loss_they_were_given():
+    """bilateral-eval hands its workers the link as data (link_spec): frame loss must travel."""
+    import argparse
+
+    from bilateral.link_cli import add_link_arguments, link_from_spec, link_spec
+
+    parser = argparse.ArgumentParser()
+    add_link_arguments(parser)
+    spec = link_spec(parser.parse_args(["--link", "can", "--frame-loss", "2"]), parser)
+    assert spec["faults"]["frame_loss"] == pytest.approx(0.02)
+    link, _ = link_from_spec(spec)
+    assert isinstance(link, FaultyLink) and link.inner.lose_frame is not None
+    link.close()
+    plain = link_spec(parser.parse_args(["--link", "can", "--loss", "2"]), parser)
+    assert "frame_loss" not in plain["faults"]  # cached rollouts from before stay resumable
