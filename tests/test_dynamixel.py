@@ -138,6 +138,7 @@ FAULT_AT = 400
         ("bad_crc", 20, SERVO_COMMUNICATION, 5),
         ("silent", 1, SERVO_COMMUNICATION, 5),
         ("late", 2, None, None),
+        ("stray", 3, None, None),  # another read's late answer first: skipped, not decoded
         ("overload", 1, SERVO_HARDWARE_ERROR, 2),  # the alert bit of the next reply
         ("brownout", 1, SERVO_HARDWARE_ERROR, 51),  # found by the torque-enable status read
         ("watchdog", 1, SERVO_HARDWARE_ERROR, 51),
@@ -159,6 +160,8 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
             assert follower and follower[0][1] == reason, follower
             assert 0 <= follower[0][0] - FAULT_AT <= max_ticks_to_trip, follower
             assert [arm for _, arm, _ in trips] == [1]  # the leader keeps going
+        if kind == "stray":
+            assert arms.counts["stray_replies"] == emu.buses[1].counts["stray"] >= 2
         if kind == "overload":
             port, ph = arms.ports[1], arms.ph
             assert arms.hardware_errors == {(1, 5): tb.HW_OVERLOAD}

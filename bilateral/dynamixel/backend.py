@@ -113,7 +113,13 @@ class DynamixelArms:
         self.velocity = np.zeros((2, spec.N_JOINTS))
         self.current_units = np.zeros((2, spec.N_JOINTS))
         self.missed = np.zeros(2, dtype=int)
-        self.counts = {"reads": 0, "missed_reads": 0, "alerts": 0, "health_reads": 0}
+        self.counts = {
+            "reads": 0,
+            "missed_reads": 0,
+            "alerts": 0,
+            "health_reads": 0,
+            "stray_replies": 0,
+        }
         self.hardware_errors: dict[tuple[int, int], int] = {}
         #: Servos found without torque or with an expired watchdog: (arm, id) -> what.
         self.status_faults: dict[tuple[int, int], str] = {}
@@ -221,6 +227,22 @@ class DynamixelArms:
         self.clock.start()
 
     # ------------------------------------------------------------------------------ the tick
+    def _reply(self, port, servo_id: int, length: int) -> tuple[bytes, int] | None:
+        """The status packet of ``servo_id`` carrying ``length`` bytes of data: (data, error
+        byte), or None when none arrives before the request's timeout. The SDK's ``readRx``
+        takes any status packet of the right ID; a late answer to an earlier read of another
+        length (a status or health read) would then be decoded as these registers. Such a
+        packet is skipped and counted (``stray_replies``)."""
+        while True:
+            packet, comm = self.ph.rxPacket(port, False)
+            if comm != self.sdk.COMM_SUCCESS:
+                port.is_using = False
+                return None
+            n_data = (packet[5] | packet[6] << 8) - 4  # LENGTH: instruction, error, data, CRC
+            if packet[4] == servo_id and n_data == length:
+                return bytes(packet[9 : 9 + length]), packet[8]
+            self.counts["stray_replies"] += 1
+
     def _rx_arm(self, arm: int) -> bool:
         """Read the replies of arm's Sync Read; False when one is missing or corrupt. The alert
         bit of a reply latches a hardware-error read."""
@@ -236,11 +258,10 @@ class DynamixelArms:
         else:
             blocks = []
             for servo_id in tb.SERVO_IDS:
-                data, comm, error = self.ph.readRx(port, servo_id, tb.PRESENT_BLOCK[1])
-                if comm != self.sdk.COMM_SUCCESS:
-                    port.is_using = False
+                reply = self._reply(port, servo_id, tb.PRESENT_BLOCK[1])
+                if reply is None:
                     return False
-                d = bytes(data)
+                d, error = reply
                 blocks.append((tb.decode(d[0:2], False), tb.decode(d[2:6], False),
                                tb.decode(d[6:10], False), error))  # fmt: skip
         for j, (cur, vel, pos, error) in enumerate(blocks):
@@ -314,17 +335,20 @@ class DynamixelArms:
             group = self.sdk.GroupSyncRead(port, self.ph, address, length)
             for servo_id in tb.SERVO_IDS:
                 group.addParam(servo_id)
-            if group.txRxPacket() != self.sdk.COMM_SUCCESS:
+            if group.txPacket() != self.sdk.COMM_SUCCESS:
+                continue
+            replies = [self._reply(port, servo_id, length) for servo_id in tb.SERVO_IDS]
+            if any(r is None for r in replies):
                 continue  # a lost reply: the Sync Read of the next tick counts it
-            for j, servo_id in enumerate(tb.SERVO_IDS):
+            for j, (servo_id, (data, _)) in enumerate(zip(tb.SERVO_IDS, replies, strict=True)):
                 if watchdog:
-                    if group.getData(servo_id, 98, 1) == 255:
+                    if data[0] == 255:
                         self.status_faults[(arm, servo_id)] = "bus watchdog expired"
                         self._fault(arm, SERVO_HARDWARE_ERROR, (j,))
                     continue
-                if group.getData(servo_id, 70, 1):
+                if data[70 - 64]:
                     self._alert(arm, servo_id)
-                elif group.getData(servo_id, 64, 1) == 0:
+                elif data[64 - 64] == 0:
                     self.status_faults[(arm, servo_id)] = "torque off (brown-out or reset)"
                     self._fault(arm, SERVO_HARDWARE_ERROR, (j,))
 
@@ -333,9 +357,11 @@ class DynamixelArms:
         servo_id = tb.SERVO_IDS[k]
         low, high = self.config.voltage_range_v
         for arm, port in enumerate(self.ports):
-            data, comm, _ = self.ph.readTxRx(port, servo_id, *tb.HEALTH_BLOCK)
-            if comm != self.sdk.COMM_SUCCESS:
+            sent = self.ph.readTx(port, servo_id, *tb.HEALTH_BLOCK) == self.sdk.COMM_SUCCESS
+            reply = self._reply(port, servo_id, tb.HEALTH_BLOCK[1]) if sent else None
+            if reply is None:
                 continue  # counted by the next Sync Read if the servo is really gone
+            data = reply[0]
             self.counts["health_reads"] += 1
             volts = tb.decode(bytes(data[:2]), False) * tb.VOLTAGE_UNIT_V
             celsius = float(data[2])

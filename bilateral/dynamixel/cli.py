@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KIND:ARM:SERVO:START[:TICKS]",
-        help="inject a fault (kinds: drop late bad_crc silent overload brownout "
+        help="inject a fault (kinds: drop late bad_crc stray silent overload brownout "
         "watchdog; ARM 0 leader, 1 follower; START in physics ticks); repeatable",
     )
     serve.add_argument(

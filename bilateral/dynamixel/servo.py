@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from bilateral.dynamixel import protocol as pr
 from bilateral.dynamixel import table as tb
 
-FAULT_KINDS = ("drop", "late", "bad_crc", "silent", "overload", "brownout", "watchdog")
+FAULT_KINDS = (
+    "drop", "late", "bad_crc", "stray", "silent", "overload", "brownout", "watchdog",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -23,7 +25,9 @@ class Fault:
     """One injected fault on ``arm`` (0 leader, 1 follower), servo ``servo_id``, from the
     emulator's physics tick ``start_tick`` for ``ticks`` ticks.
 
-    drop: no reply; late: the reply ``late_ms`` late; bad_crc: a reply with a wrong CRC; silent:
+    drop: no reply; late: the reply ``late_ms`` late; bad_crc: a reply with a wrong CRC; stray:
+    the reply preceded by the servo's answer to another read (Torque Enable..Hardware Error
+    Status, 7 bytes), as a late answer to an earlier request reaches the host; silent:
     the servo never answers again; overload: Hardware Error Status overload, torque off, alert
     bit (until REBOOT); brownout: the servo's RAM back to power-on values (torque off); watchdog:
     the Bus Watchdog expires now."""
@@ -159,7 +163,9 @@ class ServoBus:
         self.faults = tuple(f for f in faults if f.arm == arm)
         self.tick = 0
         self.goal_written = False
-        self.counts = {"packets": 0, "replies": 0, "dropped": 0, "corrupted": 0, "late": 0}
+        self.counts = {
+            "packets": 0, "replies": 0, "dropped": 0, "corrupted": 0, "late": 0, "stray": 0,
+        }  # fmt: skip
 
     def apply_tick_faults(self) -> list[str]:
         """Start the faults due at this tick (overload, brownout, watchdog, silent)."""
@@ -198,6 +204,11 @@ class ServoBus:
             if f.kind == "late":
                 self.counts["late"] += 1
                 delay = f.late_ms * 1e-3
+            if f.kind == "stray" and len(data) != 7:
+                self.counts["stray"] += 1
+                stray = pr.status(servo.servo_id, servo.error_byte(), servo.read(64, 7)[1])
+                self.counts["replies"] += 1
+                return [(delay, stray + packet)]
         self.counts["replies"] += 1
         return [(delay, packet)]
 
