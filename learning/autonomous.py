@@ -25,14 +25,11 @@ from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.session import BUS_ERROR, LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
 from bilateral.storage import write_json_atomic
 from bilateral.task import START_POSE
-from controllers.hybrid import HybridController, pack_response, unpack_response
+from controllers.hybrid import pack_response, unpack_response
 from controllers.params import ControllerParams
 from learning.dataset import joint_features
-from learning.runner import PolicyRunner, command_guard
-from robot_model import spec
-from robot_model.dynamics import ArmDynamics
-
-INITIAL_JOINT_NOISE_RAD = 0.01  # +- per joint, seeded: trials are not copies
+from learning.follower_rig import follower_rig, perturbed_start
+from learning.runner import PolicyRunner
 
 
 @dataclass
@@ -79,18 +76,10 @@ def run_policy(
         )
     params = params or ControllerParams.preset("simulation")
     scene = Scene()
-    rng = np.random.default_rng(seed)
-    q0 = START_POSE + rng.uniform(-1.0, 1.0, 8) * INITIAL_JOINT_NOISE_RAD
-    q0[spec.LOCKED_JOINT] = 0.0
-    scene.reset(position, START_POSE, q0, perturbation_seed=seed)
-    follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
-    follower.reset(scene.measured_angles()[1:])
-    # The leader is gone in autonomous mode: hold it still at its start pose (gravity at that
-    # pose, computed once, plus a stiff PD on the encoder angles).
-    leader_gravity = ArmDynamics().gravity(START_POSE)
-    leader_kp = 0.5 * params.J * params.Kp
+    scene.reset(position, START_POSE, perturbed_start(START_POSE, seed), perturbation_seed=seed)
+    rig = follower_rig(scene.measured_angles(), START_POSE, params)
+    follower, guard = rig.follower, rig.guard
     camera = Camera(scene.model, "policy", 64)
-    guard = command_guard(params)
     runner = PolicyRunner(policy, state, image_lowpass_hz=image_lowpass_hz)
     runner.reset()
     steps = runner.steps
@@ -100,8 +89,7 @@ def run_policy(
     frames = np.zeros((steps, 64, 64, 3), np.uint8)
     predictions = np.zeros((steps, 24), np.float32)
     torque = np.zeros((2, 8))
-    cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
-    guard.reset(cmd[0])
+    cmd = rig.hold_command()
     start_theta = cmd[0].copy()
     max_tau, lifted, step = 0.0, False, 0
     link_events: list[dict] = []
@@ -153,7 +141,7 @@ def run_policy(
             theta_cmd = start_theta + (cmd[0] - start_theta) * u
         tau = follower.control(theta_cmd[None], applied[1][None], applied[2][None])
         torque[1] = tau[0]
-        torque[0] = leader_gravity + leader_kp * (START_POSE - measured[0])
+        torque[0] = rig.leader.torque(measured[0])
         max_tau = max(max_tau, float(np.max(np.abs(tau[0]) / params.torque_clip)))
         if video is not None and k % 20 == 0:
             video.add(scene.data)

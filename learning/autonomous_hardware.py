@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 
 from bilateral.recorder import TICKS_PER_FRAME
-from controllers.hybrid import HybridController, unpack_response
+from controllers.hybrid import unpack_response
 from controllers.params import ControllerParams
 from controllers.safety import CAMERA_STALLED
-from learning.runner import PolicyRunner, command_guard
+from learning.follower_rig import follower_rig
+from learning.runner import PolicyRunner
 from robot_model import spec
-from robot_model.dynamics import ArmDynamics
 from robot_model.timing import CONTROL_PERIOD_S
 
 HOLD_S = 0.5
@@ -41,17 +41,12 @@ def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None
     arms.open()
     try:
         start = arms.read()
-        follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
-        follower.reset(start[1:])
-        leader_start = start[0].copy()
-        leader_gravity = ArmDynamics().gravity(leader_start)
-        leader_kp = 0.5 * params.J * params.Kp
-        guard = command_guard(params)
+        rig = follower_rig(start, start[0], params)  # the leader holds where it stands
+        follower, guard = rig.follower, rig.guard
         runner.reset()
         frame = np.zeros((64, 64, 3), np.uint8)
         torque = np.zeros((2, spec.N_JOINTS))
-        cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
-        guard.reset(cmd[0])
+        cmd = rig.hold_command()
         step, k, camera_error = 0, 0, None
         measured = start
         for k in range(runner.steps * TICKS_PER_FRAME):
@@ -75,14 +70,14 @@ def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None
                     step += 1
             tau = follower.control(cmd[0][None], cmd[1][None], cmd[2][None])
             torque[1] = tau[0]
-            torque[0] = leader_gravity + leader_kp * (leader_start - measured[0])
+            torque[0] = rig.leader.torque(measured[0])
             arms.write(torque)
         follower.safety.emergency_stop(k)
         for _ in range(int(np.ceil(HOLD_S / CONTROL_PERIOD_S))):
             measured = arms.read()
             follower.observe(measured[1:])
             torque[1] = follower.control(cmd[0][None], np.zeros((1, 8)), np.zeros((1, 8)))[0]
-            torque[0] = leader_gravity + leader_kp * (leader_start - measured[0])
+            torque[0] = rig.leader.torque(measured[0])
             arms.write(torque)
     finally:
         arms.close()

@@ -18,12 +18,11 @@ import numpy as np
 
 from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.wipe_task import PARKED_OBJECT_XY, TARGET_FORCE_N
-from controllers.hybrid import HybridController, unpack_response
+from controllers.hybrid import unpack_response
 from controllers.params import ControllerParams
-from learning.autonomous import INITIAL_JOINT_NOISE_RAD
-from learning.runner import PolicyRunner, command_guard
+from learning.follower_rig import follower_rig, perturbed_start
+from learning.runner import PolicyRunner
 from robot_model import spec
-from robot_model.dynamics import ArmDynamics
 
 
 def policy_signals(state: dict) -> str:
@@ -67,29 +66,23 @@ def run_wipe_policy(
     scene = Scene(SceneConfig(wipe_pad=pad))
     offset = pad_offset(pad, seed)
     set_pad_height(scene, pad, height, offset)
-    rng = np.random.default_rng(seed)
     start = START_POSE.copy()
     start[spec.GRIPPER] = spec.LOWER_LIMIT[spec.GRIPPER]
-    q0 = start + rng.uniform(-1.0, 1.0, 8) * INITIAL_JOINT_NOISE_RAD
-    q0[spec.LOCKED_JOINT] = 0.0
+    q0 = perturbed_start(start, seed)
     q0[spec.GRIPPER] = start[spec.GRIPPER]
     scene.reset(2.0, start, q0)
     scene.object_qpos[:3] = (*PARKED_OBJECT_XY, scene.config.object_half_size[2])
     mujoco.mj_forward(scene.model, scene.data)
-    follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
-    follower.reset(scene.measured_angles()[1:])
-    leader_gravity = ArmDynamics().gravity(start)
-    leader_kp = 0.5 * params.J * params.Kp
+    rig = follower_rig(scene.measured_angles(), start, params)
+    follower, guard = rig.follower, rig.guard
     camera = Camera(scene.model, "policy", 64)
-    guard = command_guard(params)
     runner = PolicyRunner(policy, state)
     steps = rollout_steps(runner.steps, horizon_scale)
     runner.reset()
     ink = InkTracker(scene, pad, 0.5 * TARGET_FORCE_N, offset)
     frame = np.zeros((64, 64, 3), np.uint8)
     torque = np.zeros((2, 8))
-    cmd = (follower.theta[0].copy(), np.zeros(8), np.zeros(8))
-    guard.reset(cmd[0])
+    cmd = rig.hold_command()
     tool = []
     for k in range(steps * TICKS_PER_FRAME):
         measured = scene.measured_angles()
@@ -102,7 +95,7 @@ def run_wipe_policy(
                 cmd = (cmd[0], cmd[1], np.zeros(8))
         tau = follower.control(cmd[0][None], cmd[1][None], cmd[2][None])
         torque[1] = tau[0]
-        torque[0] = leader_gravity + leader_kp * (start - measured[0])
+        torque[0] = rig.leader.torque(measured[0])
         scene.step(torque)
         ink.update()
         tcp = scene.tcp_position(1)
