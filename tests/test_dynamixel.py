@@ -178,6 +178,25 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
         emu.close()
 
 
+@pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
+def test_in_lockstep_a_host_stall_does_not_expire_the_servos_watchdog(emulator):
+    """Lockstep counts simulated time, the servos' Bus Watchdog included: a host that stalls
+    for 0.3 s of wall time (three watchdog periods; a loaded machine does that) between two
+    ticks finds every servo as it left it."""
+    arms = DynamixelArms(DynamixelConfig(ports=tuple(emulator.ports), lockstep=True))
+    arms.open()
+    session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
+    session.reset()
+    for k in range(120):
+        if k == 60:
+            time.sleep(0.3)
+        session.tick()
+    assert session.controller.safety.events == []
+    assert not any("watchdog" in e for e in emulator.events)
+    assert arms.status_faults == {}
+    shutdown(session)
+
+
 def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
     mount = Calibration()
     mount.arms[1].offsets_counts[3] = 2048 + 1400  # joint 3 reads about 2.1 rad too far

@@ -11,7 +11,9 @@ a person resetting the table between episodes does.
 Two timings:
 
 - **lockstep** (tests): replies at once; physics advances one 2 ms step when both arms' Goal
-  Current writes of a tick have arrived. Deterministic, whatever the machine's load.
+  Current writes of a tick have arrived. Deterministic, whatever the machine's load: the
+  servos' Bus Watchdog counts simulated time too (time stands still while the host is away;
+  the ``watchdog`` fault expires it on purpose).
 - **real time**: physics every 2 ms of wall time on absolute deadlines; each reply leaves after
   the wire time of the request and of the replies before it at the configured baud rate (10
   bits per byte) plus each servo's Return Delay Time.
@@ -214,10 +216,15 @@ class EmulatedPair:
     def _wire_s(self, n_bytes: int) -> float:
         return 10.0 * n_bytes / self.config.baud
 
+    def _servo_clock(self, now: float) -> float:
+        """The servos' clock [s] (their Bus Watchdog's): simulated time in lockstep, else
+        wall time."""
+        return self.ticks * CONTROL_PERIOD_S if self.config.lockstep else now
+
     def _receive(self, arm: int, data: bytes, now: float) -> None:
         bus = self.buses[arm]
         for packet in self._parsers[arm].feed(data):
-            replies = bus.handle(packet, now)
+            replies = bus.handle(packet, self._servo_clock(now))
             start = max(now, self._busy_until[arm]) if not self.config.lockstep else now
             due = start + (0.0 if self.config.lockstep else self._wire_s(len(data)))
             for delay, raw in replies:
@@ -256,7 +263,7 @@ class EmulatedPair:
                     self._receive(arm, data, now)
         for bus in self.buses:
             for servo in bus.servos.values():
-                if servo.check_watchdog(now):
+                if servo.check_watchdog(self._servo_clock(now)):
                     self.events.append(
                         f"arm {bus.arm} servo {servo.servo_id}: bus watchdog expired"
                     )
