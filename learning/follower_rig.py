@@ -45,6 +45,8 @@ class LeaderHold:
 
 @dataclass
 class FollowerRig:
+    """The follower's controller, the guard in front of it and the held leader of one run."""
+
     follower: HybridController
     guard: CommandGuard
     leader: LeaderHold
