@@ -62,7 +62,7 @@ class WipeOperator:
     #: The hand starts and ends its stroke this far beyond the ink, as a person wiping does.
     overshoot_m: float = 0.006
     contact_force_n: float = 1.0
-    admittance_m_per_n_s: float = 0.02
+    admittance_m_per_n_s: float = 0.01
     felt_lowpass_hz: float = 20.0
     timing: WipeTiming = field(default_factory=WipeTiming)
 
@@ -119,13 +119,19 @@ class WipeOperator:
             ramp = 0.3
             travel = u * u / (2 * ramp) if u < ramp else u - ramp / 2
             self.z_ref = self.above_m - tm.descent_speed_m_s * travel
-            # Contact is felt: the hand pushes harder than it did in the air and the arm has
-            # stopped under it, after it got going (the pair sticks for a moment when it
+            # Contact is felt, after the arm got going (the pair sticks for a moment when it
             # starts down from rest: static friction is not the pad; the pad lies at least
-            # 2 cm below the start, MIN_TRAVEL_M is less).
+            # 2 cm below the start, MIN_TRAVEL_M is less): the hand pushes harder than it did
+            # in the air and the arm has stopped under it (a stiff surface), or, still moving,
+            # twice as hard (a soft one gives way; moving the pair freely costs the hand
+            # about contact_force_n).
             moved = self.above_m - self.z_tool >= MIN_TRAVEL_M
             stopped = -self.vz < 0.3 * tm.descent_speed_m_s
-            if self.felt_n - self.baseline_n >= self.contact_force_n and stopped and moved:
+            push = self.felt_n - self.baseline_n
+            felt_contact = push >= 2 * self.contact_force_n or (
+                push >= self.contact_force_n and stopped
+            )
+            if felt_contact and moved:
                 self.contact_z = self.z_ref
                 self._enter("press", t)
             elif u >= tm.max_descend_s:  # nothing felt: give up, lift

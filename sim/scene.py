@@ -149,6 +149,54 @@ def _look_at(pos, target) -> str:
     return mjcf._fmt(np.concatenate([right, up]))
 
 
+def _add_wipe_pad(world: ET.Element, pad) -> None:
+    """The pad (sim.wipe.WipePad) on a mocap body, whose height changes per episode (a moved
+    world geom would keep its compiled bounding volume, and the collision mid-phase would miss
+    it). ``model = "spring"``: the pad's top is a light block on a vertical slide joint with a
+    real spring and damper (N/m, N s/m), gravity-compensated, so the stiffness the wiper meets
+    is the one asked for; MuJoCo's contact between wiper and block is stiff in series with it.
+    ``model = "contact"``: the block is fixed and its softness is MuJoCo's contact parameters
+    (solref -K -D), whose stiffness is an acceleration per metre scaled by the contact's
+    effective mass and impedance, not N/m (it measured about 1.5e5 N/m against the wiper)."""
+    pad.validate()
+    pad_body = ET.SubElement(
+        world,
+        "body",
+        name="wipe_pad_body",
+        mocap="true",
+        pos=mjcf._fmt((*pad.center_xy, pad.nominal_top_m - pad.half_thickness_m)),
+    )
+    attrs = {}
+    parent = pad_body
+    if pad.model == "spring":
+        parent = ET.SubElement(pad_body, "body", name="wipe_pad_top", gravcomp="1")
+        ET.SubElement(
+            parent,
+            "joint",
+            name="wipe_pad_slide",
+            type="slide",
+            axis="0 0 1",
+            stiffness=repr(float(pad.stiffness_n_per_m)),
+            damping=repr(float(pad.damping())),
+            range=f"{-pad.travel_m!r} 0",
+        )
+        attrs["mass"] = repr(pad.moving_mass_kg)
+    elif pad.stiffness_n_per_m is not None:
+        attrs["solref"] = f"{-pad.stiffness_n_per_m} {-pad.damping()}"
+    ET.SubElement(
+        parent,
+        "geom",
+        name="wipe_pad",
+        type="box",
+        size=mjcf._fmt((*pad.half_xy, pad.half_thickness_m)),
+        rgba="0.92 0.92 0.88 1",
+        contype="0",
+        conaffinity="2",
+        friction="0.4 0.005 0.0001",
+        **attrs,
+    )
+
+
 def scene_mjcf(config: SceneConfig | None = None) -> str:
     """MJCF text of the full scene."""
     cfg = config or SceneConfig()
@@ -210,33 +258,7 @@ def scene_mjcf(config: SceneConfig | None = None) -> str:
             conaffinity="2",
         )
     if cfg.wipe_pad is not None:
-        pad = cfg.wipe_pad
-        pad.validate()
-        attrs = {}
-        if pad.stiffness_n_per_m is not None:  # direct stiffness and critical-ish damping
-            damping = pad.damping_n_s_per_m or 2.0 * math.sqrt(pad.stiffness_n_per_m)
-            attrs["solref"] = f"{-pad.stiffness_n_per_m} {-damping}"
-        # A mocap body: its height changes per episode (a moved world geom would keep its
-        # compiled bounding volume, and the collision mid-phase would miss it).
-        pad_body = ET.SubElement(
-            world,
-            "body",
-            name="wipe_pad_body",
-            mocap="true",
-            pos=mjcf._fmt((*pad.center_xy, pad.nominal_top_m - pad.half_thickness_m)),
-        )
-        ET.SubElement(
-            pad_body,
-            "geom",
-            name="wipe_pad",
-            type="box",
-            size=mjcf._fmt((*pad.half_xy, pad.half_thickness_m)),
-            rgba="0.92 0.92 0.88 1",
-            contype="0",
-            conaffinity="2",
-            friction="0.4 0.005 0.0001",
-            **attrs,
-        )
+        _add_wipe_pad(world, cfg.wipe_pad)
     ET.SubElement(
         world,
         "camera",

@@ -25,10 +25,20 @@ class WipeError(ValueError):
     """A wiping option out of range; the message names it and what was expected."""
 
 
+#: How the pad's softness is modelled (sim.scene: the pad).
+PAD_MODELS = ("spring", "contact")
+
+
 @dataclass(frozen=True)
 class WipePad:
-    """The pad and its stroke (follower base frame, SI units). ``stiffness_n_per_m`` None:
-    MuJoCo's default soft contact; a number makes the pad that stiff (solref -K -D)."""
+    """The pad and its stroke (follower base frame, SI units).
+
+    ``model = "spring"`` (default): the pad's top is a light block on a vertical spring and
+    damper, ``stiffness_n_per_m`` and ``damping_n_s_per_m`` as a foam block (3 N at 3 mm), with
+    ``travel_m`` of compression before it bottoms out. ``model = "contact"``: a fixed block whose
+    softness is MuJoCo's contact parameters (``stiffness_n_per_m`` None: MuJoCo's default
+    contact); its stiffness is not N/m (sim.scene), and the wiper chatters on it under force
+    control: kept to compare against."""
 
     center_xy: tuple[float, float] = (0.27, 0.0)
     half_xy: tuple[float, float] = (0.09, 0.05)
@@ -38,9 +48,14 @@ class WipePad:
     stroke_length_m: float = 0.10
     cells: int = 20
     band_half_width_m: float = 0.015
-    #: A compliant pad (a foam block): 1000 N/m, 3 N at 3 mm. None: MuJoCo's default contact.
+    model: str = "spring"
+    #: A compliant pad (a foam block): 1000 N/m, 3 N at 3 mm.
     stiffness_n_per_m: float | None = 1000.0
-    damping_n_s_per_m: float | None = None  # with stiffness_n_per_m; None: 2 sqrt(K x 1 kg)
+    #: None: 2 sqrt(K x 1 kg), critical for a 1 kg load [N s/m].
+    damping_n_s_per_m: float | None = None
+    #: The spring pad's moving top [kg] and how far it compresses before it bottoms out [m].
+    moving_mass_kg: float = 0.05
+    travel_m: float = 0.03
     #: Seeded placement perturbation of the pad, as for the object (max |dx|, |dy|) [m].
     perturbation_m: float = 0.003
     #: The wiper the follower holds (a ball on its gripper, below the closed fingers: one
@@ -54,8 +69,22 @@ class WipePad:
             raise WipeError("stroke_length_m must be > 0 and fit on the pad")
         if self.cells < 1:
             raise WipeError("cells must be >= 1")
+        if self.model not in PAD_MODELS:
+            raise WipeError(f"pad model {self.model!r}: expected one of {PAD_MODELS}")
+        if self.stiffness_n_per_m is None and self.model == "spring":
+            raise WipeError("a spring pad needs stiffness_n_per_m (N/m)")
         if self.stiffness_n_per_m is not None and not self.stiffness_n_per_m > 0:
             raise WipeError(f"stiffness_n_per_m {self.stiffness_n_per_m}: expected > 0 N/m")
+        if self.damping_n_s_per_m is not None and not self.damping_n_s_per_m >= 0:
+            raise WipeError(f"damping_n_s_per_m {self.damping_n_s_per_m}: expected >= 0 N s/m")
+        if not (self.moving_mass_kg > 0 and 0 < self.travel_m <= 2 * self.half_thickness_m):
+            raise WipeError("moving_mass_kg must be > 0 and travel_m within the block")
+
+    def damping(self) -> float:
+        """The pad's damping [N s/m] (the default for its stiffness when none is given)."""
+        if self.damping_n_s_per_m is not None:
+            return float(self.damping_n_s_per_m)
+        return 2.0 * math.sqrt(float(self.stiffness_n_per_m or 0.0))
 
     def top(self, height: float) -> float:
         """The pad's top at ``height`` [m] above the nominal top (WipeError out of range)."""

@@ -86,7 +86,10 @@ def test_a_known_trajectory_erases_the_cells_it_presses_and_no_others():
     xs = PAD.stroke_start_x + cell * (0.5 + np.linspace(0, 9, 19))
     ink = _press_along(scene, 0.02, xs, depth_m=0.005)
     assert ink.erased[:10].all() and not ink.erased[10:].any()
-    assert 3.0 < np.median(ink.forces[-100:]) < 8.0  # 5 mm into a 1000 N/m pad
+    # the PD presses the wiper a few mm in; the force is the spring's, 1000 N/m x compression
+    compression = -scene.data.qpos[scene.model.joint("wipe_pad_slide").qposadr[0]]
+    assert 1.5 < ink.forces[-1] < 8.0
+    assert ink.forces[-1] == pytest.approx(PAD.stiffness_n_per_m * compression, rel=0.03)
     hover = _press_along(scene, 0.02, xs, depth_m=-0.003)  # 3 mm above: no contact
     assert not hover.erased.any() and max(hover.forces) == 0.0
     light = _press_along(scene, 0.02, xs, depth_m=0.005, erase_n=12.0)  # under the threshold
@@ -111,10 +114,16 @@ def test_the_operator_feels_contact_at_the_pad_and_not_before(session):
         first_press = next(k for k, (phase, _) in enumerate(log) if phase == "press")
         first_touch = int(np.argmax(np.array(result.forces) > 0.05))
         assert result.contact_detected
-        # detected within 100 ms of the first touch (a hand's reaction), never before it
-        assert 0 <= first_press - first_touch <= 50, (first_touch, first_press)
+        # detected within 150 ms of the first touch (a hand's reaction; the soft pad builds
+        # 20 N/s at the descent's 2 cm/s), before the pad carries 2 N, never before the touch
+        assert 0 <= first_press - first_touch <= 75, (first_touch, first_press)
+        assert result.forces[first_press] < 2.0
         contact_tool_z = PAD.top(height) + PAD.wiper_below_tcp_m
         assert log[first_press][1] == pytest.approx(contact_tool_z, abs=0.006)
+
+
+def _stroke_forces(result) -> np.ndarray:
+    return result.forces[np.array(result.phases) == "stroke"]
 
 
 @pytest.mark.parametrize("height", [EVAL_HEIGHTS[0], 0.02, EVAL_HEIGHTS[-1]])
@@ -122,8 +131,49 @@ def test_the_operator_wipes_at_the_ends_and_the_middle_of_the_range(session, hei
     force = demo_force(1000)
     result = run_wipe(session, PAD, height, force, seed=1000)
     assert result.success(force), result.as_dict(force)
-    # the felt force is regulated at F*; the pad's contact chatters, its mean is lower
-    assert 0.6 * force < result.mean_stroke_force_n < 1.2 * force
+    # the contact holds along the whole stroke, without chatter (the admittance of 0.02
+    # m/(N s) lifts off at the stroke's start: 1.7-3.9 % of the stroke without contact)
+    stroke = _stroke_forces(result)
+    assert np.mean(stroke < 0.1 * force) <= 0.005
+    assert np.std(stroke) < 0.15 * force and result.no_contact_fraction < 0.07
+    # the felt force is regulated at F*; the hand's resting baseline holds some static
+    # friction, so the pad gets less
+    assert 0.6 * force < result.mean_stroke_force_n < 1.1 * force
+    assert result.peak_force_n < 1.5 * force
+
+
+def test_the_spring_pad_is_as_stiff_as_it_says():
+    """3 N on the pad's top compress it 3 mm (1000 N/m); 6 N, 6 mm; at rest it stays at its
+    height (gravity-compensated)."""
+    scene = Scene(SceneConfig(wipe_pad=PAD))
+    set_pad_height(scene, PAD, 0.02)
+    scene.reset()
+    top = scene.model.body("wipe_pad_top").id
+    slide = scene.model.joint("wipe_pad_slide").qposadr[0]
+    for push_n in (0.0, 3.0, 6.0):
+        scene.data.xfrc_applied[top, 2] = -push_n
+        for _ in range(1000):
+            mujoco.mj_step(scene.model, scene.data)
+        assert scene.data.qpos[slide] == pytest.approx(-push_n / PAD.stiffness_n_per_m, abs=5e-5)
+    assert PAD.damping() == pytest.approx(2 * np.sqrt(1000.0))
+    assert "wipe_pad_slide" not in scene_mjcf_text(WipePad(model="contact"))
+
+
+def scene_mjcf_text(pad: WipePad) -> str:
+    from sim.scene import scene_mjcf
+
+    return scene_mjcf(SceneConfig(wipe_pad=pad))
+
+
+def test_on_a_pad_made_soft_by_contact_parameters_the_stroke_chatters():
+    """The diagnosis the spring pad answers: MuJoCo's solref -1000 is far stiffer than 1000
+    N/m against the wiper, and the force loop bounces on it (a third of the stroke)."""
+    pad = WipePad(model="contact")
+    session = BilateralSession(scene=Scene(SceneConfig(wipe_pad=pad)))
+    force = demo_force(1000)
+    result = run_wipe(session, pad, 0.02, force, seed=1000)
+    assert np.mean(_stroke_forces(result) < 0.1 * force) > 0.25
+    assert result.no_contact_fraction > 0.25
 
 
 def test_the_position_controller_holds_a_pose_against_a_push_where_the_4_channel_law_yields():
@@ -153,6 +203,10 @@ def test_bad_wiping_options_are_clear_errors(session):
         run_wipe(session, PAD, 0.0, -1.0)
     with pytest.raises(WipeError, match="target force nan"):
         check_force(float("nan"))
+    with pytest.raises(WipeError, match="pad model 'foam'"):
+        Scene(SceneConfig(wipe_pad=WipePad(model="foam")))
+    with pytest.raises(WipeError, match="a spring pad needs stiffness_n_per_m"):
+        Scene(SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=None)))
     with pytest.raises(WipeError, match="stiffness_n_per_m -5"):
         SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5)) and Scene(
             SceneConfig(wipe_pad=WipePad(stiffness_n_per_m=-5))

@@ -3,6 +3,7 @@ Table I's layout (11 pad heights x trials), and the report.
 
     python tools/wipe.py operator --trials 5 --json OUT.json
     python tools/wipe.py collect --out DATA [--per-height 5 --val-per-height 1 --seed 0]
+                                 [--heights 0 1 2 3 4]
     bilateral-train --family chunked --data DATA --config CONFIG.toml --out RUN --seed S
     python tools/wipe.py evaluate --policy RUN/best.pt --out EVAL [--trials 5 --workers 2]
                                   [--horizon-scale 1.0]
@@ -67,7 +68,8 @@ def _operator(args) -> int:
 def _collect(args) -> int:
     from bilateral.collect_wipe import collect_wipe
 
-    summary = collect_wipe(args.out, DEMO_HEIGHTS, args.per_height, args.val_per_height,
+    heights = tuple(round(h / 100.0, 6) for h in args.heights)
+    summary = collect_wipe(args.out, heights, args.per_height, args.val_per_height,
                            args.seed, progress=not args.no_progress)  # fmt: skip
     for height, cell in summary["by_height"].items():
         print(f"height {float(height) * 100:+.1f} cm: {cell['success']}/{cell['episodes']}")
@@ -225,7 +227,15 @@ def main(argv=None) -> int:
         help="index of the first trial (its seeds follow from it; default 0)",
     )
     op.add_argument("--json", type=Path, required=True, help="results file")
-    col = sub.add_parser("collect", help="demonstrations at 0, 1, 2, 3, 4 cm")
+    col = sub.add_parser("collect", help="demonstrations at the pad heights --heights")
+    col.add_argument(
+        "--heights",
+        type=float,
+        nargs="+",
+        default=[100.0 * h for h in DEMO_HEIGHTS],
+        metavar="CM",
+        help="pad heights of the demonstrations [cm] (default 0 1 2 3 4; each -0.5..4.5)",
+    )
     col.add_argument("--out", type=Path, required=True, help="dataset directory")
     col.add_argument("--per-height", type=int, default=5, help="demonstrations per height")
     col.add_argument("--val-per-height", type=int, default=1, help="of those, validation")
@@ -251,6 +261,9 @@ def main(argv=None) -> int:
         value = getattr(args, name, None)
         if value is not None and not 1 <= value <= 64:
             parser.error(f"--{name.replace('_', '-')} {value}: expected 1..64")
+    for height in getattr(args, "heights", None) or ():
+        if not (math.isfinite(height) and -0.5 <= height <= 4.5):
+            parser.error(f"--heights {height}: expected -0.5..4.5 cm")
     scale = getattr(args, "horizon_scale", 1.0)
     if not (math.isfinite(scale) and 0.1 <= scale <= 10.0):
         parser.error(f"--horizon-scale {scale}: expected 0.1..10")
