@@ -31,6 +31,14 @@ def policy_signals(state: dict) -> str:
     return str(model.get("signals", "bilateral"))
 
 
+def pad_stiffness(scene) -> float | None:
+    """The stiffness of the scene's spring pad as MuJoCo has it [N/m] (None: a contact pad)."""
+    import mujoco
+
+    joint = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_JOINT, "wipe_pad_slide")
+    return float(scene.model.jnt_stiffness[joint]) if joint >= 0 else None
+
+
 def rollout_steps(runner_steps: int, horizon_scale: float) -> int:
     """50 Hz steps of a rollout: ``horizon_scale`` times the checkpoint's padded demonstration
     length (``runner_steps``), rounded up."""
@@ -109,6 +117,7 @@ def run_wipe_policy(
     return {
         "height_m": float(height),
         "seed": int(seed),
+        "pad_stiffness_n_per_m": pad_stiffness(scene),
         "signals": signals,
         "controller": "hybrid (4-channel command)" if commands_force else "position preset",
         "horizon_scale": float(horizon_scale),

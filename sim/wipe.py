@@ -18,7 +18,9 @@ import numpy as np
 #: Heights of the demonstrations and of the evaluation [m] (Table I's 5 and 11 positions).
 DEMO_HEIGHTS = (0.0, 0.01, 0.02, 0.03, 0.04)
 EVAL_HEIGHTS = tuple(round(-0.005 + 0.005 * k, 4) for k in range(11))
-HEIGHT_RANGE = (-0.005, 0.045)
+#: Every height a pad may have [m]: the evaluation's, and 5 mm more each way for tests of
+#: generalisation beyond it (-1 and 5 cm).
+HEIGHT_RANGE = (-0.01, 0.05)
 
 
 class WipeError(ValueError):
@@ -96,7 +98,7 @@ def check_height(height: float) -> None:
     if not (math.isfinite(height) and HEIGHT_RANGE[0] - 1e-9 <= height <= HEIGHT_RANGE[1] + 1e-9):
         raise WipeError(
             f"pad height {height} m: expected {HEIGHT_RANGE[0]}..{HEIGHT_RANGE[1]} m "
-            "(-0.5 to 4.5 cm)"
+            "(-1 to 5 cm)"
         )
 
 

@@ -38,7 +38,7 @@ def pad_top_in_world(scene) -> float:
 
 def test_the_height_moves_the_surface_and_survives_a_reset():
     scene = Scene(SceneConfig(wipe_pad=PAD))
-    for height in (-0.005, 0.0, 0.025, 0.045):
+    for height in (-0.01, 0.0, 0.025, 0.05):
         set_pad_height(scene, PAD, height)
         scene.reset()
         mujoco.mj_forward(scene.model, scene.data)
@@ -197,7 +197,7 @@ def test_the_position_controller_holds_a_pose_against_a_push_where_the_4_channel
 
 
 def test_bad_wiping_options_are_clear_errors(session):
-    with pytest.raises(WipeError, match=r"pad height 0.06 m: expected -0.005..0.045"):
+    with pytest.raises(WipeError, match=r"pad height 0.06 m: expected -0.01..0.05"):
         run_wipe(session, PAD, 0.06, 3.0)
     with pytest.raises(WipeError, match=r"target force -1.0 N: expected > 0"):
         run_wipe(session, PAD, 0.0, -1.0)
@@ -285,6 +285,12 @@ def test_a_position_policy_runs_the_wipe_under_position_control(tmp_path):
     steps = -(-3 * state["seq_len"] // 2)
     assert longer["policy_steps"] == steps and len(longer["force_n_every_10_ticks"]) == steps
     assert longer["force_n_every_10_ticks"][: state["seq_len"]] == report["force_n_every_10_ticks"]
+    assert report["pad_stiffness_n_per_m"] == 1000.0
+    # the evaluation's job: a pad of another stiffness reaches the rollout's scene
+    from tools.wipe import _one
+
+    softer = _one((str(tmp_path / "run" / "best.pt"), 0.01, 7, 0.2, 500.0))
+    assert softer["pad_stiffness_n_per_m"] == 500.0 and softer["policy_steps"] < steps
 
 
 def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, capsys):
@@ -308,6 +314,33 @@ def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, caps
     assert rollout_steps(595, 1.5) == 893 and rollout_steps(595, 1.0) == 595
     with pytest.raises(ValueError, match="horizon scale nan"):
         rollout_steps(595, float("nan"))
+
+
+def test_heights_beyond_the_evaluation_extend_its_seed_grid(tmp_path, capsys):
+    import json
+
+    from tools.wipe import height_index, trial_seed
+    from tools.wipe import main as wipe
+
+    assert [height_index(h) for h in EVAL_HEIGHTS] == list(range(11))  # their seeds unchanged
+    assert height_index(-0.01) == -1 and height_index(0.05) == 11
+    assert trial_seed(height_index(0.05), 2) == 51_102
+    (tmp_path / "eval" / "rollouts").mkdir(parents=True)
+    row = {"height_m": -0.01, "seed": 49_900, "success": False, "horizon_scale": 1.0,
+           "pad_stiffness_n_per_m": 1000.0}  # fmt: skip
+    (tmp_path / "eval" / "rollouts" / "hm01_t0.json").write_text(json.dumps(row))
+    args = ["evaluate", "--policy", "p.pt", "--out", str(tmp_path / "eval"), "--trials", "1",
+            "--heights", "-1"]  # fmt: skip
+    assert wipe([*args, "--stiffness", "500"]) == 2
+    assert "run with --stiffness 1000.0, not 500.0" in capsys.readouterr().err
+    refused = {
+        "--heights 5.5: expected -1..5 cm": ["--heights", "5.5"],
+        "--stiffness 50.0: expected 100..10000 N/m": ["--stiffness", "50"],
+    }
+    for message, bad in refused.items():
+        with pytest.raises(SystemExit) as exit_info:
+            wipe([*args[:-2], *bad])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):

@@ -6,12 +6,12 @@ Table I's layout (11 pad heights x trials), and the report.
                                  [--heights 0 1 2 3 4]
     bilateral-train --family chunked --data DATA --config CONFIG.toml --out RUN --seed S
     python tools/wipe.py evaluate --policy RUN/best.pt --out EVAL [--trials 5 --workers 2]
-                                  [--horizon-scale 1.0]
+                                  [--horizon-scale 1.0] [--heights CM ...] [--stiffness N/M]
     python tools/wipe.py report --eval NAME=EVAL [NAME=EVAL ...] --out REPORT
 
 ``CONFIG.toml`` sets ``[model] signals`` (bilateral, position, force-input: learning.chunked).
 ``evaluate`` resumes: a rollout already in ``EVAL/rollouts/`` is not run again (one of another
-``--horizon-scale`` is refused).
+``--horizon-scale`` or ``--stiffness`` is refused).
 """
 
 from __future__ import annotations
@@ -39,6 +39,16 @@ EVAL_SEED_BASE = 50_000
 
 def trial_seed(height_index: int, trial: int) -> int:
     return EVAL_SEED_BASE + 100 * height_index + trial
+
+
+def height_index(height: float) -> int:
+    """The height's place on the evaluation's 0.5 cm grid (0 = -0.5 cm; -1 = -1 cm, 11 = 5 cm):
+    the seeds of the 11 evaluation heights stay theirs, the others extend the grid."""
+    return int(round((height - EVAL_HEIGHTS[0]) / 0.005))
+
+
+def _rollout_name(index: int, trial: int) -> str:
+    return f"h{index:02d}_t{trial}.json" if index >= 0 else f"hm{-index:02d}_t{trial}.json"
 
 
 def _operator(args) -> int:
@@ -83,40 +93,55 @@ def _one(job) -> dict:
     from learning.wipe_rollout import run_wipe_policy
 
     torch.set_num_threads(1)
-    policy_path, height, seed, horizon_scale = job
+    policy_path, height, seed, horizon_scale, stiffness = job
     policy, state = load_policy(policy_path)
-    return run_wipe_policy(policy, state, height, seed, horizon_scale=horizon_scale)
+    pad = _pad(stiffness)
+    return run_wipe_policy(policy, state, height, seed, pad=pad, horizon_scale=horizon_scale)
+
+
+def _pad(stiffness: float | None):
+    from sim.wipe import WipePad
+
+    return WipePad() if stiffness is None else WipePad(stiffness_n_per_m=stiffness)
 
 
 def _evaluate(args) -> int:
     out = args.out
     (out / "rollouts").mkdir(parents=True, exist_ok=True)
+    stiffness = _pad(args.stiffness).stiffness_n_per_m
+    heights = _heights(args)
     jobs, rows = [], []
-    for i, height in enumerate(EVAL_HEIGHTS):
+    for height in heights:
+        i = height_index(height)
         for t in range(args.trials):
-            path = out / "rollouts" / f"h{i:02d}_t{t}.json"
+            path = out / "rollouts" / _rollout_name(i, t)
             if path.exists():
                 row = json.loads(path.read_text())
-                if row.get("horizon_scale", 1.0) != args.horizon_scale:
-                    print(f"wipe evaluate: {path} was run with --horizon-scale "
-                          f"{row.get('horizon_scale', 1.0)}, not {args.horizon_scale}: "
-                          "choose another --out", file=sys.stderr)  # fmt: skip
-                    return 2
+                ran = {
+                    "--horizon-scale": (row.get("horizon_scale", 1.0), args.horizon_scale),
+                    "--stiffness": (row.get("pad_stiffness_n_per_m", 1000.0), stiffness),
+                }
+                for flag, (then, now) in ran.items():
+                    if then != now:
+                        print(f"wipe evaluate: {path} was run with {flag} {then}, not {now}: "
+                              "choose another --out", file=sys.stderr)  # fmt: skip
+                        return 2
                 rows.append(row)
             else:
                 jobs.append((path, (str(args.policy), height, trial_seed(i, t),
-                                    args.horizon_scale)))  # fmt: skip
+                                    args.horizon_scale, stiffness)))  # fmt: skip
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for (path, _), row in zip(jobs, pool.map(_one, [j for _, j in jobs]), strict=True):
             write_json_atomic(path, row)
             rows.append(row)
             print(f"{path.name}: {'success' if row['success'] else 'failure'}", flush=True)
-    summary = _summary(rows, args.trials)
+    summary = _summary(rows, args.trials, heights)
     # Each rollout's row (its force trace stays in the git-ignored rollouts/ cache).
     table = sorted(({k: v for k, v in r.items() if k != "force_n_every_10_ticks"} for r in rows),
                    key=lambda r: (r["height_m"], r["seed"]))  # fmt: skip
     write_json_atomic(out / "success.json", {"policy": str(args.policy),
-                                             "horizon_scale": args.horizon_scale, **summary,
+                                             "horizon_scale": args.horizon_scale,
+                                             "pad_stiffness_n_per_m": stiffness, **summary,
                                              "rollouts": table})  # fmt: skip
     print(f"{args.policy}: {summary['success_rate']:.1%}; wrote {out / 'success.json'}")
     return 0
@@ -126,9 +151,16 @@ def _mean(rows: list[dict], key: str, digits: int) -> float:
     return round(float(np.mean([r[key] for r in rows])), digits) if rows else float("nan")
 
 
-def _summary(rows: list[dict], trials: int) -> dict:
+def _heights(args) -> tuple[float, ...]:
+    """The heights of ``--heights`` [cm] in metres, or the 11 evaluation heights."""
+    if not getattr(args, "heights", None):
+        return EVAL_HEIGHTS
+    return tuple(round(h / 100.0, 6) for h in args.heights)
+
+
+def _summary(rows: list[dict], trials: int, heights=EVAL_HEIGHTS) -> dict:
     by_height = {}
-    for height in EVAL_HEIGHTS:
+    for height in heights:
         cell = [r for r in rows if abs(r["height_m"] - height) < 1e-9]
         by_height[f"{height * 100:+.1f}"] = {
             "success": sum(r["success"] for r in cell),
@@ -162,6 +194,27 @@ def _failure_figures(rows: list[dict]) -> str:
     )
 
 
+def _cell(cell: dict | None) -> str:
+    return "-" if cell is None else f"{100 * cell['success'] / max(1, cell['trials']):.0f}"
+
+
+def _operator_traces(heights_m) -> dict[float, np.ndarray]:
+    """The operator's normal force every 10 ticks [N] at each height [m] (its first evaluation
+    trial's seed, F* = 3 N as for the policies), keyed by the height in cm."""
+    from bilateral.session import BilateralSession
+    from bilateral.wipe_task import run_wipe
+    from sim.scene import Scene, SceneConfig
+    from sim.wipe import WipePad
+
+    pad = WipePad()
+    session = BilateralSession(scene=Scene(SceneConfig(wipe_pad=pad)))
+    traces = {}
+    for height in heights_m:
+        result = run_wipe(session, pad, height, TARGET_FORCE_N, trial_seed(height_index(height), 0))
+        traces[round(height * 100, 4)] = result.forces[::10]
+    return traces
+
+
 def _report(args) -> int:
     import matplotlib
 
@@ -175,32 +228,41 @@ def _report(args) -> int:
         if not path:
             raise SystemExit(f"wipe report: --eval {item!r}: expected NAME=EVAL_DIR")
         runs.setdefault(name, []).append(Path(path))
-    heights = [f"{h * 100:+.1f}" for h in EVAL_HEIGHTS]
-    lines = ["| policy (seed) | " + " | ".join(heights) + " | mean | slope [N/cm] |",
-             "|---" * (len(heights) + 3) + "|"]  # fmt: skip
+    summaries = {
+        p: json.loads((p / "success.json").read_text()) for ps in runs.values() for p in ps
+    }
+    heights = sorted({float(h) for s in summaries.values() for h in s["by_height"]})
+    columns = [f"{h:+.1f}" for h in heights]
+    lines = ["| policy (seed) | " + " | ".join(columns) + " | mean | slope [N/cm] |",
+             "|---" * (len(columns) + 3) + "|"]  # fmt: skip
     figures = ["", "| policy (seed) | ink erased (mean) | rollouts over 3 F* | rollouts never "
                f"touching (peak < {UNTOUCHED_PEAK_N} N) | RMS force error [N] | stroke without "
                "contact |", "|---|---|---|---|---|---|"]  # fmt: skip
+    operator = _operator_traces([h / 100 for h in heights]) if args.operator else {}
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), sharey=True, squeeze=False)
+    cmap = plt.get_cmap("viridis")
     for col, (name, paths) in enumerate(runs.items()):
         for path in paths:
-            s = json.loads((path / "success.json").read_text())
-            cells = [100 * c["success"] / max(1, c["trials"]) for c in s["by_height"].values()]
-            lines.append(f"| {name} ({path.name}) | " + " | ".join(f"{c:.0f}" for c in cells)
+            s = summaries[path]
+            cells = [_cell(s["by_height"].get(c)) for c in columns]
+            lines.append(f"| {name} ({path.name}) | " + " | ".join(cells)
                          + f" | {100 * s['success_rate']:.1f} | "
                          f"{s['force_height_slope_n_per_cm']:+.2f} |")  # fmt: skip
             figures.append(f"| {name} ({path.name}) | " + _failure_figures(s["rollouts"]) + " |")
         ax = axes[0, col]
         rows = [json.loads(p.read_text()) for p in sorted((paths[0] / "rollouts").glob("*.json"))]
-        cmap = plt.get_cmap("viridis")
-        for i, height in enumerate(EVAL_HEIGHTS):
+        for i, height in enumerate(heights):
+            color = cmap(i / max(1, len(heights) - 1))
             traces = [np.array(r["force_n_every_10_ticks"]) for r in rows
-                      if abs(r["height_m"] - height) < 1e-9]  # fmt: skip
+                      if abs(r["height_m"] * 100 - height) < 1e-6]  # fmt: skip
             if traces:
                 n = min(len(t) for t in traces)
                 mean = np.mean([t[:n] for t in traces], axis=0)
-                ax.plot(np.arange(n) * 0.02, mean, color=cmap(i / 10), lw=0.8,
-                        label=f"{height * 100:+.1f} cm")  # fmt: skip
+                ax.plot(np.arange(n) * 0.02, mean, color=color, lw=0.8, label=f"{height:+.1f} cm")
+            if height in operator:
+                trace = operator[height]
+                ax.plot(np.arange(len(trace)) * 0.02, trace, color=color, lw=0.8, ls=":",
+                        label=f"operator {height:+.1f} cm" if i == 0 else None)  # fmt: skip
         ax.axhline(3.0, color="k", ls="--", lw=0.8)
         ax.set_title(f"{name} ({paths[0].name})")
         ax.set_xlabel("time [s]")
@@ -234,7 +296,7 @@ def main(argv=None) -> int:
         nargs="+",
         default=[100.0 * h for h in DEMO_HEIGHTS],
         metavar="CM",
-        help="pad heights of the demonstrations [cm] (default 0 1 2 3 4; each -0.5..4.5)",
+        help="pad heights of the demonstrations [cm] (default 0 1 2 3 4; each -1..5)",
     )
     col.add_argument("--out", type=Path, required=True, help="dataset directory")
     col.add_argument("--per-height", type=int, default=5, help="demonstrations per height")
@@ -247,6 +309,20 @@ def main(argv=None) -> int:
     ev.add_argument("--trials", type=int, default=5, help="rollouts per height (default 5)")
     ev.add_argument("--workers", type=int, default=2, help="parallel rollouts (default 2)")
     ev.add_argument(
+        "--heights",
+        type=float,
+        nargs="+",
+        metavar="CM",
+        help="pad heights [cm] (default: the 11 evaluation heights -0.5..4.5; each -1..5, "
+        "their seeds on the same 0.5 cm grid)",
+    )
+    ev.add_argument(
+        "--stiffness",
+        type=float,
+        metavar="N_PER_M",
+        help="the pad's stiffness [N/m] (default 1000, the demonstrations'; 100..10000)",
+    )
+    ev.add_argument(
         "--horizon-scale",
         type=float,
         default=1.0,
@@ -256,14 +332,23 @@ def main(argv=None) -> int:
     rep = sub.add_parser("report", help="the table and the force plot of several evaluations")
     rep.add_argument("--eval", nargs="+", required=True, metavar="NAME=EVAL_DIR")
     rep.add_argument("--out", type=Path, required=True, help="report directory")
+    rep.add_argument(
+        "--operator",
+        action="store_true",
+        help="draw the operator's force at each height (dotted; its first trial's seed) beside "
+        "the policies'",
+    )
     args = parser.parse_args(argv)
     for name in ("trials", "per_height", "workers"):
         value = getattr(args, name, None)
         if value is not None and not 1 <= value <= 64:
             parser.error(f"--{name.replace('_', '-')} {value}: expected 1..64")
     for height in getattr(args, "heights", None) or ():
-        if not (math.isfinite(height) and -0.5 <= height <= 4.5):
-            parser.error(f"--heights {height}: expected -0.5..4.5 cm")
+        if not (math.isfinite(height) and -1.0 <= height <= 5.0):
+            parser.error(f"--heights {height}: expected -1..5 cm")
+    stiffness = getattr(args, "stiffness", None)
+    if stiffness is not None and not (math.isfinite(stiffness) and 100 <= stiffness <= 10_000):
+        parser.error(f"--stiffness {stiffness}: expected 100..10000 N/m")
     scale = getattr(args, "horizon_scale", 1.0)
     if not (math.isfinite(scale) and 0.1 <= scale <= 10.0):
         parser.error(f"--horizon-scale {scale}: expected 0.1..10")
