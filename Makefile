@@ -6,13 +6,16 @@ export MUJOCO_GL ?= egl
 # `make test TEST_WORKERS=0` runs the suite in this process alone.
 TEST_WORKERS ?= 2
 
-.PHONY: demo test lint format bench setup clean
+.PHONY: demo demo-wipe test lint format bench setup clean
 
 setup:
 	@./tools/setup_env.sh
 
 demo: setup
 	$(PY) tools/demo.py --out runs
+
+demo-wipe: setup
+	$(PY) tools/demo_wipe.py --out runs
 
 test: setup
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
