@@ -11,6 +11,7 @@ train_eval() {  # NAME EPOCHS EVAL_DIR
   local run=runs/wipe_contact/$s; [ "$epochs" != 20 ] && run=runs/wipe_contact/e$epochs-$s
   if [ ! -f $run/done ]; then
     local resume=(); [ -f $run/last.pt ] && resume=(--resume)
+    [ -f $run/last.pt ] || rm -rf $run  # a run stopped before its first checkpoint
     .venv/bin/bilateral-train --family chunked --encoder mlp --preset table --epochs $epochs \
       --config results/wipe/configs/$signals.toml --data $DATA --out $run --seed $seed \
       --no-progress "${resume[@]}"
