@@ -7,7 +7,10 @@ VENV=.venv
 PY=${PYTHON:-$(command -v python3.11 || command -v python3)}
 
 need_pkgs=()
-have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
+# The linker cache, read once and matched without a pipe: `ldconfig -p | grep -q` under
+# pipefail reports a library missing when grep's early exit kills ldconfig with SIGPIPE.
+ld_cache=$(ldconfig -p 2>/dev/null || true)
+have_lib() { [[ "$ld_cache" == *"$1"* ]]; }
 have_lib 'libEGL.so.1' || need_pkgs+=(libegl1)
 have_lib 'libGL.so.1' || need_pkgs+=(libgl1)
 have_lib 'libgbm.so.1' || need_pkgs+=(libgbm1)
