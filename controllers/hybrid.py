@@ -21,8 +21,9 @@ follower of a bilateral pair cost one set of numpy operations per tick. Each tic
 (command -> torque), so the response can cross a link before the other side uses it.
 
 Joint 2 is locked: its command is always (0, 0, 0) and its force gain is 0 (pure position
-control, paper: Experimental setup). Arms in the safe state get a damped hold at the angle where
-they tripped, gravity from the model, and no force term. Re-arming is bumpless: over
+control, paper: Experimental setup). Arms in the safe state get a damped hold at the last
+accepted angle when they tripped (a reading the arm cannot have reached is refused, never
+held: controllers.safety), gravity from the model, and no force term. Re-arming is bumpless: over
 ``rearm_ramp_s`` the position command moves from the held pose to the live command and the
 velocity and force terms fade in from zero.
 
@@ -179,11 +180,17 @@ class HybridController:
         Returns :attr:`response`, whose arrays are overwritten by the next call.
         """
         p = self.params
-        if math.isfinite(theta.sum()) or np.isfinite(theta).all():  # cheap test first
+        missing = None
+        if not (math.isfinite(theta.sum()) or np.isfinite(theta).all()):  # cheap test first
+            missing = self.safety.check_finite(theta, self.tick, NONFINITE_MEASUREMENT)
+            theta = np.where(missing[:, None], self.theta, theta)
+        # A reading the arm cannot have reached is refused like a missing one: the faulty arm
+        # keeps its last accepted angles, and its safe state holds it there.
+        wild = self.safety.check_plausible(theta, self.theta, self.tick, missing)
+        if wild is None:
             np.copyto(self.theta, theta)
-        else:  # keep the last good angles of the faulty arm; its safe state holds it there
-            bad = self.safety.check_finite(theta, self.tick, NONFINITE_MEASUREMENT)
-            self.theta[~bad] = theta[~bad]
+        else:
+            self.theta[~wild] = theta[~wild]
         omega, tmp, model = self.omega, self._tmp, self.tau_model
         np.subtract(self.theta, self._q_theta, out=omega)  # omega = g (theta - Q theta)
         omega *= self.g

@@ -3,6 +3,9 @@
 Checks every tick, vectorised over arms and joints:
 
 - NaN/Inf in a measurement or a command,
+- a measured angle that jumps farther than the joint could move (IMPLAUSIBLE_SPEED_RATIO times
+  the abort velocity): refused, so the safe state holds the last accepted angle, never a
+  glitch,
 - joint velocity beyond the per-joint abort limit,
 - position commands outside the soft joint limits (clamped, counted),
 - a change of position command beyond the joint's rated speed (a budget of rated motion that
@@ -28,6 +31,7 @@ import numpy as np
 
 #: Reasons an arm is put into its safe state.
 NONFINITE_MEASUREMENT = "non-finite measurement"
+IMPLAUSIBLE_MEASUREMENT = "implausible measurement"
 NONFINITE_COMMAND = "non-finite command"
 VELOCITY_LIMIT = "velocity limit"
 EMERGENCY_STOP = "emergency stop"
@@ -52,6 +56,10 @@ LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND, BUS_ERROR})
 FORCE_COMMAND_RATIO = 2.0
 #: The encoder's resolution [rad]: the command-step bound allows 2 counts beyond the rated speed.
 ENCODER_COUNT_RAD = 2 * math.pi / 4096
+#: A reading farther from the last accepted angle than this multiple of the abort velocity
+#: could move the joint in the ticks since (plus 2 encoder counts) is no measurement (an encoder
+#: or status-packet glitch): it is refused, and the arm trips and holds the last accepted angle.
+IMPLAUSIBLE_SPEED_RATIO = 3.0
 #: Interventions that do not trip the arm.
 TORQUE_CLIPPED = "torque clipped"
 COMMAND_SOFT_LIMIT = "command clamped to soft limits"
@@ -119,6 +127,13 @@ class SafetyLayer:
             [self._inv_velocity_limit, self._inv_torque_clip / FORCE_COMMAND_RATIO]
         )[:, None, :]
         self._command_ratio = np.zeros((2, n_arms, self.torque_clip.size))
+        #: Plausibility of measurements: the most a joint may move in one tick [rad], ticks
+        #: since each arm's last accepted reading, and a buffer.
+        self._plausible_step = IMPLAUSIBLE_SPEED_RATIO * self._step_per_tick
+        self._one_tick_bound = self._plausible_step + self._step_floor
+        self._since = np.ones(n_arms)
+        self._all_fresh = True
+        self._jump = np.zeros((n_arms, n))
 
     def reset(self, theta: np.ndarray | None = None) -> None:
         """Clear faults and counts; ``theta`` (n_arms, 8) is the reference of the first
@@ -129,6 +144,8 @@ class SafetyLayer:
             reasons.clear()
         if theta is not None:
             self._previous[:] = theta
+        self._since[:] = 1
+        self._all_fresh = True
         self._budget[:] = self._budget_cap
         self._budget_full = True
         self.events.clear()
@@ -168,6 +185,30 @@ class SafetyLayer:
         for arm in np.flatnonzero(rows):
             self.trip(int(arm), reason, tick, np.flatnonzero(bad[arm]))
         return rows
+
+    def check_plausible(
+        self, theta: np.ndarray, accepted: np.ndarray, tick: int, missing: np.ndarray | None
+    ) -> np.ndarray | None:
+        """Per-arm mask of readings ``theta`` (n_arms, 8) [rad] that jump from the last
+        accepted angles ``accepted`` farther than the joint could move since (see
+        IMPLAUSIBLE_SPEED_RATIO); those arms trip. ``missing``: arms with no reading this tick
+        (non-finite), whose time since an accepted reading grows. None when all are plausible
+        (the common, cheap case)."""
+        jump = self._jump
+        np.subtract(theta, accepted, out=jump)
+        np.abs(jump, out=jump)
+        if missing is None and self._all_fresh and (jump <= self._one_tick_bound).all():
+            return None
+        bound = self._plausible_step * self._since[:, None] + self._step_floor
+        over = jump > bound
+        wild = over.any(axis=1)
+        for arm in np.flatnonzero(wild):
+            self.trip(int(arm), IMPLAUSIBLE_MEASUREMENT, tick, np.flatnonzero(over[arm]))
+        stale = wild if missing is None else wild | missing
+        self._since[stale] += 1
+        self._since[~stale] = 1
+        self._all_fresh = not stale.any()
+        return wild if wild.any() else None
 
     def check_velocity(self, omega: np.ndarray, tick: int) -> None:
         np.multiply(omega, self._inv_velocity_limit, out=self._ratio)

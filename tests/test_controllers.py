@@ -174,8 +174,8 @@ def test_velocity_guard_trips_and_rearms():
     ctl, q = _controller()
     limit = ctl.controller.params.velocity_limit
     moving = q.copy()
-    for _ in range(5):  # a jump of 1 rad/tick on joint 4 of the leader: 500 rad/s
-        moving[0, 4] += 1.0
+    for _ in range(10):  # 0.025 rad/tick on joint 4 of the leader: 12.5 rad/s, a fast arm
+        moving[0, 4] += 0.025
         ctl.step(moving)
     assert ctl.controller.safety.safe[0]
     assert ctl.controller.safety.events[0].reason == VELOCITY_LIMIT
@@ -256,7 +256,7 @@ def test_emergency_stop_holds_both_arms():
         ctl.step(q)
     ctl.controller.safety.emergency_stop(5)
     moved = q.copy()
-    moved[:, 0] += 0.05
+    moved[:, 0] += 0.02  # within a tick's reach of the servo (a larger jump is refused)
     tau = ctl.step(moved)
     assert ctl.controller.safety.safe.all()
     assert {e.reason for e in ctl.controller.safety.events} == {"emergency stop"}
