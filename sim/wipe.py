@@ -97,8 +97,7 @@ class WipePad:
 def check_height(height: float) -> None:
     if not (math.isfinite(height) and HEIGHT_RANGE[0] - 1e-9 <= height <= HEIGHT_RANGE[1] + 1e-9):
         raise WipeError(
-            f"pad height {height} m: expected {HEIGHT_RANGE[0]}..{HEIGHT_RANGE[1]} m "
-            "(-1 to 5 cm)"
+            f"pad height {height} m: expected {HEIGHT_RANGE[0]}..{HEIGHT_RANGE[1]} m (-1 to 5 cm)"
         )
 
 
