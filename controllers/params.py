@@ -71,6 +71,14 @@ SPEC_LIMITS = {
     "torque_clip": spec.TORQUE_CLIP.copy(),
 }
 MAX_COMMAND_STEP = 0.12  # rad per tick: the cap on the rated-speed step bound
+#: The largest gains a file may set, per joint (the loop runs at 500 Hz; the defaults and
+#: presets lie well inside): Kp <= 150^2 (a natural frequency of 150 rad/s, 0.1 of the
+#: sampling rate's 1571 rad/s Nyquist frequency; the ``position`` preset's highest is 124),
+#: Kd <= 500 1/s (its highest 352), Kf <= 2 (the defaults 0.7-1), g <= 300 rad/s (the
+#: defaults 15-80; encoder quantisation times g J is torque noise), and safe_damping <= 100
+#: (the default 20). A gain beyond these turns an encoder count of error into the torque clip.
+GAIN_BOUNDS = {"Kp": 150.0**2, "Kd": 500.0, "Kf": 2.0, "g": 300.0}
+MAX_SAFE_DAMPING = 100.0
 MIN_SOFT_LIMIT_MARGIN = 0.02  # rad inside the joint limits
 BOOL_FIELDS = ("rfob_gravity", "rfob_friction", "rfob_coriolis", "rfob_inertia")
 
@@ -145,9 +153,10 @@ class ControllerParams:
         self.validate()
 
     def validate(self) -> None:
-        """Raise :class:`ParameterError` naming the first bad field: types, shapes, signs, and
-        the safety limits against the specification (SPEC_LIMITS, MAX_COMMAND_STEP,
-        MIN_SOFT_LIMIT_MARGIN, the 2 ms period): tighter is accepted, looser refused."""
+        """Raise :class:`ParameterError` naming the first bad field: types, shapes, signs, the
+        gains within GAIN_BOUNDS and MAX_SAFE_DAMPING, and the safety limits against the
+        specification (SPEC_LIMITS, MAX_COMMAND_STEP, MIN_SOFT_LIMIT_MARGIN, the 2 ms period):
+        tighter is accepted, looser refused."""
         for name in BOOL_FIELDS:
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ParameterError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -194,6 +203,19 @@ class ControllerParams:
                     f"{np.flatnonzero(value > loosest + 1e-12).tolist()}; a file may only "
                     "tighten it"
                 )
+        for name, bound in GAIN_BOUNDS.items():
+            value = getattr(self, name)
+            if np.any(value > bound):
+                raise ParameterError(
+                    f"{name} ({ARRAY_FIELDS[name]}) = {value.tolist()} is over the bound "
+                    f"{bound:g} at joints {np.flatnonzero(value > bound).tolist()} "
+                    "(controllers.params.GAIN_BOUNDS)"
+                )
+        if self.safe_damping > MAX_SAFE_DAMPING:
+            raise ParameterError(
+                f"safe_damping = {self.safe_damping!r} is over the bound {MAX_SAFE_DAMPING:g} "
+                "(a multiple of J [1/s])"
+            )
         if self.max_command_step > MAX_COMMAND_STEP:
             raise ParameterError(
                 f"max_command_step = {self.max_command_step!r} rad is looser than "

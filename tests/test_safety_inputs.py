@@ -103,12 +103,26 @@ def test_the_command_guard_stays_under_the_rated_speed_and_the_trip_limits():
         ("Kp", [True] * 8, "Kp .* must be numbers"),
         ("safe_damping", True, "safe_damping must be a positive number"),
         ("discretisation", 3, "discretisation must be text"),
+        ("Kp", [1e9] * 8, r"Kp .* is over the bound 22500 at joints \[0, 1, 2, 3, 4, 5, 6, 7\]"),
+        ("Kd", [80.0] * 7 + [1e7], r"Kd .* is over the bound 500 at joints \[7\]"),
+        ("Kf", [1e6] * 8, "Kf .* is over the bound 2 "),
+        ("g", [60.0] * 7 + [400.0], "g .* is over the bound 300 at joints"),
+        ("safe_damping", 1e9, "safe_damping = 1000000000.0 is over the bound 100"),
     ],
 )
 def test_safety_limits_can_be_tightened_never_loosened(field, value, message):
     data = ControllerParams.preset("simulation").to_dict() | {field: value}
     with pytest.raises(ParameterError, match=message):
         ControllerParams.from_dict(data, "episode.h5: controller_params")
+
+
+def test_every_preset_lies_within_the_gain_bounds():
+    from controllers.params import GAIN_BOUNDS, PRESETS
+
+    for name in PRESETS:
+        params = ControllerParams.preset(name)
+        for field, bound in GAIN_BOUNDS.items():
+            assert getattr(params, field).max() <= 0.8 * bound, (name, field)
 
 
 def test_tighter_limits_are_accepted():
