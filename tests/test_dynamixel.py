@@ -197,6 +197,62 @@ def test_in_lockstep_a_host_stall_does_not_expire_the_servos_watchdog(emulator):
     shutdown(session)
 
 
+@pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
+@pytest.mark.parametrize(("arm", "call"), [(1, "read"), (1, "write"), (0, "read")])
+def test_a_serial_exception_in_a_tick_still_ends_with_torque_off_everywhere(emulator, arm, call):
+    """pyserial raising mid-transfer leaves the SDK's port busy for good (its flag is set in
+    txPacket and cleared at the end of rxPacket): every later read and torque-off write was
+    refused, and the follower kept torque on at its gravity currents."""
+    import serial
+
+    arms = DynamixelArms(DynamixelConfig(ports=tuple(emulator.ports), lockstep=True))
+    arms.open()
+    session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
+    session.reset()
+    for _ in range(100):
+        session.tick()
+    ser = arms.ports[arm].ser
+    original = getattr(ser, call)
+
+    def fails_once(*args, **kwargs):
+        setattr(ser, call, original)
+        raise serial.SerialException("device reports readiness to read but returned no data")
+
+    setattr(ser, call, fails_once)
+    with pytest.raises(serial.SerialException):
+        for _ in range(3):
+            session.tick()
+    shutdown(session)
+    servos = [s for bus in emulator.buses for s in bus.servos.values()]
+    assert len(servos) == 16 and not any(s.torque_on for s in servos)
+    assert arms.torque_not_off == [] and arms.report()["torque_not_off"] == []
+
+
+def test_a_servo_that_never_confirms_torque_off_is_named_and_the_rest_are_off():
+    emu = EmulatedPair(
+        EmulatorConfig(lockstep=True, operator=False, faults=(Fault("silent", 1, 5, 60, 1),))
+    )
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True))
+        arms.open()
+        session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
+        session.reset()
+        for _ in range(100):
+            session.tick()
+        with pytest.raises(DynamixelError, match="torque off not confirmed on follower servo 5"):
+            shutdown(session)
+        assert arms.report()["torque_not_off"] == ["follower servo 5"]
+        others = [s for bus in emu.buses for i, s in bus.servos.items() if s.silent is False]
+        assert len(others) == 15 and not any(s.torque_on for s in others)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
 def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
     mount = Calibration()
     mount.arms[1].offsets_counts[3] = 2048 + 1400  # joint 3 reads about 2.1 rad too far

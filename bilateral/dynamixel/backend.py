@@ -108,6 +108,8 @@ class DynamixelArms:
         self.ph = dynamixel_sdk.PacketHandler(2.0)
         self.ports = [dynamixel_sdk.PortHandler(p) for p in config.ports]
         self.clock = DeadlineClock()
+        #: Servos whose torque-off write never succeeded at a close (named in the report).
+        self.torque_not_off: list[str] = []
         self.ticks = 0
         self.theta = np.zeros((2, spec.N_JOINTS))
         self.velocity = np.zeros((2, spec.N_JOINTS))
@@ -302,6 +304,7 @@ class DynamixelArms:
             raise DynamixelError("the arms are not open (call open() first)")
         if not self.config.lockstep:
             self.clock.wait()
+        self._free_ports()
         fast = self.config.fast_sync_read
         sent = [
             (g.fastSyncReadTxPacket() if fast else g.txPacket()) == self.sdk.COMM_SUCCESS
@@ -406,27 +409,59 @@ class DynamixelArms:
         self.status_faults.pop((arm, servo_id), None)
         self._tripped[arm].discard(SERVO_HARDWARE_ERROR)
 
+    def _free_ports(self) -> None:
+        """Clear the SDK's busy flag of every port. ``txPacket`` sets it and ``rxPacket`` clears
+        it, so a serial exception between the two leaves it set and every later transfer of
+        that port is refused (COMM_PORT_BUSY), torque-off writes included. One thread drives
+        the ports: a flag still set when a tick or the close begins is always such a leftover."""
+        for port in self.ports:
+            port.is_using = False
+
     def close(self) -> None:
         """Zero Goal Current, then torque off on every servo of both arms (an arm held up
-        against gravity then falls: park it or support it first). Safe to call twice."""
-        for port in self.ports:
+        against gravity then falls: park it or support it first), whatever happened before:
+        each port's busy flag cleared first, each write tried up to 3 times and guarded on its
+        own, so one failure skips nothing else. A servo whose torque-off write never succeeded
+        is kept in ``torque_not_off`` (and the report), and :class:`DynamixelError` names them
+        after every other servo was tried. Safe to call twice."""
+        not_off = []
+        for arm, port in enumerate(self.ports):
             if not port.is_open or port.ser is None:
                 continue
             for servo_id in tb.SERVO_IDS:
+                done = {}
                 for address, size in ((102, 2), (64, 1)):
                     fn = self.ph.write2ByteTxRx if size == 2 else self.ph.write1ByteTxRx
+                    done[address] = False
                     for _ in range(3):  # a reply lost now must not leave torque on
-                        comm, _ = fn(port, servo_id, address, 0)
+                        port.is_using = False
+                        try:
+                            comm, _ = fn(port, servo_id, address, 0)
+                        except Exception:  # pyserial's SerialException: try again, then go on
+                            continue
                         if comm == self.sdk.COMM_SUCCESS:
+                            done[address] = True
                             break
-            port.closePort()
+                if not done[64]:
+                    not_off.append(f"{ARM_NAMES[arm]} servo {servo_id}")
+            try:
+                port.closePort()
+            except Exception:  # the device is gone; nothing more can be sent
+                pass
         self.is_open = False
+        self.torque_not_off += not_off
+        if not_off:
+            raise DynamixelError(
+                f"torque off not confirmed on {', '.join(not_off)}: they may still drive their "
+                "last current; cut their power"
+            )
 
     def report(self) -> dict:
         return {
             "ticks": self.ticks,
             "counts": dict(self.counts),
             "clock": {"overruns": self.clock.overruns, "missed_deadlines": self.clock.missed},
+            "torque_not_off": list(self.torque_not_off),
             "hardware_errors": {
                 f"{ARM_NAMES[a]} servo {i}": tb.hardware_error_text(s) if s >= 0 else "unreadable"
                 for (a, i), s in self.hardware_errors.items()
