@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from bilateral.recorder import EpisodeRecorder
-from bilateral.storage import EpisodeError, list_episodes, process_alive, read_episode_attrs
+from bilateral.storage import EpisodeError, list_episodes, read_episode_attrs
 from robot_model import spec
 from robot_model.timing import CONTROL_RATE_HZ
 
@@ -100,30 +100,37 @@ class CollectorBusy(RuntimeError):
 
 @contextmanager
 def collector_lock(out: Path):
-    """``OUT/.collect.lock`` holding this process's pid for the collection: a second collector
-    on the same directory is refused (CollectorBusy) while the first runs; a lock left by a
-    killed collector is taken over."""
+    """``OUT/.collect.lock``, locked (``flock``) for the collection and holding this process's
+    pid: a second collector on the same directory is refused (CollectorBusy) while the first
+    runs. The operating system releases the lock when its holder ends, however it ends, so a
+    lock file left by a killed collector is simply taken; two collectors started together can
+    never both hold it (a pid written into the file was read as stale while still empty)."""
+    import fcntl
+
     out.mkdir(parents=True, exist_ok=True)
     lock = out / ".collect.lock"
-    for _ in range(2):
+    while True:
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                other = int(lock.read_text() or "0")
-            except (OSError, ValueError):
-                other = 0
-            if other and other != os.getpid() and process_alive(other):
-                raise CollectorBusy(
-                    f"{out} is being collected into by process {other} ({lock}); wait for it "
-                    "or collect into another directory"
-                ) from None
-            lock.unlink(missing_ok=True)  # left by a collector that is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        break
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise CollectorBusy(
+                f"{out} is being collected into by process {other} ({lock}); wait for it "
+                "or collect into another directory"
+            ) from None
+        try:
+            current = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            current = False
+        if current:
+            break
+        os.close(fd)  # its last holder removed that file meanwhile: lock the new one
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, str(os.getpid()).encode(), 0)
     try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        lock.unlink(missing_ok=True)  # still locked: a waiting collector opens a new file
+        os.close(fd)

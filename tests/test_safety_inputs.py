@@ -185,11 +185,18 @@ def test_a_write_gives_up_after_a_bounded_number_of_attempts(tmp_path, monkeypat
     assert not list((tmp_path / "episodes").iterdir())  # no partial file left behind
 
 
+HOLD_LOCK = (
+    "import sys, time; from pathlib import Path; from bilateral.collect import collector_lock\n"
+    "with collector_lock(Path(sys.argv[1])):\n    print('held', flush=True); time.sleep(30)"
+)
+
+
 def test_a_second_collector_on_the_same_directory_is_refused(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(tmp_path)], stdout=subprocess.PIPE, text=True
+    )
     try:
-        tmp_path.mkdir(exist_ok=True)
-        (tmp_path / ".collect.lock").write_text(str(holder.pid))
+        assert holder.stdout.readline().strip() == "held"
         with pytest.raises(CollectorBusy, match=str(holder.pid)):
             collect(tmp_path, [2.0], 1, 0, progress=False)
         cli = subprocess.run(
@@ -205,6 +212,40 @@ def test_a_second_collector_on_the_same_directory_is_refused(tmp_path):
     with collector_lock(tmp_path):  # the holder is gone: its lock is taken over
         assert (tmp_path / ".collect.lock").read_text() == str(os.getpid())
     assert not (tmp_path / ".collect.lock").exists()
+    (tmp_path / ".collect.lock").write_text("")  # an empty file locked by no one is no lock
+    with collector_lock(tmp_path):
+        assert (tmp_path / ".collect.lock").read_text() == str(os.getpid())
+
+
+RACE = (
+    "import sys, time; from pathlib import Path\n"
+    "from bilateral.collection_dir import CollectorBusy, collector_lock\n"
+    "start = float(sys.argv[2])\n"
+    "while time.time() < start: pass\n"
+    "try:\n"
+    "    with collector_lock(Path(sys.argv[1])):\n"
+    "        print('held', flush=True); time.sleep(3.0)\n"
+    "except CollectorBusy:\n"
+    "    print('busy', flush=True)\n"
+)
+
+
+def test_collectors_started_together_never_both_hold_the_lock(tmp_path):
+    """Before, 4 collectors started together held the lock at once in 6 of 8 rounds (one read
+    another's file while it was still empty, took it for stale and removed it)."""
+    import time
+
+    for round_ in range(2):
+        out = tmp_path / f"round{round_}"
+        start = f"{time.time() + 2.0:.3f}"  # all spin until then; the holder keeps it 3 s
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-c", RACE, str(out), start], stdout=subprocess.PIPE, text=True
+            )  # fmt: skip
+            for _ in range(4)
+        ]
+        results = sorted(p.communicate(timeout=60)[0].strip() for p in procs)
+        assert results == ["busy", "busy", "busy", "held"], (round_, results)
 
 
 def test_a_truncated_episode_is_listed_as_unreadable_not_a_crash(small_dataset, tmp_path):
