@@ -10,8 +10,8 @@ Checks every tick, vectorised over arms and joints:
 - position commands outside the soft joint limits (clamped, counted),
 - a change of position command beyond the joint's rated speed (a budget of rated motion that
   refills every tick and holds up to ``command_hold_ticks`` ticks' worth, so a command that
-  arrives every 10 ticks may move 10 ticks' worth at once), plus 2 encoder counts, capped at
-  ``max_command_step`` (rate-limited, counted),
+  arrives every 10 ticks may move 10 ticks' worth at once), within 2 encoder counts of that
+  rated-speed reference, capped at ``max_command_step`` (rate-limited, counted),
 - a velocity command beyond the velocity limit, or a force command beyond twice the torque
   clip (the arm trips: the peer sent what no healthy arm measures),
 - torque beyond the servo clip (clipped, counted),
@@ -106,12 +106,11 @@ class SafetyLayer:
         self._step_per_tick = self.velocity_limit * period_s
         self._budget_cap = self._step_per_tick * command_hold_ticks
         self._step_floor = 2 * ENCODER_COUNT_RAD
-        self._previous = np.zeros((n_arms, n))
+        #: The rated-speed reference the position commands stay within 2 counts of [rad].
+        self._ref = np.zeros((n_arms, n))
         self._step = np.zeros((n_arms, n))
         self._bound = np.zeros((n_arms, n))
         self._budget = np.zeros((n_arms, n))  # rated motion not yet used [rad]
-        #: A step this small never draws on a full budget (the common case: skip the budget).
-        self._free_step = self._step_per_tick + self._step_floor
         self._budget_full = True
         self.torque_clip = np.asarray(torque_clip, dtype=float)
         self.safe = np.zeros(n_arms, dtype=bool)
@@ -143,7 +142,7 @@ class SafetyLayer:
         for reasons in self.reasons:
             reasons.clear()
         if theta is not None:
-            self._previous[:] = theta
+            self._ref[:] = theta
         self._since[:] = 1
         self._all_fresh = True
         self._budget[:] = self._budget_cap
@@ -219,33 +218,37 @@ class SafetyLayer:
                 self.trip(int(arm), VELOCITY_LIMIT, tick, np.flatnonzero(over[arm]))
 
     def limit_command(self, theta_cmd: np.ndarray, tick: int) -> None:
-        """Soft joint limits and the step bound on position commands, in place: a joint's
-        command moves at most its unused rated motion (refilled by one tick's worth every tick,
-        up to ``command_hold_ticks`` ticks' worth) plus 2 encoder counts, and at most
-        ``max_command_step``."""
+        """Soft joint limits and the step bound on position commands, in place. A reference
+        follows the commands at most at the rated speed: it moves by the joint's unused rated
+        motion (refilled by one tick's worth every tick, up to ``command_hold_ticks`` ticks'
+        worth), at most ``max_command_step``, and the command stays within 2 encoder counts of
+        it. The 2 counts are the encoder's quantisation, once: a ramp is held at the rated
+        speed (they were allowed again every tick, 6.35 rad/s against the rated 4.817)."""
         if (theta_cmd > self.soft_upper).any() or (theta_cmd < self.soft_lower).any():
             self.counts[COMMAND_SOFT_LIMIT] = self.counts.get(COMMAND_SOFT_LIMIT, 0) + 1
             np.clip(theta_cmd, self.soft_lower, self.soft_upper, out=theta_cmd)
-        budget, bound, step = self._budget, self._bound, self._step
-        np.subtract(theta_cmd, self._previous, out=step)
-        np.abs(step, out=step)
-        if self._budget_full and (step <= self._free_step).all():
-            self._previous[:] = theta_cmd  # a full budget refills what this step used
+        ref, budget, move, size = self._ref, self._budget, self._step, self._bound
+        np.subtract(theta_cmd, ref, out=move)
+        np.abs(move, out=size)
+        size -= self._step_floor  # how far the reference must move: beyond the 2 counts
+        np.maximum(size, 0.0, out=size)
+        if self._budget_full and (size <= self._step_per_tick).all():
+            # A full budget refills what this tick's motion used: nothing is limited.
+            np.copysign(size, move, out=move)
+            ref += move
             return
         budget += self._step_per_tick
         np.minimum(budget, self._budget_cap, out=budget)
-        np.add(budget, self._step_floor, out=bound)
-        np.minimum(bound, self.max_command_step, out=bound)
-        if (step > bound).any():
-            self.counts[COMMAND_STEP_LIMIT] = self.counts.get(COMMAND_STEP_LIMIT, 0) + 1
-            np.clip(theta_cmd, self._previous - bound, self._previous + bound, out=theta_cmd)
-            np.minimum(step, bound, out=step)
-        step -= self._step_floor  # the budget pays for the motion beyond the encoder's 2 counts
-        np.maximum(step, 0.0, out=step)
-        budget -= step
-        np.maximum(budget, 0.0, out=budget)
+        np.minimum(size, budget, out=size)
+        np.minimum(size, self.max_command_step, out=size)
+        budget -= size
         self._budget_full = bool((budget >= self._budget_cap).all())
-        self._previous[:] = theta_cmd
+        np.copysign(size, move, out=move)
+        ref += move
+        low, high = ref - self._step_floor, ref + self._step_floor
+        if (theta_cmd < low).any() or (theta_cmd > high).any():
+            self.counts[COMMAND_STEP_LIMIT] = self.counts.get(COMMAND_STEP_LIMIT, 0) + 1
+            np.clip(theta_cmd, low, high, out=theta_cmd)
 
     def check_command(self, commands: np.ndarray, tick: int) -> None:
         """Trip an arm whose velocity command exceeds the velocity limit or whose force command

@@ -237,7 +237,8 @@ def test_commands_are_kept_inside_soft_limits_and_rate_limited():
     assert ctl.safety.counts["command step rate-limited"] == 1
     ctl.observe(q)
     ctl.control(jump, zeros, zeros)
-    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + 11 * tick + 2 * counts)
+    # the 2 counts are allowed once, not again each tick
+    assert ctl.signals[ctl.THETA_CMD, 0, 0] == pytest.approx(q[0, 0] + 11 * tick + counts)
     beyond = q.copy()
     beyond[0, 3] = spec.UPPER_LIMIT[3] + 0.3
     for _ in range(200):  # reached at the rated speed: the soft limit is ~1.94 rad away
@@ -248,6 +249,26 @@ def test_commands_are_kept_inside_soft_limits_and_rate_limited():
     )
     assert ctl.safety.counts["command clamped to soft limits"] == 200
     assert not ctl.safety.safe.any()  # limiting is not a fault
+
+
+def test_a_ramp_commanded_faster_than_rated_is_held_at_the_rated_speed():
+    """A command ramping at 10 rad/s for 0.5 s: after the 10-tick budget the command moves at
+    the rated 4.817 rad/s (it passed 6.35 rad/s when the 2-count allowance came every tick)."""
+    params = ControllerParams.preset("simulation")
+    ctl = HybridController(params)
+    q = POSE[None, :].copy()
+    ctl.reset(q)
+    zeros = np.zeros((1, 8))
+    applied = []
+    for k in range(1, 251):
+        ctl.observe(q)
+        cmd = q.copy()
+        cmd[0, 0] += 10.0 * params.Ts * k
+        ctl.control(cmd, zeros, zeros)
+        applied.append(ctl.signals[ctl.THETA_CMD, 0, 0])
+    speed = (applied[-1] - applied[49]) / (200 * params.Ts)
+    assert speed == pytest.approx(params.velocity_limit[0], rel=1e-9)
+    assert not ctl.safety.safe.any()
 
 
 def test_emergency_stop_holds_both_arms():
