@@ -158,9 +158,11 @@ def replay_on_arms(ep: Episode, arms, path="episode", stop=None) -> ReplayResult
         follower.reset(start[None])
         n = ep.n_samples
         theta, tau_res = np.zeros((n, 8)), np.zeros((n, 8))
+        stopped, last = False, n - 1
         for k in range(n):
             if stop is not None and stop():
-                return None
+                stopped, last = True, max(k - 1, 0)
+                break
             measured = arms.read() if k else start[None].repeat(2, 0)
             for arm, reason, joints in arms.take_faults():
                 if arm == 1:
@@ -172,15 +174,17 @@ def replay_on_arms(ep: Episode, arms, path="episode", stop=None) -> ReplayResult
             )[0]
             tau_res[k] = follower.tau_res[0]
             arms.write(torque)
-        follower.safety.emergency_stop(n)  # hold the last pose, then torque off
+        # The end, or a stop: hold the present pose for HOLD_S, then torque off.
+        follower.safety.emergency_stop(last + 1)
+        held = ep.theta[last, 0][None]
         for _ in range(int(math.ceil(HOLD_S / CONTROL_PERIOD_S))):
             follower.observe(arms.read()[1:])
-            torque[1] = follower.control(ep.theta[-1, 0][None], np.zeros((1, 8)), np.zeros((1, 8)))[
-                0
-            ]
+            torque[1] = follower.control(held, np.zeros((1, 8)), np.zeros((1, 8)))[0]
             arms.write(torque)
     finally:
         arms.close()
+    if stopped:
+        return None
     if not np.all(np.isfinite(theta)):
         raise EpisodeError(path, "theta", "the replay read non-finite angles")
     return compare(ep, path, theta, tau_res, None, None, follower.safety)

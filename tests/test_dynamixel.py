@@ -253,6 +253,27 @@ def test_a_servo_that_never_confirms_torque_off_is_named_and_the_rest_are_off():
         emu.close()
 
 
+@pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
+def test_a_replay_stopped_midway_holds_for_half_a_second_before_torque_off(
+    emulator, small_dataset
+):
+    from bilateral.replay import HOLD_S, replay_on_arms
+    from bilateral.storage import list_episodes, read_episode
+
+    episode = read_episode(list_episodes(small_dataset / "episodes")[0], images=False)
+    arms = DynamixelArms(DynamixelConfig(ports=tuple(emulator.ports), lockstep=True))
+    polls = []
+
+    def stop():  # SIGINT after 100 ticks of the replay
+        polls.append(arms.counts["reads"])
+        return len(polls) > 100
+
+    assert replay_on_arms(episode, arms, stop=stop) is None
+    hold_ticks = (arms.counts["reads"] - polls[-1]) // 2  # a read of each arm per tick
+    assert hold_ticks >= HOLD_S / 0.002  # before: torque off at once (0 ticks)
+    assert not any(s.torque_on for bus in emulator.buses for s in bus.servos.values())
+
+
 def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
     mount = Calibration()
     mount.arms[1].offsets_counts[3] = 2048 + 1400  # joint 3 reads about 2.1 rad too far
