@@ -254,9 +254,7 @@ def test_a_servo_that_never_confirms_torque_off_is_named_and_the_rest_are_off():
 
 
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
-def test_a_replay_stopped_midway_holds_for_half_a_second_before_torque_off(
-    emulator, small_dataset
-):
+def test_a_replay_stopped_midway_holds_for_half_a_second_before_torque_off(emulator, small_dataset):
     from bilateral.replay import HOLD_S, replay_on_arms
     from bilateral.storage import list_episodes, read_episode
 
