@@ -139,6 +139,7 @@ FAULT_AT = 400
         ("silent", 1, SERVO_COMMUNICATION, 5),
         ("late", 2, None, None),
         ("stray", 3, None, None),  # another read's late answer first: skipped, not decoded
+        ("error_field", 2, None, None),  # "Result Fail" with garbage data: a missed read
         ("overload", 1, SERVO_HARDWARE_ERROR, 2),  # the alert bit of the next reply
         ("brownout", 1, SERVO_HARDWARE_ERROR, 51),  # found by the torque-enable status read
         ("watchdog", 1, SERVO_HARDWARE_ERROR, 51),
@@ -162,6 +163,8 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
             assert [arm for _, arm, _ in trips] == [1]  # the leader keeps going
         if kind == "stray":
             assert arms.counts["stray_replies"] == emu.buses[1].counts["stray"] >= 2
+        if kind == "error_field":
+            assert arms.counts["error_replies"] == emu.buses[1].counts["error_field"] >= 2
         if kind == "overload":
             port, ph = arms.ports[1], arms.ph
             assert arms.hardware_errors == {(1, 5): tb.HW_OVERLOAD}

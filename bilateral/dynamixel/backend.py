@@ -62,6 +62,8 @@ class DynamixelConfig:
     status_every_ticks: int = 25
     start_pose_margin_rad: float = 0.05
     lockstep: bool = False
+    #: Fast Sync Read (one reply for all servos). The SDK's parser drops each servo's error
+    #: field there, so a failed read's data would be decoded: off by default.
     fast_sync_read: bool = False
     open_attempts: int = 3
 
@@ -121,6 +123,7 @@ class DynamixelArms:
             "alerts": 0,
             "health_reads": 0,
             "stray_replies": 0,
+            "error_replies": 0,
         }
         self.hardware_errors: dict[tuple[int, int], int] = {}
         #: Servos found without torque or with an expired watchdog: (arm, id) -> what.
@@ -264,6 +267,9 @@ class DynamixelArms:
                 if reply is None:
                     return False
                 d, error = reply
+                if error & ~tb.ALERT_BIT:  # the servo says the read failed: its data are not
+                    self.counts["error_replies"] += 1  # a reading (a missed one instead)
+                    return False
                 blocks.append((tb.decode(d[0:2], False), tb.decode(d[2:6], False),
                                tb.decode(d[6:10], False), error))  # fmt: skip
         for j, (cur, vel, pos, error) in enumerate(blocks):

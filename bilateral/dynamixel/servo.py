@@ -17,6 +17,7 @@ from bilateral.dynamixel import table as tb
 
 FAULT_KINDS = (
     "drop", "late", "bad_crc", "stray", "silent", "overload", "brownout", "watchdog",
+    "error_field",
 )  # fmt: skip
 
 
@@ -28,7 +29,8 @@ class Fault:
     drop: no reply; late: the reply ``late_ms`` late; bad_crc: a reply with a wrong CRC; stray:
     the reply preceded by the servo's answer to another read (Torque Enable..Hardware Error
     Status, 7 bytes), as a late answer to an earlier request reaches the host; silent:
-    the servo never answers again; overload: Hardware Error Status overload, torque off, alert
+    the servo never answers again; error_field: the reply's error field says the instruction
+    failed (Result Fail) and its data are garbage, with a valid CRC; overload: Hardware Error Status overload, torque off, alert
     bit (until REBOOT); brownout: the servo's RAM back to power-on values (torque off); watchdog:
     the Bus Watchdog expires now."""
 
@@ -165,6 +167,7 @@ class ServoBus:
         self.goal_written = False
         self.counts = {
             "packets": 0, "replies": 0, "dropped": 0, "corrupted": 0, "late": 0, "stray": 0,
+            "error_field": 0,
         }  # fmt: skip
 
     def apply_tick_faults(self) -> list[str]:
@@ -204,6 +207,10 @@ class ServoBus:
             if f.kind == "late":
                 self.counts["late"] += 1
                 delay = f.late_ms * 1e-3
+            if f.kind == "error_field" and data:
+                self.counts["error_field"] += 1
+                packet = pr.status(servo.servo_id, servo.error_byte(tb.ERR_RESULT),
+                                   bytes(0xA5 for _ in data))  # fmt: skip
             if f.kind == "stray" and len(data) != 7:
                 self.counts["stray"] += 1
                 stray = pr.status(servo.servo_id, servo.error_byte(), servo.read(64, 7)[1])
