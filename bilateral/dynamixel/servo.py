@@ -31,8 +31,8 @@ class Fault:
     Status, 7 bytes), as a late answer to an earlier request reaches the host; silent:
     the servo never answers again; error_field: the reply's error field says the instruction
     failed (Result Fail) and its data are garbage, with a valid CRC; overload: Hardware Error
-    Status overload, torque off, alert bit (until REBOOT); brownout: the servo's RAM back to power-on values (torque off); watchdog:
-    the Bus Watchdog expires now."""
+    Status overload, torque off, alert bit (until REBOOT); brownout: the servo's RAM back to
+    power-on values (torque off); watchdog: the Bus Watchdog expires now."""
 
     kind: str
     arm: int
