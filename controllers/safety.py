@@ -46,6 +46,9 @@ SERVO_COMMUNICATION = "servo communication lost"
 SERVO_HARDWARE_ERROR = "servo hardware error"
 SERVO_HEALTH = "servo temperature or voltage out of range"
 POSITION_LIMIT = "measured angle beyond the joint limit"
+#: The host missed more control deadlines in a row than the backend allows: for that long the
+#: servos held their last goal current, with no loop closed around it.
+HOST_STALL = "host stall (control deadlines missed)"
 #: Autonomous mode on the real arms: the camera delivered no new frame for 5 policy steps.
 CAMERA_STALLED = "camera stalled"
 #: The trips an unattended re-arm may clear (the link came back); every other reason needs an

@@ -275,6 +275,41 @@ def test_a_replay_stopped_midway_holds_for_half_a_second_before_torque_off(emula
     assert not any(s.torque_on for bus in emulator.buses for s in bus.servos.values())
 
 
+def test_a_host_stall_on_the_wall_clock_puts_both_arms_into_their_safe_state():
+    """On the real 2 ms clock a 90 ms stall of the host (44 deadlines) left the servos on their
+    last goal current with no loop closed, and nothing tripped. The host keeps the wall clock;
+    the emulated servos answer in lockstep (at once: a thread of this interpreter could not
+    keep real time on a loaded machine)."""
+    from controllers.safety import HOST_STALL
+
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, operator=False))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=False))
+        arms.open()
+        session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
+        session.reset()
+        for k in range(60):
+            if k == 40:
+                time.sleep(0.09)
+            session.tick()
+        stalls = [s for s in arms.report()["stalls"] if s["deadlines_missed"] >= 40]
+        assert stalls, arms.report()["stalls"]
+        tripped = {
+            e.arm: e.tick for e in session.controller.safety.events if e.reason == HOST_STALL
+        }
+        # both arms, at the tick after the stall (an earlier stall of a loaded machine may
+        # have tripped them already: then at that one)
+        assert set(tripped) == {0, 1} and max(tripped.values()) <= 41, tripped
+        shutdown(session)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
 def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
     mount = Calibration()
     mount.arms[1].offsets_counts[3] = 2048 + 1400  # joint 3 reads about 2.1 rad too far

@@ -19,6 +19,7 @@ from bilateral.dynamixel import table as tb
 from bilateral.dynamixel.calibration import Calibration
 from bilateral.dynamixel.clock import DeadlineClock
 from controllers.safety import (
+    HOST_STALL,
     POSITION_LIMIT,
     SERVO_COMMUNICATION,
     SERVO_HARDWARE_ERROR,
@@ -62,6 +63,9 @@ class DynamixelConfig:
     status_every_ticks: int = 25
     start_pose_margin_rad: float = 0.05
     lockstep: bool = False
+    #: More deadlines missed in one stall than this puts both arms into their safe state
+    #: (HOST_STALL): 20 ms without a closed loop, a fifth of the servos' Bus Watchdog.
+    max_missed_deadlines: int = 10
     #: Fast Sync Read (one reply for all servos). The SDK's parser drops each servo's error
     #: field there, so a failed read's data would be decoded: off by default.
     fast_sync_read: bool = False
@@ -112,6 +116,9 @@ class DynamixelArms:
         self.clock = DeadlineClock()
         #: Servos whose torque-off write never succeeded at a close (named in the report).
         self.torque_not_off: list[str] = []
+        #: Host stalls over ``max_missed_deadlines``: the tick after each and how many
+        #: deadlines it skipped (the tick count runs on as if they had been kept).
+        self.stalls: list[dict] = []
         self.ticks = 0
         self.theta = np.zeros((2, spec.N_JOINTS))
         self.velocity = np.zeros((2, spec.N_JOINTS))
@@ -310,6 +317,10 @@ class DynamixelArms:
             raise DynamixelError("the arms are not open (call open() first)")
         if not self.config.lockstep:
             self.clock.wait()
+            lost = self.clock.lost_last
+            if lost > self.config.max_missed_deadlines:  # every stall, not once per run
+                self.stalls.append({"tick": self.ticks, "deadlines_missed": lost})
+                self._faults.extend((arm, HOST_STALL, ()) for arm in (0, 1))
         self._free_ports()
         fast = self.config.fast_sync_read
         sent = [
@@ -468,6 +479,7 @@ class DynamixelArms:
             "counts": dict(self.counts),
             "clock": {"overruns": self.clock.overruns, "missed_deadlines": self.clock.missed},
             "torque_not_off": list(self.torque_not_off),
+            "stalls": list(self.stalls),
             "hardware_errors": {
                 f"{ARM_NAMES[a]} servo {i}": tb.hardware_error_text(s) if s >= 0 else "unreadable"
                 for (a, i), s in self.hardware_errors.items()

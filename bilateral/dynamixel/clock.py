@@ -22,6 +22,8 @@ class DeadlineClock:
     period_s: float = CONTROL_PERIOD_S
     overruns: int = 0
     missed: int = 0
+    #: Deadlines the last ``wait()`` skipped (0: it was on time or merely late).
+    lost_last: int = 0
     periods: list[float] = field(default_factory=list)
     record: bool = False
 
@@ -40,9 +42,11 @@ class DeadlineClock:
         if self._next is None:
             self.start()
         now = time.perf_counter()
+        self.lost_last = 0
         if now > self._next:
             self.overruns += 1
             lost = int((now - self._next) // self.period_s)
+            self.lost_last = lost
             if lost:
                 self.missed += lost
                 self._next += lost * self.period_s
