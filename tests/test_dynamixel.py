@@ -142,7 +142,7 @@ FAULT_AT = 400
         ("error_field", 2, None, None),  # "Result Fail" with garbage data: a missed read
         ("overload", 1, SERVO_HARDWARE_ERROR, 2),  # the alert bit of the next reply
         ("brownout", 1, SERVO_HARDWARE_ERROR, 51),  # found by the torque-enable status read
-        ("watchdog", 1, SERVO_HARDWARE_ERROR, 51),
+        ("watchdog", 1, SERVO_HARDWARE_ERROR, 3),  # goals refused: no current read back
     ],
 )
 def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, max_ticks_to_trip):
@@ -163,6 +163,11 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
             assert [arm for _, arm, _ in trips] == [1]  # the leader keeps going
         if kind == "stray":
             assert arms.counts["stray_replies"] == emu.buses[1].counts["stray"] >= 2
+        if kind == "watchdog":  # cleared and armed again: the hold reaches the elbow
+            assert arms.counts["watchdogs_cleared"] == 1
+            assert emu.buses[1].servos[5].get("bus_watchdog") == arms.config.bus_watchdog_units
+            fell = abs(emu.scene.true_angles()[1, 3] - START_POSE[3])
+            assert fell < 0.02, fell  # before: 0.888 rad, the hold's current refused
         if kind == "error_field":
             assert arms.counts["error_replies"] == emu.buses[1].counts["error_field"] >= 2
         if kind == "overload":
@@ -174,7 +179,14 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
             arms.reboot(1, 5)
             assert emu.buses[1].servos[5].torque_on
             assert emu.buses[1].servos[5].get("hardware_error_status") == 0
-        shutdown(session)
+        if kind == "silent":  # it cannot confirm its torque off: named, the other 15 are off
+            with pytest.raises(DynamixelError, match="not confirmed on follower servo 5:"):
+                shutdown(session)
+            assert arms.report()["torque_not_off"] == ["follower servo 5"]
+            others = [s for bus in emu.buses for s in bus.servos.values() if not s.silent]
+            assert len(others) == 15 and not any(s.torque_on for s in others)
+        else:
+            shutdown(session)
     finally:
         stop.set()
         thread.join(2.0)
@@ -229,31 +241,6 @@ def test_a_serial_exception_in_a_tick_still_ends_with_torque_off_everywhere(emul
     servos = [s for bus in emulator.buses for s in bus.servos.values()]
     assert len(servos) == 16 and not any(s.torque_on for s in servos)
     assert arms.torque_not_off == [] and arms.report()["torque_not_off"] == []
-
-
-def test_a_servo_that_never_confirms_torque_off_is_named_and_the_rest_are_off():
-    emu = EmulatedPair(
-        EmulatorConfig(lockstep=True, operator=False, faults=(Fault("silent", 1, 5, 60, 1),))
-    )
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
-        arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True))
-        arms.open()
-        session = BilateralSession(arms=arms, params=ControllerParams.preset("hardware"))
-        session.reset()
-        for _ in range(100):
-            session.tick()
-        with pytest.raises(DynamixelError, match="torque off not confirmed on follower servo 5"):
-            shutdown(session)
-        assert arms.report()["torque_not_off"] == ["follower servo 5"]
-        others = [s for bus in emu.buses for i, s in bus.servos.items() if s.silent is False]
-        assert len(others) == 15 and not any(s.torque_on for s in others)
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)

@@ -29,6 +29,10 @@ from robot_model import spec
 from robot_model.timing import CONTROL_PERIOD_S
 
 ARM_NAMES = ("leader", "follower")
+#: A Goal Current of at least this many units [2.69 mA] with no current read back for
+#: UNAPPLIED_TICKS ticks: the servo is not applying its goals (an expired Bus Watchdog).
+UNAPPLIED_GOAL_UNITS = 30
+UNAPPLIED_TICKS = 2
 
 
 class DynamixelError(RuntimeError):
@@ -119,6 +123,10 @@ class DynamixelArms:
         #: Host stalls over ``max_missed_deadlines``: the tick after each and how many
         #: deadlines it skipped (the tick count runs on as if they had been kept).
         self.stalls: list[dict] = []
+        #: The Goal Current last written [units], and for how many ticks in a row each servo
+        #: has read no current against a goal that is not small (goals not applied).
+        self._goal_units = np.zeros((2, spec.N_JOINTS))
+        self._unapplied = np.zeros((2, spec.N_JOINTS), dtype=int)
         self.ticks = 0
         self.theta = np.zeros((2, spec.N_JOINTS))
         self.velocity = np.zeros((2, spec.N_JOINTS))
@@ -131,6 +139,7 @@ class DynamixelArms:
             "health_reads": 0,
             "stray_replies": 0,
             "error_replies": 0,
+            "watchdogs_cleared": 0,
         }
         self.hardware_errors: dict[tuple[int, int], int] = {}
         #: Servos found without torque or with an expired watchdog: (arm, id) -> what.
@@ -286,10 +295,46 @@ class DynamixelArms:
             if error & tb.ALERT_BIT:
                 self._alert(arm, tb.SERVO_IDS[j])
         cal = self.calibration.arms[arm]
+        self._watch_goals(arm, raw[0])
         self.current_units[arm] = raw[0]
         self.velocity[arm] = cal.velocities(raw[1])
         self.theta[arm] = cal.angles(raw[2])
         return True
+
+    def _watch_goals(self, arm: int, present: np.ndarray) -> None:
+        """A servo whose Bus Watchdog expired refuses every Goal Current until it is cleared,
+        and reads no current. Present Current near 0 against a goal of at least
+        UNAPPLIED_GOAL_UNITS for UNAPPLIED_TICKS ticks: its Bus Watchdog is read at once."""
+        idle = (np.abs(self._goal_units[arm]) >= UNAPPLIED_GOAL_UNITS) & (np.abs(present) <= 2)
+        self._unapplied[arm] = np.where(idle, self._unapplied[arm] + 1, 0)
+        if (self._unapplied[arm] >= UNAPPLIED_TICKS).any():
+            self._unapplied[arm] = 0
+            self._check_watchdog(arm)
+
+    def _check_watchdog(self, arm: int) -> None:
+        """Read the Bus Watchdog of ``arm``'s servos; an expired one is cleared and armed again
+        (its goals are accepted again: the safe state's hold reaches the arm) and reported."""
+        port = self.ports[arm]
+        group = self.sdk.GroupSyncRead(port, self.ph, 98, 1)
+        for servo_id in tb.SERVO_IDS:
+            group.addParam(servo_id)
+        if group.txPacket() != self.sdk.COMM_SUCCESS:
+            return
+        replies = [self._reply(port, servo_id, 1) for servo_id in tb.SERVO_IDS]
+        for j, (servo_id, reply) in enumerate(zip(tb.SERVO_IDS, replies, strict=True)):
+            if reply is not None and reply[0][0] == 255:
+                self._expired(arm, servo_id, j)
+
+    def _expired(self, arm: int, servo_id: int, joint: int) -> None:
+        self._fault(arm, SERVO_HARDWARE_ERROR, (joint,))
+        try:
+            self._write(arm, servo_id, "bus_watchdog", 0, "clear the expired Bus Watchdog")
+            self._write(arm, servo_id, "bus_watchdog", self.config.bus_watchdog_units)
+        except DynamixelError as exc:
+            self.status_faults[(arm, servo_id)] = f"bus watchdog expired, not cleared ({exc})"
+            return
+        self.counts["watchdogs_cleared"] += 1
+        self.status_faults[(arm, servo_id)] = "bus watchdog expired (cleared and armed again)"
 
     def _read_arm_blocking(self, arm: int) -> bool:
         group = self._reads[arm]
@@ -363,8 +408,7 @@ class DynamixelArms:
             for j, (servo_id, (data, _)) in enumerate(zip(tb.SERVO_IDS, replies, strict=True)):
                 if watchdog:
                     if data[0] == 255:
-                        self.status_faults[(arm, servo_id)] = "bus watchdog expired"
-                        self._fault(arm, SERVO_HARDWARE_ERROR, (j,))
+                        self._expired(arm, servo_id, j)
                     continue
                 if data[70 - 64]:
                     self._alert(arm, servo_id)
@@ -402,6 +446,7 @@ class DynamixelArms:
             units = self.calibration.arms[arm].current_units(torque[arm])
             units = np.clip(np.round(units), -self._clip[arm], self._clip[arm])
             units[~np.isfinite(units)] = 0
+            self._goal_units[arm] = units
             for servo_id, u in zip(tb.SERVO_IDS, units.astype(int), strict=True):
                 writer.changeParam(servo_id, list(tb.encode(int(u), 2)))
             writer.txPacket()
