@@ -27,7 +27,9 @@ Crash safety: an episode is written to ``.<name>.<pid>.partial`` in the same dir
 and fsynced, then hard-linked to its final name (``os.link`` fails instead of overwriting) and
 the partial name removed; the directory is fsynced. A SIGKILL at any moment leaves either a
 complete ``episode_*.h5`` or only a ``.partial`` file, which readers never list and the next
-writer removes (when the process that wrote it is gone). Episode numbers have 5 digits or more
+writer removes (when the process that wrote it is gone). A write that fails (a full disk, an
+I/O error) removes its own partial or temporary file before it raises; a directory fsync that
+fails after the file has its final name is a warning, the file being complete. Episode numbers have 5 digits or more
 (``episode_00000.h5`` .. ``episode_99999.h5``, then ``episode_100000.h5``) and are listed in
 numeric order; a writer that finds no free name in MAX_WRITE_ATTEMPTS tries raises.
 
@@ -41,6 +43,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata
@@ -107,14 +110,17 @@ def write_episode(directory: str | Path, episode: Episode) -> Path:
         final = directory / f"episode_{index:05d}.h5"
         partial = directory / f".{final.name}.{os.getpid()}.partial"
         remove_stale_partials(directory)
-        _write_h5(partial, episode)
         try:
+            _write_h5(partial, episode)
             os.link(partial, final)  # atomic, and fails if another writer took the name
         except FileExistsError:
             partial.unlink()
             continue
+        except BaseException:  # a full disk, an I/O error: no partial file is left behind
+            partial.unlink(missing_ok=True)
+            raise
         partial.unlink()
-        fsync_dir(directory)
+        _fsync_dir_after_write(directory, final)
         return final
     raise OSError(
         f"{directory}: no free episode name in {MAX_WRITE_ATTEMPTS} attempts (other writers "
@@ -173,12 +179,27 @@ def write_text_atomic(path: Path, text: str) -> None:
     """:func:`write_json_atomic` for text that is already serialised."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    try:
+        with tmp.open("w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # a full disk, an I/O error: the old file stays, no .tmp is left
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir_after_write(path.parent, path)
+
+
+def _fsync_dir_after_write(directory: Path, written: Path) -> None:
+    """fsync ``directory`` once ``written`` has its final name. The file is complete and
+    named then; a failed directory fsync only leaves the name's durability over a power cut
+    unconfirmed, so it is a warning, not a failure of the write."""
+    try:
+        fsync_dir(directory)
+    except OSError as exc:
+        print(f"warning: {written} is written, but fsync of {directory} failed ({exc}): "
+              "its name may not survive a power cut", file=sys.stderr)  # fmt: skip
 
 
 def _write_h5(path: Path, ep: Episode) -> None:

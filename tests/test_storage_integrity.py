@@ -1,6 +1,7 @@
 """Episode files: checksums catch corruption, every read failure is an EpisodeError, and a writer
 killed inside its write window loses nothing (real HDF5 files from a real collection)."""
 
+import json
 import os
 import signal
 import subprocess
@@ -149,3 +150,51 @@ def _names(f):
     names = []
     f.visit(names.append)
     return names
+
+
+def test_a_full_disk_leaves_no_partial_or_tmp_file_and_the_old_json_intact(
+    tmp_path, monkeypatch, small_dataset
+):
+    import errno
+
+    from bilateral import storage
+    from bilateral.storage import list_episodes, read_episode, write_episode, write_json_atomic
+
+    episode = read_episode(list_episodes(small_dataset / "episodes")[0])
+    write_json_atomic(tmp_path / "summary.json", {"episodes": 1})
+    real_fsync = storage.os.fsync
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(storage.os, "fsync", full)
+    with pytest.raises(OSError, match="No space left"):
+        write_json_atomic(tmp_path / "summary.json", {"episodes": 2})
+    monkeypatch.setattr(storage, "_write_h5", lambda path, ep: (path.write_bytes(b"x"), full(0)))
+    with pytest.raises(OSError, match="No space left"):
+        write_episode(tmp_path / "episodes", episode)
+    left = sorted(p.name for p in tmp_path.rglob("*"))
+    assert left == ["episodes", "summary.json"], left  # no .partial, no .tmp
+    assert json.loads((tmp_path / "summary.json").read_text()) == {"episodes": 1}
+    monkeypatch.setattr(storage.os, "fsync", real_fsync)
+
+
+def test_a_failed_directory_fsync_after_the_write_is_a_warning_not_a_failure(
+    tmp_path, monkeypatch, capsys, small_dataset
+):
+    import errno
+
+    from bilateral import storage
+    from bilateral.storage import list_episodes, read_episode, write_episode, write_json_atomic
+
+    def fsync_dir(directory):
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(storage, "fsync_dir", fsync_dir)
+    episode = read_episode(list_episodes(small_dataset / "episodes")[0])
+    path = write_episode(tmp_path / "episodes", episode)
+    assert path.name == "episode_00000.h5" and read_episode(path).n_samples == episode.n_samples
+    write_json_atomic(tmp_path / "s.json", {"a": 1})
+    assert json.loads((tmp_path / "s.json").read_text()) == {"a": 1}
+    err = capsys.readouterr().err
+    assert err.count("is written, but fsync of") == 2
