@@ -29,9 +29,10 @@ the partial name removed; the directory is fsynced. A SIGKILL at any moment leav
 complete ``episode_*.h5`` or only a ``.partial`` file, which readers never list and the next
 writer removes (when the process that wrote it is gone). A write that fails (a full disk, an
 I/O error) removes its own partial or temporary file before it raises; a directory fsync that
-fails after the file has its final name is a warning, the file being complete. Episode numbers have 5 digits or more
-(``episode_00000.h5`` .. ``episode_99999.h5``, then ``episode_100000.h5``) and are listed in
-numeric order; a writer that finds no free name in MAX_WRITE_ATTEMPTS tries raises.
+fails after the file has its final name is a warning, the file being complete. Episode numbers
+have 5 digits or more (``episode_00000.h5`` .. ``episode_99999.h5``, then
+``episode_100000.h5``) and are listed in numeric order; a writer that finds no free name in
+MAX_WRITE_ATTEMPTS tries raises.
 
 Integrity: every dataset carries HDF5's Fletcher-32 checksum, so a corrupted data chunk is an
 error on reading (:class:`EpisodeError` naming the file and the dataset), not silently wrong

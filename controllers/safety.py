@@ -51,6 +51,8 @@ POSITION_LIMIT = "measured angle beyond the joint limit"
 HOST_STALL = "host stall (control deadlines missed)"
 #: Autonomous mode on the real arms: the camera delivered no new frame for 5 policy steps.
 CAMERA_STALLED = "camera stalled"
+#: Autonomous mode on the real arms: the leader is held in its safe state from the start.
+LEADER_HELD = "held: the leader in autonomous mode"
 #: The trips an unattended re-arm may clear (the link came back); every other reason needs an
 #: explicit re-arm by a person.
 LINK_TRIPS = frozenset({LINK_TIMEOUT, STALE_COMMAND, BUS_ERROR})

@@ -13,7 +13,7 @@ import numpy as np
 
 from controllers.hybrid import HybridController
 from controllers.params import ControllerParams
-from controllers.safety import CommandGuard
+from controllers.safety import LEADER_HELD, CommandGuard
 from learning.runner import command_guard
 from robot_model import spec
 from robot_model.dynamics import ArmDynamics
@@ -41,6 +41,32 @@ class LeaderHold:
 
     def torque(self, measured: np.ndarray) -> np.ndarray:
         return self.gravity + self.kp * (self.pose - measured)
+
+
+class GuardedLeaderHold:
+    """The leader held at ``pose`` [rad] on the real arms, through the safety layer like every
+    other arm: a controller in its safe state from the start (gravity at the held pose, a PD of
+    stiffness 0.5 J Kp with damping), so a reading that is NaN or beyond the joint's reach is
+    refused, not driven toward, the torque is clipped at the servos' limit, and the leader's
+    servo faults are recorded (:meth:`trip`)."""
+
+    def __init__(self, pose: np.ndarray, params: ControllerParams) -> None:
+        self.controller = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
+        self.controller.reset(np.asarray(pose, dtype=float)[None])
+        self.controller.safety.trip(0, LEADER_HELD, 0)
+        self._zeros = np.zeros((1, spec.N_JOINTS))
+
+    def torque(self, measured: np.ndarray) -> np.ndarray:
+        ctl = self.controller
+        ctl.observe(np.asarray(measured, dtype=float)[None])
+        return ctl.control(ctl.theta, self._zeros, self._zeros)[0]
+
+    def trip(self, reason: str, tick: int, joints=()) -> None:
+        self.controller.safety.trip(0, reason, tick, joints)
+
+    @property
+    def safety(self):
+        return self.controller.safety
 
 
 @dataclass

@@ -89,3 +89,30 @@ def test_a_reading_is_accepted_again_once_the_arm_could_have_got_there():
     for _ in range(500):
         ctl.observe(wild)
     assert ctl.theta[0, 1] == pytest.approx(far[0, 1])
+
+
+def test_the_held_leader_of_a_real_arm_run_is_guarded_like_every_arm():
+    """bilateral-run --backend dynamixel held the leader with a bare PD: a reading of 1e6 rad
+    on joint 1 became the full 8.47 Nm on the shoulder. Now the reading is refused and the
+    hold's torque stays at what holding the pose needs."""
+    from controllers.safety import LEADER_HELD
+    from learning.follower_rig import GuardedLeaderHold
+    from robot_model import spec
+    from robot_model.dynamics import ArmDynamics
+
+    params = ControllerParams.preset("hardware")
+    hold = GuardedLeaderHold(START_POSE, params)
+    gravity = ArmDynamics().gravity(START_POSE)
+    at_rest = hold.torque(START_POSE)
+    assert np.abs(at_rest - gravity).max() < 1e-6
+    wild = START_POSE.copy()
+    wild[1] = 1e6
+    for reading in (wild, np.full(8, np.nan), START_POSE):
+        tau = hold.torque(reading)
+        assert np.all(np.isfinite(tau)) and np.abs(tau - gravity).max() < 0.05, tau
+        assert np.all(np.abs(tau) <= spec.TORQUE_CLIP)
+    reasons = [e.reason for e in hold.safety.events]
+    assert reasons == [LEADER_HELD]  # the hold from the start; later trips only counted
+    assert hold.safety.counts[IMPLAUSIBLE_MEASUREMENT] == 1
+    hold.trip("servo communication lost", 7, (2,))
+    assert "servo communication lost" in hold.safety.reasons[0]
