@@ -193,6 +193,40 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
         emu.close()
 
 
+@pytest.mark.parametrize(("arm", "servo_id", "offset_counts"),
+                         [(1, 2, 196), (0, 2, 196), (1, 3, 651_898), (0, 6, -651_898)])  # fmt: skip
+def test_a_glitched_status_packet_moves_no_arm(arm, servo_id, offset_counts):
+    """Valid status packets (CRC, ID, length) whose Present Position is 0.3 or 1000 rad off:
+    before, the safe state held the phantom and both arms moved about 0.31 rad toward
+    it (the 1000 rad one pushed at the full clip)."""
+    from controllers.safety import IMPLAUSIBLE_MEASUREMENT, POSITION_LIMIT
+
+    # three physics ticks: the host reads at least one of them (a reply of this interpreter's
+    # emulator thread can miss its tick)
+    fault = Fault("glitch", arm, servo_id, FAULT_AT + 7, 3, offset_counts=offset_counts)
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        arms, session, trips = run_teleop(emu, 0.4 + FAULT_AT * 0.002)
+        assert emu.buses[arm].counts["glitched"] >= 1
+        joint = tb.SERVO_IDS.index(servo_id)
+        # refused as a measurement; one beyond the joint limits trips the backend's own check
+        # first, in the same tick
+        reason = IMPLAUSIBLE_MEASUREMENT if abs(offset_counts) < 1000 else POSITION_LIMIT
+        assert [(a, r) for _, a, r in trips] == [(arm, reason)], trips
+        assert session.controller.safety.events[0].joints == (joint,)
+        assert session.controller.safety.counts[IMPLAUSIBLE_MEASUREMENT] >= 1
+        moved = np.abs(emu.scene.true_angles() - START_POSE)[:, :7].max()
+        assert moved < 0.01, moved
+        shutdown(session)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
 def test_in_lockstep_a_host_stall_does_not_expire_the_servos_watchdog(emulator):
     """Lockstep counts simulated time, the servos' Bus Watchdog included: a host that stalls

@@ -17,7 +17,7 @@ from bilateral.dynamixel import table as tb
 
 FAULT_KINDS = (
     "drop", "late", "bad_crc", "stray", "silent", "overload", "brownout", "watchdog",
-    "error_field",
+    "error_field", "glitch",
 )  # fmt: skip
 
 
@@ -30,9 +30,10 @@ class Fault:
     the reply preceded by the servo's answer to another read (Torque Enable..Hardware Error
     Status, 7 bytes), as a late answer to an earlier request reaches the host; silent:
     the servo never answers again; error_field: the reply's error field says the instruction
-    failed (Result Fail) and its data are garbage, with a valid CRC; overload: Hardware Error
-    Status overload, torque off, alert bit (until REBOOT); brownout: the servo's RAM back to
-    power-on values (torque off); watchdog: the Bus Watchdog expires now."""
+    failed (Result Fail) and its data are garbage, with a valid CRC; glitch: the Present
+    Position of the reply ``offset_counts`` off (a valid packet: CRC, ID, length); overload:
+    Hardware Error Status overload, torque off, alert bit (until REBOOT); brownout: the servo's
+    RAM back to power-on values (torque off); watchdog: the Bus Watchdog expires now."""
 
     kind: str
     arm: int
@@ -40,6 +41,7 @@ class Fault:
     start_tick: int
     ticks: int = 1
     late_ms: float = 10.0
+    offset_counts: int = 196  # glitch: about 0.3 rad
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
@@ -167,7 +169,7 @@ class ServoBus:
         self.goal_written = False
         self.counts = {
             "packets": 0, "replies": 0, "dropped": 0, "corrupted": 0, "late": 0, "stray": 0,
-            "error_field": 0,
+            "error_field": 0, "glitched": 0,
         }  # fmt: skip
 
     def apply_tick_faults(self) -> list[str]:
@@ -207,6 +209,11 @@ class ServoBus:
             if f.kind == "late":
                 self.counts["late"] += 1
                 delay = f.late_ms * 1e-3
+            if f.kind == "glitch" and len(data) == tb.PRESENT_BLOCK[1]:
+                self.counts["glitched"] += 1
+                raw = tb.decode(data[6:10], True) + f.offset_counts
+                packet = pr.status(servo.servo_id, servo.error_byte(error),
+                                   data[:6] + tb.encode(raw, 4))  # fmt: skip
             if f.kind == "error_field" and data:
                 self.counts["error_field"] += 1
                 packet = pr.status(servo.servo_id, servo.error_byte(tb.ERR_RESULT),
