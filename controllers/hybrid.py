@@ -1,6 +1,6 @@
 """Position/force hybrid control of each joint, with DOB and RFOB on Pinocchio dynamics.
 
-Per joint, with nominal inertia J (``../shared/reference/bilateral_control.md``)::
+Per joint, with nominal inertia J (``docs/reference/bilateral_control.md``)::
 
     omega    = g s / (s + g) theta                                 pseudo-differentiation
     tau^dis  = g / (s + g) (tau^ref + g J omega) - g J omega        disturbance observer

@@ -1,6 +1,6 @@
 """Controller parameters: one dataclass, reference defaults, TOML round trip, validation.
 
-Defaults are the lab's CRANE-X7 values (``../shared/reference/bilateral_control.md``, "Default
+Defaults are the lab's CRANE-X7 values (``docs/reference/bilateral_control.md``, "Default
 parameters"), indexed 0-7 as in the paper (7 = gripper). Every array has one entry per joint.
 """
 

@@ -1,4 +1,4 @@
-"""Choosing among trained policies by closed-loop validation rollouts (``tools/select_policy.py``).
+"""Choosing among trained policies by closed-loop validation rollouts (``bilateral-select``).
 
 Validation MSE does not tell a policy that follows the object from one that repeats the mean motion
 (the paper, Discussion; results/README.md: table1_seeds: the lowest validation loss belonged to a

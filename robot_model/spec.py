@@ -1,8 +1,8 @@
 """The CRANE-X7 as numbers: the single source of truth for every model of the arm.
 
-Every figure below comes from ``../shared/reference/crane_x7.md`` (RT Corporation's public
+Every figure below comes from ``docs/reference/crane_x7.md`` (RT Corporation's public
 description package and hardware table) or from the lab's identified bilateral-control parameters
-in ``../shared/reference/bilateral_control.md``. Both the MuJoCo model (:mod:`robot_model.mjcf`)
+in ``docs/reference/bilateral_control.md``. Both the MuJoCo model (:mod:`robot_model.mjcf`)
 and the Pinocchio model (:mod:`robot_model.dynamics`, via :mod:`robot_model.urdf`) are generated
 from this module, so the two cannot drift apart.
 

@@ -13,12 +13,15 @@ DOCUMENTS = [
     ROOT / "README.md",
     ROOT / "BENCHMARKS.md",
     ROOT / "results" / "README.md",
-    *sorted((ROOT / "docs").glob("*.md")),
+    *sorted((ROOT / "docs").rglob("*.md")),
 ]
 #: Where code and configuration cite experiments in comments.
 SOURCES = ["robot_model", "sim", "controllers", "bilateral", "learning", "tools", "Makefile"]
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 FOLDER = re.compile(r"results/([A-Za-z0-9_]+)")
+#: A path into the project's documents or code as a comment or a document cites it.
+PACKAGES = "docs|tests|tools|bilateral|learning|controllers|sim|robot_model"
+CITED_PATH = re.compile(rf"(?<![\w./])((?:{PACKAGES})/[\w/]+\.(?:md|py))")
 #: Placeholders and scratch names that documents and tests use for no real folder.
 NOT_FOLDERS = {"NAME", "README"}
 
@@ -99,3 +102,20 @@ def test_every_cited_results_folder_is_at_the_tip_or_in_the_index():
 
 def test_every_folder_at_the_tip_has_its_row_in_the_index():
     assert folders_at_tip() - {"figures"} - indexed_folders() == set()
+
+
+def test_every_path_a_document_or_a_comment_cites_exists():
+    """Paths such as `docs/reference/crane_x7.md` in code comments and documents resolve, so
+    a clone can check where its numbers come from."""
+    missing = []
+    for path, text in source_texts():
+        for cited in set(CITED_PATH.findall(text)) - {"tools/NAME.py"}:  # a placeholder
+            if not (ROOT / cited).exists():
+                missing.append(f"{path.relative_to(ROOT)}: {cited}")
+    assert missing == []
+
+
+def test_nothing_cites_a_file_outside_the_repository():
+    outside = "../" + "shared"  # spelt in two parts: this file does not cite it
+    citing = [p for p in tracked_files() if outside in (ROOT / p).read_text(errors="replace")]
+    assert citing == []

@@ -41,7 +41,7 @@ class DynamixelError(RuntimeError):
 
 @dataclass
 class DynamixelConfig:
-    """Settings of the hardware path (defaults: ../shared/reference/dynamixel.md).
+    """Settings of the hardware path (defaults: docs/reference/dynamixel.md).
 
     ``max_missed_ticks``: a missing or corrupt reply repeats the arm's last reading for at most
     this many consecutive ticks, then the arm trips (3 ticks = 6 ms: shorter than the servos'

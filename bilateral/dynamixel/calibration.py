@@ -16,7 +16,7 @@ constants [Nm/A] and, for the gripper, ``gripper_ratio`` (finger angle per servo
 
 Torque constants: ROBOTIS's stall figures at 12 V (XM430-W350 1.783, XM540-W270 2.409 Nm/A)
 times the paper's lab's 1.3; with them the lab's Goal Current clips (526 and 1006 units) are
-exactly robot_model.spec's torque clips (../shared/reference/dynamixel.md). Published values
+exactly robot_model.spec's torque clips (docs/reference/dynamixel.md). Published values
 disagree by up to 30 %: measure yours.
 """
 

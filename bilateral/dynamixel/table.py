@@ -1,7 +1,7 @@
 """The Dynamixel X-series control table (Protocol 2.0) and the CRANE-X7's servo map.
 
 Addresses, sizes, defaults and units are ROBOTIS's (XM430-W350 and XM540-W270 share the table;
-../shared/reference/dynamixel.md). Each arm has servos 2-9 on its own bus: IDs 2-8 are the
+docs/reference/dynamixel.md). Each arm has servos 2-9 on its own bus: IDs 2-8 are the
 paper's joints 0-6, ID 9 the gripper.
 """
 

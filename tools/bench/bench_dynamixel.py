@@ -8,7 +8,7 @@
 - real time at 1, 3 and 4 Mbps (the emulator's wire model): the 2 ms period's mean, p99 and
   max, overruns, missed deadlines and missed reads;
 - the predicted hardware time per tick from the bus arithmetic of
-  ../shared/reference/dynamixel.md (bytes, 10 bits each, plus the USB latency timer).
+  docs/reference/dynamixel.md (bytes, 10 bits each, plus the USB latency timer).
 
 The emulator and the host share this machine's cores: the real-time figures bound what an
 idle two-core host shows, not what the real servos do (that is the prediction).
