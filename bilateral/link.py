@@ -159,6 +159,8 @@ PEER = {LEADER: FOLLOWER, FOLLOWER: LEADER, POLICY: FOLLOWER}
 #: Refusal reason: a classic message abandoned with parts missing when a part of another
 #: message of its sender arrived (a part lost or corrupted on the bus).
 INCOMPLETE = "incomplete message"
+#: The most ticks between the first and the last received part of one classic message.
+PART_SPREAD_TICKS = 8
 
 
 class LocalLink(Link):
@@ -267,14 +269,14 @@ class CanLink(Link):
             if bus.state == self._can.BusState.ERROR:
                 raise self._can.CanOperationError("the bus is in its error state")
             while (frame := bus.recv(0.0)) is not None:
-                msg = self._decode(receiver, frame, stats)
+                msg = self._decode(receiver, frame, stats, tick)
                 if msg is not None and self._accept(receiver, msg, tick):
                     newest = msg
         except self._can.CanError as exc:
             raise self._bus_error(receiver, "receive", exc) from None
         return newest
 
-    def _decode(self, receiver: int, frame, stats: LinkStats) -> Message | None:
+    def _decode(self, receiver: int, frame, stats: LinkStats, tick: int) -> Message | None:
         if frame.is_error_frame or frame.is_remote_frame:
             stats.reject("error or remote frame")
             return None
@@ -286,15 +288,18 @@ class CanLink(Link):
             return None
         sender, seq, part, signals, raw = decoded
         pending = self._parts.setdefault((receiver, sender), {})
-        if pending.get("seq") != seq:
-            if len(pending) > 1:
+        # A message's 10 frames leave in one tick: parts older than PART_SPREAD_TICKS belong
+        # to a message whose rest was lost (the 4-bit number repeats every 16 messages).
+        stale = tick - pending.get("at", tick) > PART_SPREAD_TICKS
+        if pending.get("seq") != seq or stale:
+            if len(pending) > 2:
                 stats.reject(INCOMPLETE)
             pending.clear()
-            pending["seq"] = seq
+            pending["seq"], pending["at"] = seq, tick
         pending[part] = (signals, raw)
-        if len(pending) - 1 < CLASSIC_PARTS:
+        if len(pending) - 2 < CLASSIC_PARTS:
             return None
-        del pending["seq"]
+        del pending["seq"], pending["at"]
         parts = dict(pending)
         pending.clear()
         return self.codec.assemble(sender, parts, stats)

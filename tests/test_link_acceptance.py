@@ -289,3 +289,23 @@ def test_an_episode_reset_refuses_the_last_episodes_frames(link):
     link.transmit(late[1])
     assert link.receive(FOLLOWER, 1) is None
     assert link.stats[FOLLOWER].rejected == {FROM_FUTURE: 1, OLD_EPOCH: 1}
+
+
+def test_parts_left_over_from_16_messages_ago_do_not_complete_a_new_one():
+    """The 4-bit message number repeats every 16 messages: the second half of a message whose
+    first half was lost, then 16 messages lost whole, then a message of the same number at
+    rest (the same values). Its first half completed the stale one, whose CRC then held, and
+    the command carried the old tick (the age rule tripped it)."""
+    codec = FrameCodec(False)
+    old = codec.encode(Message(LEADER, 3, 10, VALUES))
+    new = codec.encode(Message(LEADER, 3 + 16, 42, VALUES))  # 16 messages later, at rest
+    link = CanLink("virtual", _channel(), fd=False)
+    for arbitration_id, data in old[5:]:
+        link.send_raw(LEADER, arbitration_id, data, fd=False)
+    assert link.receive(FOLLOWER, 10) is None
+    for arbitration_id, data in new:
+        link.send_raw(LEADER, arbitration_id, data, fd=False)
+    msg = link.receive(FOLLOWER, 42)
+    assert msg is not None and msg.tick == 42
+    assert link.stats[FOLLOWER].rejected == {INCOMPLETE: 1}
+    link.close()
