@@ -22,8 +22,9 @@ clock offset is measured from the echoes every message carries (:mod:`bilateral.
 it to sending, ``t3`` the send tick and ``t4`` the receiving tick, the round trip is
 ``(t4 - t1) - hold`` and the offset of the sender's clock ``((t3 - hold - t1) + (t3 - t4)) / 2``;
 the sample with the smallest round trip of the epoch is kept (its error is at most half the
-round trip's asymmetry). Until a first sample arrives the age of a two-host command is unknown,
-and such a command is not applied.
+round trip's asymmetry), unless a later sample cannot agree with it within their round trips:
+then a tick counter jumped (a host stalled) and the measurement starts over. Until a first
+sample arrives the age of a two-host command is unknown, and such a command is not applied.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class _Sender:
     offset: float | None = None  # sender clock - receiver clock [ticks]
     best_round_trip: float = float("inf")
     candidate: tuple[int, int, int] | None = None  # (epoch, last tick, count) of a resync
+    clock_jumps: int = 0  # samples that voided the kept offset (a tick counter jumped)
 
 
 class Acceptance:
@@ -103,6 +105,11 @@ class Acceptance:
             return False
         if not adopt or self.shared_clock:
             at = msg.tick - (0.0 if self.shared_clock else state.offset or 0.0)
+            if not self.shared_clock and state.offset is not None and at > tick + self.future_ticks:
+                # Two hosts: this side's own tick counter may have jumped (it stalled); the
+                # message's echo tells, and a new offset may place it in the present.
+                self._measure(state, msg, tick)
+                at = msg.tick - state.offset
             if (self.shared_clock or state.offset is not None) and at > tick + self.future_ticks:
                 stats.reject(FROM_FUTURE)
                 return False
@@ -138,6 +145,15 @@ class Acceptance:
         round_trip = (tick - msg.echo) - msg.hold
         if round_trip < 0 or msg.echo > tick:  # an echo from before this side's own restart
             return
+        offset = ((msg.tick - msg.hold - msg.echo) + (msg.tick - tick)) / 2.0
+        # Each sample bounds the offset within half its round trip. One that cannot agree with
+        # the kept one means a tick counter jumped (a host stalled and skipped ticks): the kept
+        # sample is void, and the measurement starts over from this one.
+        if state.offset is not None:
+            tolerance = (round_trip + state.best_round_trip) / 2.0 + 1.0
+            if abs(offset - state.offset) > tolerance:
+                state.best_round_trip = float("inf")
+                state.clock_jumps += 1
         if round_trip <= state.best_round_trip:
             state.best_round_trip = round_trip
-            state.offset = ((msg.tick - msg.hold - msg.echo) + (msg.tick - tick)) / 2.0
+            state.offset = offset

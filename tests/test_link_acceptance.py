@@ -309,3 +309,39 @@ def test_parts_left_over_from_16_messages_ago_do_not_complete_a_new_one():
     assert msg is not None and msg.tick == 42
     assert link.stats[FOLLOWER].rejected == {INCOMPLETE: 1}
     link.close()
+
+
+def test_a_host_stall_does_not_corrupt_the_two_host_clock_offset():
+    """The leader's host stalls 90 ms: it sends and reads nothing, and its tick counter stops
+    (the missed deadlines are skipped), so it is 45 ticks behind ever after. The kept offset
+    was that of the smallest round trip of the epoch, and every later age 45 ticks wrong."""
+    stats = {LEADER: LinkStats(), FOLLOWER: LinkStats()}
+    rule = {side: Acceptance(TELEOPERATION[side], shared_clock=False) for side in stats}
+    heard: dict[int, tuple[int, int]] = {}
+    in_flight: list[tuple[int, int, Message]] = []
+    ages = {}
+    stall = range(200, 245)
+    for t in range(400):
+        lag = 45 if t >= stall.stop else 0
+        clocks = {LEADER: t + 5000 - lag, FOLLOWER: t}
+        for side in (LEADER, FOLLOWER):
+            if side == LEADER and t in stall:
+                continue
+            echo, hold = heard.get(side, (0xFFFFFFFF, 255))
+            hold = min(max(clocks[side] - hold, 0), 255) if side in heard else 255
+            msg = Message(side, t, clocks[side], VALUES, echo=echo, hold=hold)
+            in_flight.append((t + 3, 1 - side, msg))
+        for due, receiver, msg in [m for m in in_flight if m[0] <= t]:
+            if receiver == LEADER and t in stall:
+                continue  # read when the host comes back
+            in_flight.remove((due, receiver, msg))
+            now = clocks[receiver]
+            if rule[receiver].accept(msg, now, stats[receiver]):
+                heard[receiver] = (msg.tick, now)
+                at = rule[receiver].sent_at(msg)
+                if receiver == FOLLOWER and at is not None:
+                    ages[t] = now - at
+    assert rule[FOLLOWER].offset(LEADER) == pytest.approx(4955.0)
+    late = {t: age for t, age in ages.items() if t >= stall.stop + 20}  # after 40 ms
+    assert late and all(age == pytest.approx(3.0) for age in late.values()), late
+    assert rule[FOLLOWER]._senders[LEADER].clock_jumps >= 1
