@@ -57,6 +57,7 @@ class _Sender:
     best_round_trip: float = float("inf")
     candidate: tuple[int, int, int] | None = None  # (epoch, last tick, count) of a resync
     clock_jumps: int = 0  # samples that voided the kept offset (a tick counter jumped)
+    restart: tuple[int, int] | None = None  # (last tick, count) of a same-epoch restart
 
 
 class Acceptance:
@@ -101,8 +102,13 @@ class Acceptance:
             stats.reject(OLD_EPOCH)
             return False
         if not adopt and msg.tick <= state.last_tick:
-            stats.reject(STALE)
-            return False
+            if not self._restarted(state, msg):
+                stats.reject(STALE)
+                return False
+            stats.resyncs += 1  # the same epoch drawn again by a restarted sender
+            state.last_tick = -1
+        elif state is not None:
+            state.restart = None
         if not adopt or self.shared_clock:
             at = msg.tick - (0.0 if self.shared_clock else state.offset or 0.0)
             if not self.shared_clock and state.offset is not None and at > tick + self.future_ticks:
@@ -123,6 +129,19 @@ class Acceptance:
             state = self._senders[msg.sender] = _Sender(msg.epoch, retired=retired)
         state.last_tick = msg.tick
         self._measure(state, msg, tick)
+        return True
+
+    def _restarted(self, state: _Sender, msg: Message) -> bool:
+        """A message of the current epoch but older than the last accepted: a straggler, or a
+        restarted sender that drew the same epoch. ``resync_after`` of them in order, with no
+        message of the live sender between (it would be accepted and clear the count): the
+        latter, adopted."""
+        last, count = state.restart or (-1, 0)
+        count = count + 1 if msg.tick > last else 1
+        state.restart = (msg.tick, count)
+        if count < self.resync_after:
+            return False
+        state.restart = None
         return True
 
     def _resync(self, state: _Sender, msg: Message) -> bool:

@@ -24,6 +24,7 @@ state, raises :class:`BusError` (the session puts both sides into the safe state
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -70,7 +71,8 @@ class Link:
     :meth:`receive`; stamping, the acceptance rule and the statistics are shared.
     ``allowed``: who may command each receiving side (:data:`bilateral.acceptance.TELEOPERATION`
     or ``AUTONOMOUS``); ``session``: the rig's bus session (0-255); ``shared_clock``: both ends
-    run on one tick counter (one process); ``epoch``: the senders' first epoch."""
+    run on one tick counter (one process); ``epoch``: the senders' first epoch (None: drawn
+    at random, so that a restarted process is a new epoch to its peer, adopted at once)."""
 
     stats: dict[int, LinkStats]
 
@@ -79,8 +81,10 @@ class Link:
         session: int = 0,
         allowed: dict | None = None,
         shared_clock: bool = True,
-        epoch: int = 0,
+        epoch: int | None = None,
     ) -> None:
+        if epoch is None:
+            epoch = os.urandom(1)[0]
         if not 0 <= session <= 255:
             raise ValueError(f"session {session}: expected 0..255")
         self.session = session
@@ -200,7 +204,7 @@ class CanLink(Link):
         session: int = 0,
         allowed: dict | None = None,
         shared_clock: bool = True,
-        epoch: int = 0,
+        epoch: int | None = None,
         **bus_kwargs,
     ) -> None:
         """``log``: record every frame put on the bus with python-can's logger for the file's

@@ -26,7 +26,7 @@ def test_the_committed_dbc_files_are_the_generated_ones():
 @pytest.mark.parametrize("fd", [True, False])
 def test_a_link_frame_decodes_with_cantools_alone(fd):
     channel = f"dbc-{uuid.uuid4().hex[:8]}"
-    link = CanLink("virtual", channel, fd)
+    link = CanLink("virtual", channel, fd, epoch=7)
     sniffer = can.Bus(interface="virtual", channel=channel)  # a third node on the bus
     values = np.random.default_rng(1).uniform(-3.0, 3.0, 24)
     link.send(LEADER, 1234, values)
@@ -40,6 +40,6 @@ def test_a_link_frame_decodes_with_cantools_alone(fd):
         decoded.update(message.decode(frame.data))
     got = np.array([decoded[name] for name in VALUE_NAMES])
     assert np.all(np.abs(got - values) <= SCALE / 2 + 1e-12)  # within the quantisation step
-    assert decoded["tick"] == 1234 and decoded["session"] == 0 and decoded["epoch"] == 0
+    assert decoded["tick"] == 1234 and decoded["session"] == 0 and decoded["epoch"] == 7
     sniffer.shutdown()
     link.close()

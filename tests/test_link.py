@@ -70,7 +70,8 @@ def test_fuzzed_frames_are_rejected_and_counted(fd):
             corrupt[3] ^= 0x10
             link.send_raw(LEADER, arbitration_id, bytes(corrupt), fd)
         # A replay of the accepted message's tick (0) in its epoch: stale.
-        for arbitration_id, data in codec.encode(Message(LEADER, 1, 0, _values(rng))):
+        replayed = Message(LEADER, 1, 0, _values(rng), epoch=link._epoch[LEADER])
+        for arbitration_id, data in codec.encode(replayed):
             link.send_raw(LEADER, arbitration_id, data, fd)
         # A follower frame arriving at the follower (a sender it does not take commands from).
         for arbitration_id, data in codec.encode(Message(FOLLOWER, 7, 1, _values(rng))):

@@ -345,3 +345,33 @@ def test_a_host_stall_does_not_corrupt_the_two_host_clock_offset():
     late = {t: age for t, age in ages.items() if t >= stall.stop + 20}  # after 40 ms
     assert late and all(age == pytest.approx(3.0) for age in late.values()), late
     assert rule[FOLLOWER]._senders[LEADER].clock_jumps >= 1
+
+
+def test_a_sender_restarted_on_the_same_epoch_is_adopted_without_a_lockout():
+    """A restart that draws the epoch of the run before (the only one before: every start
+    was epoch 0) was refused as stale until its ticks passed the last run's: 59.9 s after a
+    60 s run. Now: after 25 frames in order; a straggler of the live sender is still refused,
+    and so is a replay of old frames while the live sender runs."""
+    channel = _channel()
+    receiver = CanLink("virtual", channel)
+    live = CanLink("virtual", channel, epoch=5)
+    for tick in range(300):
+        live.send(LEADER, tick, VALUES)
+        assert receiver.receive(FOLLOWER, tick) is not None
+    replay = [live.stamp(LEADER, tick, -VALUES) for tick in range(100, 140)]
+    for k, frame in enumerate(replay):  # old frames in order, the live sender between them
+        live.transmit(frame)
+        live.send(LEADER, 300 + k, VALUES)
+        got = receiver.receive(FOLLOWER, 300 + k)
+        assert got is not None and got.tick == 300 + k
+    assert receiver.stats[FOLLOWER].rejected == {STALE: 40}
+    live.close()
+    again = CanLink("virtual", channel, epoch=5)  # a restart: ticks from 0 again
+    accepted = []
+    for tick in range(30):
+        again.send(LEADER, tick, VALUES)
+        accepted.append(receiver.receive(FOLLOWER, 400 + tick) is not None)
+    assert accepted.index(True) == 24 and all(accepted[24:])
+    assert CanLink("virtual", channel)._epoch[LEADER] in range(256)
+    for end in (receiver, again):
+        end.close()
