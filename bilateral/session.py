@@ -208,6 +208,14 @@ class BilateralSession:
                 }
             )
 
+    def reboot(self, side: int, servo_id: int) -> None:
+        """Reboot a servo of ``side`` after a hardware error (a real backend), and hold that
+        side where it is now: its torque was off, it may have sagged, and its hold must not
+        pull it back to the pose it tripped at. The side stays in its safe state until an
+        explicit :meth:`rearm`."""
+        self.arms.reboot(side, servo_id)
+        self.controller.reseed_hold(side)
+
     def emergency_stop(self) -> None:
         """Both arms to their safe state now (damped hold, zero force command)."""
         self.controller.safety.emergency_stop(self.tick_index)

@@ -288,6 +288,13 @@ class HybridController:
             sig[self.TAU_CMD, arm] = s * sig[self.TAU_CMD, arm] - (1.0 - s) * self.tau_res[arm]
         return share
 
+    def reseed_hold(self, arm: int) -> None:
+        """Hold ``arm`` where it is now, not where it tripped (a servo rebooted after it lost
+        torque: the arm may have sagged, and the old pose would be pulled back to at once)."""
+        if self.safety.safe[arm]:
+            self._hold[arm] = self.theta[arm]
+            self._hold_set[arm] = True
+
     def rearm(self, arm: int | None = None) -> None:
         """Leave the safe state, bumplessly: the command ramps from the held pose to the live
         one over ``rearm_ramp_s`` (the observers have kept running)."""

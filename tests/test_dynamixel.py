@@ -26,6 +26,7 @@ from bilateral.session import BilateralSession
 from bilateral.task import START_POSE
 from controllers.params import ControllerParams
 from controllers.safety import SERVO_COMMUNICATION, SERVO_HARDWARE_ERROR
+from robot_model import spec
 
 PY = sys.executable
 
@@ -220,6 +221,41 @@ def test_a_glitched_status_packet_moves_no_arm(arm, servo_id, offset_counts):
         assert session.controller.safety.counts[IMPLAUSIBLE_MEASUREMENT] >= 1
         moved = np.abs(emu.scene.true_angles() - START_POSE)[:, :7].max()
         assert moved < 0.01, moved
+        shutdown(session)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
+@pytest.mark.parametrize("reseed", [True, False])
+def test_after_a_reboot_the_hold_is_where_the_arm_sagged_to_not_where_it_tripped(reseed):
+    """An overload cuts the elbow's torque and the arm sags; rebooting the servo gives it
+    torque again. Through BilateralSession.reboot the hold starts where the arm is; holding
+    the trip pose instead (the backend's reboot alone) pulls at the full clip at once."""
+    from robot_model.dynamics import ArmDynamics
+
+    fault = Fault("overload", 1, 5, 100, 1)
+    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
+    stop = threading.Event()
+    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        arms, session, trips = run_teleop(emu, 0.8)  # 300 ticks of sagging after the trip
+        assert trips and trips[0][1:] == (1, SERVO_HARDWARE_ERROR)
+        sagged = session.controller.theta[1, 3]
+        assert abs(sagged - START_POSE[3]) > 0.05  # the elbow fell with its torque off
+        if reseed:
+            session.reboot(1, 5)
+        else:
+            arms.reboot(1, 5)
+        tau = session.tick()[1, 3]
+        gravity = ArmDynamics().gravity(session.controller.theta[1])[3]
+        if reseed:
+            assert abs(tau - gravity) < 0.3, (tau, gravity)
+        else:
+            assert abs(tau) == pytest.approx(spec.TORQUE_CLIP[3])
+        assert session.controller.safety.safe[1]  # still held until a person re-arms
         shutdown(session)
     finally:
         stop.set()
