@@ -321,6 +321,28 @@ def test_input_noise_has_the_configured_variance_in_its_space(data, tmp_path, sp
     assert not torch.equal(trainer.input_noise(2, 1, 5), trainer.input_noise(2, 2, 5))
 
 
+def test_a_training_step_feeds_the_model_the_noisy_inputs(data, tmp_path):
+    """The input noise is the regulariser the chunked recipe rests on (the demo's row went
+    from 47 % to 86 % with it): a step's loss is that of the noisy inputs, not the clean."""
+    from learning.chunked_train import masked_chunk_loss
+
+    train = ChunkedTrainConfig(batch_size=8, samples_per_epoch=64)
+    trainer = ChunkTrainer(Config(_smoke().model, train), data, tmp_path, torch.device("cpu"))
+    samples = trainer.epoch_order(0)[:8]
+    trainer.policy.train()
+    torch.manual_seed(0)  # dropout, if any, the same in all three
+
+    def loss(noise):
+        torch.manual_seed(0)
+        with torch.no_grad():
+            return float(masked_chunk_loss(*trainer._predict(samples, noise), train.command_loss))
+
+    noisy, clean = loss(trainer.input_noise(0, 0, 8)), loss(None)
+    assert abs(noisy - clean) > 1e-4 * clean
+    torch.manual_seed(0)
+    assert trainer.train_step(0, 0) == pytest.approx(noisy, rel=1e-6)
+
+
 def test_residual_skip_is_fitted_on_the_training_set_and_added_to_every_chunk_entry(data, tmp_path):
     """``residual``: gain and bias are the per-feature least-squares line from the normalised
     input to the normalised next target (theta about +1, the torques negative: the leader

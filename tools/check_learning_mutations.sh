@@ -2,7 +2,7 @@
 # Mutation check of the learning tests: each silent learning bug (outputs left in normalised
 # units, no live low-pass filter, input noise after normalisation, attribution without dx/dt;
 # for the chunked family a chunk shifted by one step, reversed ensembling weights, a chunk
-# left normalised, the mask dropped) is applied in turn, the test that guards it is run, and
+# left normalised, the mask dropped, the input noise dropped) is applied in turn, the test that guards it is run, and
 # the file restored.
 # Prints "caught" or "MUTATION SURVIVED" per mutation. Usage: tools/check_learning_mutations.sh
 set -u
@@ -31,5 +31,9 @@ run learning/chunked.py "    w = np.exp(-decay * np.arange(n))" "    w = np.exp(
 run learning/chunked.py "        covering = np.stack([c[t - s] for s, c in self.history])  # oldest first" "        covering = np.stack([c[t - s] for s, c in self.history][::-1])" "blends" tests/test_chunked.py
 run learning/chunked.py "        return chunk_norm * self.out_std + self.out_mean" "        return chunk_norm" "denormalised or round_trip" tests/test_chunked.py
 run learning/chunked_train.py "    return (err * mask).sum() / mask.sum().clamp(min=1.0)" "    return err.mean()" "masked_chunk_loss" tests/test_chunked.py
+run learning/chunked_train.py "            x = x + noise
+" "            x = x
+" "noisy_inputs" tests/test_chunked.py
+run learning/chunked_train.py "self._predict(samples, self.input_noise(epoch, step, len(samples)))" "self._predict(samples, None)" "noisy_inputs" tests/test_chunked.py
 run learning/models.py "    return table.index_select(0, index.reshape(-1)).reshape(*index.shape, table.shape[-1])" "    return table[index]" "gather_rows" tests/test_families.py
 git status --short learning bilateral
