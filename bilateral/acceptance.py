@@ -8,10 +8,13 @@ A message is accepted only if
 2. its **sender may command** this side: the leader commands the follower and the follower the
    leader in teleoperation; in autonomous mode only the policy commands the follower;
 3. it is **newer** than the last one accepted from that sender: a new **epoch** of the sender
-   (bumped at every start and episode) is adopted at once and counted as a resync, and within an
-   epoch its 32-bit send tick must be later. A message of an epoch already retired (a straggler
-   of an earlier episode) is refused, unless ``resync_after`` of them arrive in order: then a
-   restarted sender that happened to draw a retired epoch is adopted too;
+   (drawn at every start, bumped at every episode) is adopted at once and counted as a resync
+   once the current epoch has been silent for ``live_ticks``; while it is live, a new epoch is
+   a second sender (another rig, a left-over process, a replayed recording) and refused.
+   Within an epoch the 32-bit send tick must be later. A message of a retired epoch (a
+   straggler of an earlier episode), or of the current epoch but older than the last
+   accepted, is refused, unless ``resync_after`` of them arrive in order with no live message
+   between: then a restarted sender that drew a retired or the current epoch is adopted;
 4. it is **not from the future**: stamped at most ``future_ticks`` after the receiver's tick
    (on the receiver's clock).
 
@@ -38,6 +41,9 @@ from bilateral.codec import FOLLOWER, LEADER, MAX_HOLD, NO_ECHO, POLICY, STALE, 
 WRONG_SESSION = "wrong session"
 NOT_ALLOWED = "sender not allowed"
 OLD_EPOCH = "old epoch"
+#: A new epoch of a sender whose current epoch is still live: a second rig or process on the
+#: bus with the same session and sender id, or a replayed recording (not a restart).
+CONFLICTING_EPOCH = "new epoch while the sender is live"
 FROM_FUTURE = "from the future"
 
 #: Who may command each receiving side.
@@ -58,6 +64,7 @@ class _Sender:
     candidate: tuple[int, int, int] | None = None  # (epoch, last tick, count) of a resync
     clock_jumps: int = 0  # samples that voided the kept offset (a tick counter jumped)
     restart: tuple[int, int] | None = None  # (last tick, count) of a same-epoch restart
+    last_rx: float = float("-inf")  # the receiver's tick of the last message accepted
 
 
 class Acceptance:
@@ -70,10 +77,12 @@ class Acceptance:
         shared_clock: bool = True,
         future_ticks: int = 2,
         resync_after: int = 25,
+        live_ticks: int = 5,
     ) -> None:
         self.allowed, self.session = allowed, session
         self.shared_clock, self.future_ticks = shared_clock, future_ticks
         self.resync_after = resync_after
+        self.live_ticks = live_ticks
         self._senders: dict[int, _Sender] = {}
 
     def offset(self, sender: int) -> float | None:
@@ -98,6 +107,10 @@ class Acceptance:
             return False
         state = self._senders.get(msg.sender)
         adopt = state is None or msg.epoch != state.epoch
+        if adopt and state is not None and tick - state.last_rx < self.live_ticks:
+            if msg.epoch not in state.retired:  # (a straggler of a retired one: below)
+                stats.reject(CONFLICTING_EPOCH)
+                return False
         if state is not None and msg.epoch in state.retired and not self._resync(state, msg):
             stats.reject(OLD_EPOCH)
             return False
@@ -128,8 +141,15 @@ class Acceptance:
                 retired.remove(msg.epoch)
             state = self._senders[msg.sender] = _Sender(msg.epoch, retired=retired)
         state.last_tick = msg.tick
+        state.last_rx = tick
         self._measure(state, msg, tick)
         return True
+
+    def forget_live(self) -> None:
+        """A new episode of this process's own link: the senders' epochs change on purpose,
+        so the next one is adopted at once (not refused as a second sender)."""
+        for state in self._senders.values():
+            state.last_rx = float("-inf")
 
     def _restarted(self, state: _Sender, msg: Message) -> bool:
         """A message of the current epoch but older than the last accepted: a straggler, or a

@@ -150,6 +150,8 @@ class Link:
         for sender in self._epoch:
             self._epoch[sender] = (self._epoch[sender] + 1) % 256
         self._heard = {}
+        for rule in self.acceptance.values():
+            rule.forget_live()
 
     def close(self) -> None:
         pass

@@ -249,17 +249,17 @@ def test_a_restarted_sender_is_adopted_at_once_and_a_straggler_refused():
     first.close()
     restarted = CanLink("virtual", channel, epoch=3)  # ticks start again at 0
     restarted.send(LEADER, 0, -VALUES)
-    got = receiver.receive(FOLLOWER, 100)
+    got = receiver.receive(FOLLOWER, 105)  # the old one silent for 5 ticks: not live
     assert got is not None and got.epoch == 3 and receiver.stats[FOLLOWER].resyncs == 1
     restarted.transmit(straggler)  # the old process's last frame, late
-    assert receiver.receive(FOLLOWER, 101) is None
+    assert receiver.receive(FOLLOWER, 106) is None
     assert receiver.stats[FOLLOWER].rejected == {OLD_EPOCH: 1}
     # A restart that draws a retired epoch is adopted after 25 frames in order.
     again = CanLink("virtual", channel, epoch=7)
     accepted = []
     for tick in range(30):
         again.send(LEADER, tick, VALUES)
-        accepted.append(receiver.receive(FOLLOWER, 102 + tick) is not None)
+        accepted.append(receiver.receive(FOLLOWER, 112 + tick) is not None)
     assert accepted.index(True) == 24 and all(accepted[24:])
     for end in (receiver, restarted, again):
         end.close()
@@ -374,4 +374,31 @@ def test_a_sender_restarted_on_the_same_epoch_is_adopted_without_a_lockout():
     assert accepted.index(True) == 24 and all(accepted[24:])
     assert CanLink("virtual", channel)._epoch[LEADER] in range(256)
     for end in (receiver, again):
+        end.close()
+
+
+def test_a_second_rig_on_the_bus_with_default_flags_commands_nothing():
+    """Two rigs, both with the default session, on one bus: the second's frames, of another
+    epoch, arrive between the live rig's. They were adopted at once, and the follower took
+    commands from both (about half the ticks, 41 resyncs in 2 s). Now every one of the second's
+    is refused, and the live rig's all pass; when the live rig stops, a restart is adopted."""
+    from bilateral.acceptance import CONFLICTING_EPOCH
+
+    channel = _channel()
+    receiver, ours, theirs = (CanLink("virtual", channel, epoch=e) for e in (1, 10, 20))
+    for tick in range(1000):  # 2 s
+        ours.send(LEADER, tick, VALUES)
+        theirs.send(LEADER, tick, -VALUES)
+        got = receiver.receive(FOLLOWER, tick)
+        assert got is not None and got.epoch == 10
+        assert np.allclose(got.values, VALUES, atol=1e-3)  # ours, never theirs (-VALUES)
+    stats = receiver.stats[FOLLOWER]
+    assert stats.rejected == {CONFLICTING_EPOCH: 1000} and stats.resyncs == 0
+    ours.close()
+    heard = []
+    for tick in range(1000, 1010):  # the live rig is gone: the other is heard after 5 ticks
+        theirs.send(LEADER, tick, -VALUES)
+        heard.append(receiver.receive(FOLLOWER, tick) is not None)
+    assert heard == [False] * 4 + [True] * 6 and stats.resyncs == 1
+    for end in (receiver, theirs):
         end.close()
