@@ -39,18 +39,21 @@ def _run_with_glitch(arm: int, joint: int, offset: float, at_tick: int = 200, ti
             session.arms.read = read
         session.tick(hand)
         if before is not None:
-            moved = np.abs(session.scene.true_angles() - before)[:, :7].max(axis=1)
+            moved = np.abs(session.scene.true_angles() - before).max(axis=1)
             excursion = np.maximum(excursion, moved)
     return session, excursion
 
 
 @pytest.mark.parametrize("arm", [LEADER, FOLLOWER])
 @pytest.mark.parametrize("offset", [0.3, 1000.0])
-def test_a_one_tick_glitch_moves_no_arm(arm, offset):
-    session, excursion = _run_with_glitch(arm, 0, offset)
+@pytest.mark.parametrize("joint", range(8))
+def test_a_one_tick_glitch_moves_no_arm(arm, offset, joint):
+    session, excursion = _run_with_glitch(arm, joint, offset, ticks=450)
     assert excursion.max() < 0.01, excursion  # before: 0.31 rad toward the phantom, both arms
     events = session.controller.safety.events
-    assert [(e.arm, e.reason, e.joints) for e in events] == [(arm, IMPLAUSIBLE_MEASUREMENT, (0,))]
+    assert [(e.arm, e.reason, e.joints) for e in events] == [
+        (arm, IMPLAUSIBLE_MEASUREMENT, (joint,))
+    ]
     held = session.controller._hold[arm]
     assert np.abs(held - START_POSE)[:7].max() < 0.005  # the pose it had, not the glitch
 
