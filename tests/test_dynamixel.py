@@ -283,7 +283,7 @@ def test_in_lockstep_a_host_stall_does_not_expire_the_servos_watchdog(emulator):
 
 
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
-@pytest.mark.parametrize(("arm", "call"), [(1, "read"), (1, "write"), (0, "read")])
+@pytest.mark.parametrize(("arm", "call"), [(1, "read"), (1, "write"), (0, "read"), (0, "write")])
 def test_a_serial_exception_in_a_tick_still_ends_with_torque_off_everywhere(emulator, arm, call):
     """pyserial raising mid-transfer leaves the SDK's port busy for good (its flag is set in
     txPacket and cleared at the end of rxPacket): every later read and torque-off write was
