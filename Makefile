@@ -18,7 +18,7 @@ demo-wipe: setup
 	$(PY) tools/demo_wipe.py --out runs
 
 test: setup
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 lint: setup
 	$(VENV)/bin/ruff check .
