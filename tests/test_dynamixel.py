@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 import dynamixel_sdk as sdk
 import numpy as np
@@ -31,18 +32,26 @@ from robot_model import spec
 PY = sys.executable
 
 
-@pytest.fixture
-def emulator(request):
-    """An emulated pair served from a thread; ``request.param``: EmulatorConfig kwargs."""
-    kwargs = getattr(request, "param", {})
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, **kwargs))
+@contextmanager
+def served(config: EmulatorConfig):
+    """An emulated pair served from a thread for the block's length."""
+    emu = EmulatedPair(config)
     stop = threading.Event()
     thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
     thread.start()
-    yield emu
-    stop.set()
-    thread.join(2.0)
-    emu.close()
+    try:
+        yield emu
+    finally:
+        stop.set()
+        thread.join(2.0)
+        emu.close()
+
+
+@pytest.fixture
+def emulator(request):
+    """An emulated pair served from a thread; ``request.param``: EmulatorConfig kwargs."""
+    with served(EmulatorConfig(lockstep=True, **getattr(request, "param", {}))) as emu:
+        yield emu
 
 
 def open_port(name: str):
@@ -148,11 +157,7 @@ FAULT_AT = 400
 )
 def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, max_ticks_to_trip):
     fault = Fault(kind, 1, 5, FAULT_AT, ticks)
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=True, faults=(fault,), operator=False)) as emu:
         arms, session, trips = run_teleop(emu, 1.2)
         follower = [(k, r) for k, arm, r in trips if arm == 1]
         if reason is None:
@@ -188,10 +193,6 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
             assert len(others) == 15 and not any(s.torque_on for s in others)
         else:
             shutdown(session)
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 @pytest.mark.parametrize(("arm", "servo_id", "offset_counts"),
@@ -205,11 +206,7 @@ def test_a_glitched_status_packet_moves_no_arm(arm, servo_id, offset_counts):
     # three physics ticks: the host reads at least one of them (a reply of this interpreter's
     # emulator thread can miss its tick)
     fault = Fault("glitch", arm, servo_id, FAULT_AT + 7, 3, offset_counts=offset_counts)
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=True, faults=(fault,), operator=False)) as emu:
         arms, session, trips = run_teleop(emu, 0.4 + FAULT_AT * 0.002)
         assert emu.buses[arm].counts["glitched"] >= 1
         joint = tb.SERVO_IDS.index(servo_id)
@@ -222,10 +219,6 @@ def test_a_glitched_status_packet_moves_no_arm(arm, servo_id, offset_counts):
         moved = np.abs(emu.scene.true_angles() - START_POSE)[:, :7].max()
         assert moved < 0.01, moved
         shutdown(session)
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 @pytest.mark.parametrize("reseed", [True, False])
@@ -236,11 +229,7 @@ def test_after_a_reboot_the_hold_is_where_the_arm_sagged_to_not_where_it_tripped
     from robot_model.dynamics import ArmDynamics
 
     fault = Fault("overload", 1, 5, 100, 1)
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, faults=(fault,), operator=False))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=True, faults=(fault,), operator=False)) as emu:
         arms, session, trips = run_teleop(emu, 0.8)  # 300 ticks of sagging after the trip
         assert trips and trips[0][1:] == (1, SERVO_HARDWARE_ERROR)
         sagged = session.controller.theta[1, 3]
@@ -257,10 +246,6 @@ def test_after_a_reboot_the_hold_is_where_the_arm_sagged_to_not_where_it_tripped
             assert abs(tau) == pytest.approx(spec.TORQUE_CLIP[3])
         assert session.controller.safety.safe[1]  # still held until a person re-arms
         shutdown(session)
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
@@ -339,11 +324,7 @@ def test_a_host_stall_on_the_wall_clock_puts_both_arms_into_their_safe_state():
     keep real time on a loaded machine)."""
     from controllers.safety import HOST_STALL
 
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, operator=False))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=True, operator=False)) as emu:
         # the SDK's 16 ms reply timeout of lockstep: this interpreter's emulator thread can
         # answer late on a loaded machine (a late tick is a stall, which the test allows)
         config = DynamixelConfig(ports=tuple(emu.ports), lockstep=False, latency_timer_ms=16.0)
@@ -364,10 +345,6 @@ def test_a_host_stall_on_the_wall_clock_puts_both_arms_into_their_safe_state():
         # have tripped them already: then at that one)
         assert set(tripped) == {0, 1} and max(tripped.values()) <= 41, tripped
         shutdown(session)
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 def test_the_open_sequence_refuses_a_start_pose_outside_the_limits(emulator):
@@ -543,11 +520,7 @@ def test_bulk_write_reaches_each_servo_and_a_hot_servo_trips_its_arm(emulator):
 
 
 def test_the_real_time_emulator_answers_no_sooner_than_the_wire_allows():
-    emu = EmulatedPair(EmulatorConfig(lockstep=False, baud=1_000_000, operator=False))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=False, baud=1_000_000, operator=False)) as emu:
         port, ph = open_port(emu.ports[0])
         port.setBaudRate(1_000_000)
         reader = sdk.GroupSyncRead(port, ph, *tb.PRESENT_BLOCK)
@@ -563,10 +536,6 @@ def test_the_real_time_emulator_answers_no_sooner_than_the_wire_allows():
         # default 500 us Return Delay Time each
         wire = 10 * (22 + 8 * 21) / 1e6 + 7 * 500e-6
         assert min(took) >= wire
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
 
 
 def test_the_deadline_clock_counts_an_overrun_and_skips_the_deadlines_it_lost():
@@ -642,18 +611,10 @@ def test_negative_raw_positions_decode_signed():
     an unsigned decode would read about 4.3e9 counts and the open would refuse the pose."""
     mount = Calibration()
     mount.arms[1].offsets_counts[3] = 100
-    emu = EmulatedPair(EmulatorConfig(lockstep=True, operator=False, mount=mount))
-    stop = threading.Event()
-    thread = threading.Thread(target=emu.serve, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
+    with served(EmulatorConfig(lockstep=True, operator=False, mount=mount)) as emu:
         assert emu.buses[1].servos[5].get("present_position") < 0
         arms = DynamixelArms(DynamixelConfig(ports=tuple(emu.ports), lockstep=True,
                                              calibration=mount))  # fmt: skip
         arms.open()
         assert np.abs(arms.theta - START_POSE).max() <= 2 * np.pi / 4096 * 1.01
         arms.close()
-    finally:
-        stop.set()
-        thread.join(2.0)
-        emu.close()
