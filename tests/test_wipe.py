@@ -319,7 +319,7 @@ def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, caps
 def test_heights_beyond_the_evaluation_extend_its_seed_grid(tmp_path, capsys):
     import json
 
-    from tools.wipe import height_index, trial_seed
+    from tools.wipe import VALIDATION_SEED_BASE, height_index, trial_seed
     from tools.wipe import main as wipe
 
     assert [height_index(h) for h in EVAL_HEIGHTS] == list(range(11))  # their seeds unchanged
@@ -333,6 +333,10 @@ def test_heights_beyond_the_evaluation_extend_its_seed_grid(tmp_path, capsys):
             "--heights", "-1"]  # fmt: skip
     assert wipe([*args, "--stiffness", "500"]) == 2
     assert "run with --stiffness 1000.0, not 500.0" in capsys.readouterr().err
+    # The closed-loop validation's seeds are another grid: a cache of the evaluation's is refused.
+    assert trial_seed(height_index(-0.01), 0, VALIDATION_SEED_BASE) == 69_900
+    assert wipe([*args, "--validation"]) == 2
+    assert "run with --validation seeds 49900, not 69900" in capsys.readouterr().err
     refused = {
         "--heights 5.5: expected -1..5 cm": ["--heights", "5.5"],
         "--stiffness 50.0: expected 100..10000 N/m": ["--stiffness", "50"],
@@ -367,3 +371,35 @@ def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
     assert table[2] == "| b (eval) | 0 | 0 | " + " | ".join(["100"] * 9) + " | 81.8 | +0.20 |"
     assert table[-1] == "| b (eval) | 0.50 | 1 | 1 | 2.0 | 0.25 |"
     assert (tmp_path / "r" / "force_by_height.png").stat().st_size > 0
+
+
+def test_a_checkpoint_is_chosen_on_validation_seeds_only(tmp_path, capsys):
+    """The closed-loop choice takes the most wipes, then the most ink, then the later
+    checkpoint; a directory rolled out at the evaluation's seeds is refused (exit 2)."""
+    import json
+
+    from tools.wipe import choose_checkpoint
+    from tools.wipe import main as wipe
+
+    def summary(successes, erased, seeds="validation"):
+        rows = [{"success": s, "erased_fraction": erased} for s in successes]
+        return {"seeds": seeds, "policy": "p.pt", "rollouts": rows}
+
+    assert (
+        choose_checkpoint({"e10": summary([1, 1, 0], 0.9), "e12": summary([1, 0, 0], 1.0)}) == "e10"
+    )
+    assert choose_checkpoint({"e10": summary([1, 0], 0.8), "e12": summary([0, 1], 0.7)}) == "e10"
+    assert choose_checkpoint({"e10": summary([1, 0], 0.8), "e12": summary([0, 1], 0.8)}) == "e12"
+    dirs = {}
+    for name, s in {"e10": summary([1, 0], 0.5), "e12": summary([1, 1], 0.5)}.items():
+        dirs[name] = tmp_path / name
+        dirs[name].mkdir()
+        (dirs[name] / "success.json").write_text(json.dumps(s))
+    out = tmp_path / "chosen.json"
+    assert (
+        wipe(["choose", "--eval", *(f"{n}={d}" for n, d in dirs.items()), "--json", str(out)]) == 0
+    )
+    assert json.loads(out.read_text())["chosen"] == "e12"
+    (dirs["e12"] / "success.json").write_text(json.dumps(summary([1, 1], 0.5, "evaluation")))
+    assert wipe(["choose", "--eval", *(f"{n}={d}" for n, d in dirs.items())]) == 2
+    assert "was not run with --validation" in capsys.readouterr().err

@@ -35,10 +35,13 @@ from sim.wipe import DEMO_HEIGHTS, EVAL_HEIGHTS, force_height_slope  # noqa: E40
 UNTOUCHED_PEAK_N = 0.5
 #: Evaluation seeds: trial t at height index i (distinct from every demonstration's seed).
 EVAL_SEED_BASE = 50_000
+#: Seeds of a closed-loop validation (``--validation``): disjoint from the evaluation's and
+#: from every demonstration's, so a choice made on them leaves the evaluation untouched.
+VALIDATION_SEED_BASE = 70_000
 
 
-def trial_seed(height_index: int, trial: int) -> int:
-    return EVAL_SEED_BASE + 100 * height_index + trial
+def trial_seed(height_index: int, trial: int, base: int = EVAL_SEED_BASE) -> int:
+    return base + 100 * height_index + trial
 
 
 def height_index(height: float) -> int:
@@ -110,6 +113,7 @@ def _evaluate(args) -> int:
     (out / "rollouts").mkdir(parents=True, exist_ok=True)
     stiffness = _pad(args.stiffness).stiffness_n_per_m
     heights = _heights(args)
+    base = VALIDATION_SEED_BASE if args.validation else EVAL_SEED_BASE
     jobs, rows = [], []
     for height in heights:
         i = height_index(height)
@@ -120,6 +124,7 @@ def _evaluate(args) -> int:
                 ran = {
                     "--horizon-scale": (row.get("horizon_scale", 1.0), args.horizon_scale),
                     "--stiffness": (row.get("pad_stiffness_n_per_m", 1000.0), stiffness),
+                    "--validation seeds": (row["seed"], trial_seed(i, t, base)),
                 }
                 for flag, (then, now) in ran.items():
                     if then != now:
@@ -128,7 +133,7 @@ def _evaluate(args) -> int:
                         return 2
                 rows.append(row)
             else:
-                jobs.append((path, (str(args.policy), height, trial_seed(i, t),
+                jobs.append((path, (str(args.policy), height, trial_seed(i, t, base),
                                     args.horizon_scale, stiffness)))  # fmt: skip
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for (path, _), row in zip(jobs, pool.map(_one, [j for _, j in jobs]), strict=True):
@@ -140,6 +145,8 @@ def _evaluate(args) -> int:
     table = sorted(({k: v for k, v in r.items() if k != "force_n_every_10_ticks"} for r in rows),
                    key=lambda r: (r["height_m"], r["seed"]))  # fmt: skip
     write_json_atomic(out / "success.json", {"policy": str(args.policy),
+                                             "seeds": "validation" if args.validation
+                                             else "evaluation",
                                              "horizon_scale": args.horizon_scale,
                                              "pad_stiffness_n_per_m": stiffness, **summary,
                                              "rollouts": table})  # fmt: skip
@@ -213,6 +220,51 @@ def _operator_traces(heights_m) -> dict[float, np.ndarray]:
         result = run_wipe(session, pad, height, TARGET_FORCE_N, trial_seed(height_index(height), 0))
         traces[round(height * 100, 4)] = result.forces[::10]
     return traces
+
+
+def choose_checkpoint(validations: dict[str, dict]) -> str:
+    """The name of the checkpoint whose closed-loop validation (``success.json`` read as a
+    dict) wipes most; a tie goes to more ink erased, then to the later name in the order given
+    (a later epoch has trained longer)."""
+    if not validations:
+        raise ValueError("no validation to choose from")
+
+    def score(item):
+        index, (_, summary) = item
+        rows = summary["rollouts"]
+        erased = float(np.mean([r["erased_fraction"] for r in rows])) if rows else 0.0
+        return (sum(r["success"] for r in rows), round(erased, 6), index)
+
+    return max(enumerate(validations.items()), key=score)[1][0]
+
+
+def _choose(args) -> int:
+    validations = {}
+    for item in args.eval:
+        name, _, path = item.partition("=")
+        summary_path = Path(path) / "success.json"
+        if not path or not summary_path.is_file():
+            print(f"wipe choose: --eval {item!r}: expected NAME=EVAL_DIR with a success.json",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        summary = json.loads(summary_path.read_text())
+        if summary.get("seeds") != "validation":
+            print(
+                f"wipe choose: {summary_path} was not run with --validation: a choice on the "
+                "evaluation's seeds would select by the figure it reports",
+                file=sys.stderr,
+            )
+            return 2
+        validations[name] = summary
+    chosen = choose_checkpoint(validations)
+    scores = {n: sum(r["success"] for r in v["rollouts"]) for n, v in validations.items()}
+    for name, wins in scores.items():
+        mark = "  <- chosen" if name == chosen else ""
+        print(f"{name}: {wins}/{len(validations[name]['rollouts'])}{mark}")
+    if args.json:
+        write_json_atomic(args.json, {"chosen": chosen, "policy": validations[chosen]["policy"],
+                                      "validation_successes": scores})  # fmt: skip
+    return 0
 
 
 def _report(args) -> int:
@@ -329,6 +381,13 @@ def main(argv=None) -> int:
         help="rollout length as a multiple of the checkpoint's padded demonstration length, "
         "rounded up to a 50 Hz step (default 1, as Table I's evaluation; 0.1..10)",
     )
+    ev.add_argument(
+        "--validation",
+        action="store_true",
+        help=f"roll out at the closed-loop validation seeds ({VALIDATION_SEED_BASE:,} + 100 i + t) "
+        f"instead of the evaluation's ({EVAL_SEED_BASE:,} + ...): for choosing a checkpoint "
+        "without touching the evaluation",
+    )
     rep = sub.add_parser("report", help="the table and the force plot of several evaluations")
     rep.add_argument("--eval", nargs="+", required=True, metavar="NAME=EVAL_DIR")
     rep.add_argument("--out", type=Path, required=True, help="report directory")
@@ -338,6 +397,18 @@ def main(argv=None) -> int:
         help="draw the operator's force at each height (dotted; its first trial's seed) beside "
         "the policies'",
     )
+    cho = sub.add_parser(
+        "choose",
+        help="the checkpoint whose closed-loop validation (evaluate --validation) wipes most",
+    )
+    cho.add_argument(
+        "--eval",
+        nargs="+",
+        required=True,
+        metavar="NAME=EVAL_DIR",
+        help="validations, oldest checkpoint first (a tie goes to the later)",
+    )
+    cho.add_argument("--json", type=Path, help="write the choice here")
     args = parser.parse_args(argv)
     for name in ("trials", "per_height", "workers"):
         value = getattr(args, name, None)
@@ -353,7 +424,7 @@ def main(argv=None) -> int:
     if not (math.isfinite(scale) and 0.1 <= scale <= 10.0):
         parser.error(f"--horizon-scale {scale}: expected 0.1..10")
     return {"operator": _operator, "collect": _collect, "evaluate": _evaluate,
-            "report": _report}[args.command](args)  # fmt: skip
+            "report": _report, "choose": _choose}[args.command](args)  # fmt: skip
 
 
 if __name__ == "__main__":

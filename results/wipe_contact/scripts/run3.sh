@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# results/wipe_contact (README.md), round 3: demonstrations at the 11 evaluated heights and
+# the closed-loop choice of checkpoint. Resumable as run.sh. RUNS and OUT may point the
+# scratch runs and the results elsewhere (a second checkout running this one's code).
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+export MUJOCO_GL=egl
+RUNS=${RUNS:-runs/wipe_contact}
+OUT=${OUT:-results/wipe_contact}
+DATA=$RUNS/data11
+WIPE=(.venv/bin/python tools/wipe.py)
+if [ ! -f $DATA/done ]; then
+  rm -rf $DATA
+  "${WIPE[@]}" collect --out $DATA --heights -0.5 0 0.5 1 1.5 2 2.5 3 3.5 4 4.5 \
+    --per-height 5 --val-per-height 1 --seed 0 --no-progress
+  touch $DATA/done
+fi
+round3() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, evaluate the choice
+  local s=$1; local signals=${s%-s*} seed=${s##*-s}; local run=$RUNS/r3-$s
+  if [ ! -f $run/done ]; then
+    local resume=(); [ -f $run/last.pt ] && resume=(--resume)
+    [ -f $run/last.pt ] || rm -rf $run
+    .venv/bin/bilateral-train --family chunked --encoder mlp --preset table \
+      --config results/wipe_contact/configs/$signals.toml --data $DATA --out $run \
+      --seed $seed --no-progress "${resume[@]}"
+    touch $run/done
+  fi
+  [ -f $OUT/eval3/$s/success.json ] || "${WIPE[@]}" evaluate --policy $run/best.pt \
+    --horizon-scale 1.5 --out $OUT/eval3/$s --trials 5 --workers 2
+  local evals=()
+  for e in 0012 0014 0016 0018 0020; do
+    [ -f $OUT/val3/$s/e$e/success.json ] || "${WIPE[@]}" evaluate --validation \
+      --policy $run/epoch_$e.pt --horizon-scale 1.5 --out $OUT/val3/$s/e$e --trials 2 --workers 2
+    evals+=("e$e=$OUT/val3/$s/e$e")
+  done
+  "${WIPE[@]}" choose --eval "${evals[@]}" --json $OUT/val3/$s/chosen.json
+  local chosen; chosen=$(.venv/bin/python -c "import json,sys; print(json.load(open(sys.argv[1]))['policy'])" $OUT/val3/$s/chosen.json)
+  [ -f $OUT/eval3c/$s/success.json ] || "${WIPE[@]}" evaluate --policy $chosen \
+    --horizon-scale 1.5 --out $OUT/eval3c/$s --trials 5 --workers 2
+}
+for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0 position-s1 \
+         force-input-s1 position-s2 force-input-s2; do
+  round3 $s
+done
