@@ -296,13 +296,20 @@ def print_summary(summary: dict, out: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from bilateral.tasks import task_names
     from sim import GRID_POSITIONS
     from sim.scene import PositionError, grid_to_xy
 
     parser = argparse.ArgumentParser(
         prog="bilateral-collect",
-        description="Collect teleoperated pick-and-place demonstrations (4-channel bilateral "
-        "control, simulated operator) into one HDF5 file per episode.",
+        description="Collect teleoperated demonstrations (4-channel bilateral control, "
+        "simulated operator) into one HDF5 file per episode.",
+    )
+    parser.add_argument(
+        "--task",
+        choices=task_names(),
+        default="pick-place",
+        help="what the operator demonstrates (bilateral.tasks; default pick-place)",
     )
     parser.add_argument(
         "--out",
@@ -315,15 +322,26 @@ def main(argv: list[str] | None = None) -> int:
         "--positions",
         type=float,
         nargs="+",
-        default=[0, 1, 2, 3, 4],
         help=f"object grid positions, within {GRID_POSITIONS[0]}..."
         f"{GRID_POSITIONS[-1]} (default: the paper's 0 1 2 3 4)",
     )
     parser.add_argument(
-        "--per-position", type=int, default=5, help="demonstrations per position (default 5)"
+        "--heights",
+        type=float,
+        nargs="+",
+        metavar="CM",
+        help="--task wipe: the pad's heights [cm], each -1..5 (default 0 1 2 3 4)",
+    )
+    parser.add_argument(
+        "--per-position",
+        "--per-height",
+        type=int,
+        default=5,
+        help="demonstrations per position or height (default 5)",
     )
     parser.add_argument(
         "--val-per-position",
+        "--val-per-height",
         type=int,
         default=1,
         help="of those, how many are validation demonstrations (default 1)",
@@ -364,6 +382,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
+    if args.task != "pick-place":
+        return _main_task(args, parser)
+    if args.heights is not None:
+        parser.error("--heights is for --task wipe")
+    if args.positions is None:
+        args.positions = [0.0, 1.0, 2.0, 3.0, 4.0]
     try:
         for p in args.positions:
             grid_to_xy(p)
@@ -421,6 +445,53 @@ def main(argv: list[str] | None = None) -> int:
             "was discarded",
             file=sys.stderr,
         )
+        return 130
+    return 0
+
+
+def _main_task(args, parser) -> int:
+    """``bilateral-collect --task NAME`` for a task other than pick-and-place
+    (bilateral.tasks): the simulated operator at each point of the task's grid."""
+    from bilateral.signals import graceful_stop
+    from bilateral.tasks import TaskError, get_task
+
+    task = get_task(args.task)
+    given = [flag for flag, on in (("--positions", args.positions is not None),
+                                   ("--videos", args.videos),
+                                   ("--flow-through", bool(args.flow_through)),
+                                   ("--detour-probability", args.detour_probability != 0.0),
+                                   ("--link", args.link != "local"),
+                                   ("--backend", args.backend != "sim")) if on]  # fmt: skip
+    if given:
+        parser.error(
+            f"{', '.join(given)}: not for --task {task.name} (its grid is {task.grid_flag})"
+        )
+    points = task.collect_grid if args.heights is None else tuple(args.heights)
+    try:
+        for point in points:
+            task.check_point(point)
+    except TaskError as exc:
+        parser.error(f"{task.grid_flag}: {exc}")
+    if not 1 <= args.per_position <= MAX_PER_POSITION:
+        parser.error(f"--per-position must be between 1 and {MAX_PER_POSITION}")
+    if not 0 <= args.val_per_position <= args.per_position:
+        parser.error("--val-per-position must be between 0 and --per-position")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out} exists and is not a directory")
+    collect_task = task.resolve("collect")
+    try:
+        with graceful_stop() as stop:
+            summary = collect_task(args.out, points, args.per_position, args.val_per_position,
+                                   args.seed, not args.no_progress, stop)  # fmt: skip
+    except (CollectorBusy, OSError) as exc:
+        print(f"bilateral-collect: error: {exc}", file=sys.stderr)
+        return 2
+    done = sum(cell["success"] for cell in summary["by_height"].values())
+    print(f"{len(summary['episodes'])} episodes ({done} succeeded) in {args.out / 'episodes'}")
+    if stop():
+        print(f"stopped by {stop.signal_name}: finished episodes are intact", file=sys.stderr)
         return 130
     return 0
 

@@ -351,21 +351,52 @@ def check_rollout_arguments(parser: argparse.ArgumentParser, args, table: Path) 
 
 
 def main(argv: list[str] | None = None) -> int:
+    from bilateral.tasks import task_names
     from learning.checkpoint import CheckpointError
     from sim import GRID_POSITIONS
 
     parser = argparse.ArgumentParser(
         prog="bilateral-eval",
-        description="Success rate of trained policies over object positions and trials.",
+        description="Success rate of trained policies over a task's grid (object positions, "
+        "pad heights) and trials.",
+    )
+    parser.add_argument(
+        "--task",
+        choices=task_names(),
+        default="pick-place",
+        help="what the policy does (bilateral.tasks; default pick-place, Table I's layout)",
     )
     add_rollout_arguments(
         parser,
         policy_help="checkpoint(s) or ensemble file(s) (*.toml, learning/ensemble.py); each is "
-        "one row of the table",
-        positions=list(GRID_POSITIONS),
+        "one row of the table (--task wipe: one)",
+        positions=None,
         positions_help="object positions (default: the paper's 11)",
         seed=0,
-        seed_help="base seed of the perturbations",
+        seed_help="base seed of the perturbations (--task wipe: 0 the evaluation of results/, 1 "
+        "the closed-loop validation)",
+    )
+    wipe = parser.add_argument_group("--task wipe")
+    wipe.add_argument(
+        "--heights",
+        type=float,
+        nargs="+",
+        metavar="CM",
+        help="pad heights [cm] (default: the 11 evaluation heights -0.5..4.5; each -1..5, their "
+        "seeds on the same 0.5 cm grid)",
+    )
+    wipe.add_argument(
+        "--stiffness",
+        type=float,
+        metavar="N_PER_M",
+        help="the pad's stiffness [N/m] (default 1000, the demonstrations'; 100..10000)",
+    )
+    wipe.add_argument(
+        "--horizon-scale",
+        type=float,
+        default=1.0,
+        help="rollout length as a multiple of the checkpoint's padded demonstration length, "
+        "rounded up to a 50 Hz step (default 1, as Table I's evaluation; 0.1..10)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing OUT table")
     parser.add_argument(
@@ -384,6 +415,12 @@ def main(argv: list[str] | None = None) -> int:
 
     add_link_arguments(parser)
     args = parser.parse_args(argv)
+    if args.task != "pick-place":
+        return _main_task(args, parser)
+    if args.heights is not None or args.stiffness is not None or args.horizon_scale != 1.0:
+        parser.error("--heights, --stiffness and --horizon-scale are for --task wipe")
+    if args.positions is None:
+        args.positions = list(GRID_POSITIONS)
     check_rollout_arguments(parser, args, args.out / "success.json")
     from learning.runner import check_image_lowpass_hz
 
@@ -423,6 +460,71 @@ def main(argv: list[str] | None = None) -> int:
     print((args.out / "success.md").read_text())
     print(f"wrote {args.out}/success.json, success.csv, success.md, success.png, rollouts/")
     del report
+    return 0
+
+
+def _main_task(args, parser: argparse.ArgumentParser) -> int:
+    """``bilateral-eval --task NAME`` for a task other than pick-and-place (bilateral.tasks):
+    one policy over the task's grid, its own evaluation function."""
+    import math
+
+    from bilateral.signals import graceful_stop
+    from bilateral.tasks import TaskError, get_task
+    from learning.checkpoint import CheckpointError
+
+    task = get_task(args.task)
+    given = [flag for flag, on in (("--positions", args.positions is not None),
+                                   ("--interpolate", args.interpolate),
+                                   ("--image-lowpass-hz", args.image_lowpass_hz != 0.0),
+                                   ("--link", args.link != "local")) if on]  # fmt: skip
+    if given:
+        parser.error(
+            f"{', '.join(given)}: not for --task {task.name} (its grid is {task.grid_flag})"
+        )
+    if len(args.policy) != 1:
+        parser.error(f"--task {task.name}: one --policy per --out")
+    points = task.eval_grid if args.heights is None else tuple(args.heights)
+    try:
+        for point in points:
+            task.check_point(point)
+    except TaskError as exc:
+        parser.error(f"{task.grid_flag}: {exc}")
+    if args.stiffness is not None and not (
+        math.isfinite(args.stiffness) and 100 <= args.stiffness <= 10_000
+    ):
+        parser.error(f"--stiffness {args.stiffness}: expected 100..10000 N/m")
+    if not (math.isfinite(args.horizon_scale) and 0.1 <= args.horizon_scale <= 10.0):
+        parser.error(f"--horizon-scale {args.horizon_scale}: expected 0.1..10")
+    args.positions = []
+    check_rollout_arguments(parser, args, args.out / "success.json")
+    evaluate_task = task.resolve("evaluate")
+    try:
+        with graceful_stop() as stop:
+            report = evaluate_task(
+                args.policy[0],
+                tuple(round(p * 0.01, 6) for p in points),
+                args.trials,
+                args.out,
+                args.workers,
+                args.seed,
+                progress=not args.no_progress,
+                resume=args.resume,
+                stop=stop,
+                stiffness=args.stiffness,
+                horizon_scale=args.horizon_scale,
+            )
+    except (CheckpointError, OSError, ValueError) as exc:
+        print(f"bilateral-eval: error: {exc}", file=sys.stderr)
+        return 2
+    except Interrupted as exc:
+        print(
+            f"bilateral-eval: stopped by {exc}; finished rollouts are in {args.out}/rollouts/ "
+            "(run again with --resume to continue)",
+            file=sys.stderr,
+        )
+        return 130
+    print((args.out / "success.md").read_text(), end="")
+    print(f"{args.policy[0]}: {report['success_rate']:.1%}; wrote {args.out}/success.json")
     return 0
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from bilateral.recorder import TICKS_PER_FRAME
-from bilateral.wipe_task import PARKED_OBJECT_XY, TARGET_FORCE_N
+from bilateral.tasks.wipe.operator import PARKED_OBJECT_XY, TARGET_FORCE_N
 from controllers.hybrid import unpack_response
 from controllers.params import ControllerParams
 from learning.follower_rig import follower_rig, perturbed_start

@@ -46,6 +46,14 @@ def rollout_seed(seed: int, trial: int, position: float) -> int:
     return int(seed) * _PRIME + 1000 * int(trial) + int(10 * position) + 77
 
 
+def wipe_trial_seed(seed: int, height_index: int, trial: int) -> int:
+    """The seed of trial ``trial`` at height ``height_index`` (sim.wipe.height_index) of a force
+    task's evaluation run with ``seed``: 50,000 + 20,000 seed + 100 index + trial. Seed 0 is
+    the evaluation of results/, seed 1 the closed-loop validation; both apart from every
+    demonstration's seed (:func:`episode_seed`) of collection seeds 0 and 1."""
+    return 50_000 + 20_000 * int(seed) + 100 * int(height_index) + int(trial)
+
+
 def operator_trial_seed(seed: int, trial: int, position: float) -> int:
     """The seed of trial ``trial`` at ``position`` of ``tools/operator_success.py``."""
     return int(seed) * _PRIME + 7919 * int(trial) + int(round(10 * position)) + 50

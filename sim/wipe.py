@@ -94,6 +94,12 @@ class WipePad:
         return self.nominal_top_m + height
 
 
+def height_index(height: float) -> int:
+    """The height's place [m] on the evaluation's 0.5 cm grid (0 = -0.5 cm; -1 = -1 cm, 11 = 5
+    cm): the seeds of the 11 evaluation heights stay theirs, the others extend the grid."""
+    return int(round((height - EVAL_HEIGHTS[0]) / 0.005))
+
+
 def check_height(height: float) -> None:
     if not (math.isfinite(height) and HEIGHT_RANGE[0] - 1e-9 <= height <= HEIGHT_RANGE[1] + 1e-9):
         raise WipeError(

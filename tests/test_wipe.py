@@ -1,5 +1,7 @@
-"""The force task: a pad of unknown height to wipe (sim.wipe, bilateral.wipe_task), in MuJoCo
+"""The force task: a pad of unknown height to wipe (sim.wipe, bilateral.tasks.wipe), in MuJoCo
 with the bilateral pair."""
+
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -7,7 +9,7 @@ import pytest
 
 from bilateral.session import BilateralSession
 from bilateral.task import START_POSE
-from bilateral.wipe_task import WipeOperator, demo_force, run_wipe
+from bilateral.tasks.wipe.operator import WipeOperator, demo_force, run_wipe
 from controllers.hybrid import HybridController
 from controllers.params import ControllerParams
 from robot_model import spec
@@ -244,14 +246,22 @@ def test_policy_signals_mask_what_goes_in_and_what_comes_out():
 
 def test_a_position_policy_runs_the_wipe_under_position_control(tmp_path):
     """The plumbing end to end on two demonstrations and a smoke-sized policy: collected
-    episodes train, the rollout picks the position preset from the checkpoint's signals."""
-    from bilateral.collect_wipe import collect_wipe
+    episodes (bilateral-collect --task wipe) train, the rollout picks the position preset from
+    the checkpoint's signals."""
+    import json
+
+    from bilateral.collect import main as collect
     from learning.runner import load_policy
     from learning.train import main as train
     from learning.wipe_rollout import run_wipe_policy
 
-    summary = collect_wipe(tmp_path / "data", [0.0, 0.02], 1, 0, seed=3, progress=False)
+    args = ["--task", "wipe", "--out", str(tmp_path / "data"), "--heights", "0", "2",
+            "--per-height", "1", "--val-per-height", "0", "--seed", "3",
+            "--no-progress"]  # fmt: skip
+    assert collect(args) == 0
+    summary = json.loads((tmp_path / "data" / "summary.json").read_text())
     assert [c["success"] for c in summary["by_height"].values()] == [1, 1]
+    assert [e["height_m"] for e in summary["episodes"]] == [0.0, 0.02]
     config = tmp_path / "position.toml"
     config.write_text(
         '[model]\nsignals = "position"\n[train]\nepochs = 1\nsamples_per_epoch = 64\n'
@@ -287,64 +297,76 @@ def test_a_position_policy_runs_the_wipe_under_position_control(tmp_path):
     assert longer["force_n_every_10_ticks"][: state["seq_len"]] == report["force_n_every_10_ticks"]
     assert report["pad_stiffness_n_per_m"] == 1000.0
     # the evaluation's job: a pad of another stiffness reaches the rollout's scene
-    from tools.wipe import _one
+    from learning.wipe_eval import _one
 
     softer = _one((str(tmp_path / "run" / "best.pt"), 0.01, 7, 0.2, 500.0))
     assert softer["pad_stiffness_n_per_m"] == 500.0 and softer["policy_steps"] < steps
 
 
-def test_the_wipe_evaluation_refuses_to_resume_at_another_horizon(tmp_path, capsys):
+def test_the_wipe_evaluation_refuses_to_resume_with_other_settings(tmp_path, capsys):
+    """bilateral-eval --task wipe --resume reads a cached rollout back only if it was run with
+    the same horizon, stiffness, seed and checkpoint; otherwise exit 2, nothing written."""
     import json
 
+    from learning.evaluate import main as evaluate
     from learning.wipe_rollout import rollout_steps
-    from tools.wipe import main as wipe
+    from robot_model.seeds import wipe_trial_seed
+    from sim.wipe import height_index
 
+    policy = Path(__file__).parents[1] / "results/wipe_contact/models/bilateral-s1.pt"
+    assert height_index(-0.005) == 0 and height_index(-0.01) == -1 and height_index(0.05) == 11
+    assert wipe_trial_seed(0, height_index(0.05), 2) == 51_102  # the records' evaluation seeds
+    assert wipe_trial_seed(1, height_index(-0.01), 0) == 69_900  # the validation's
     (tmp_path / "eval" / "rollouts").mkdir(parents=True)
-    row = {"height_m": -0.005, "seed": 50_000, "success": False, "horizon_scale": 1.0}
+    row = {"height_m": -0.005, "seed": 50_000, "success": False, "horizon_scale": 1.0,
+           "pad_stiffness_n_per_m": 1000.0}  # fmt: skip
     (tmp_path / "eval" / "rollouts" / "h00_t0.json").write_text(json.dumps(row))
-    args = ["evaluate", "--policy", "p.pt", "--out", str(tmp_path / "eval"), "--trials", "1"]
-    assert wipe([*args, "--horizon-scale", "1.5"]) == 2
-    assert "run with --horizon-scale 1.0, not 1.5" in capsys.readouterr().err
+    args = ["--task", "wipe", "--policy", str(policy), "--out", str(tmp_path / "eval"),
+            "--trials", "1", "--heights", "-0.5", "--resume", "--no-progress"]  # fmt: skip
+    refused = {
+        "another --horizon-scale (1.0, not 1.5)": ["--horizon-scale", "1.5"],
+        "another --stiffness (1000.0, not 500.0)": ["--stiffness", "500"],
+        "another --seed (50000, not 70000)": ["--seed", "1"],
+    }
+    for message, extra in refused.items():
+        assert evaluate([*args, *extra]) == 2
+        assert message in capsys.readouterr().err
     assert not (tmp_path / "eval" / "success.json").exists()
-    with pytest.raises(SystemExit) as exit_info:
-        wipe([*args, "--horizon-scale", "0"])
-    assert exit_info.value.code == 2 and "--horizon-scale 0.0: expected 0.1..10" in (
-        capsys.readouterr().err
-    )
+    usage = {
+        "--horizon-scale 0.0: expected 0.1..10": ["--horizon-scale", "0"],
+        "--stiffness 50.0: expected 100..10000 N/m": ["--stiffness", "50"],
+        "--heights: pad height 0.055 m: expected -0.01..0.05 m": ["--heights", "5.5"],
+        "--positions: not for --task wipe (its grid is --heights)": ["--positions", "1"],
+        "--heights, --stiffness and --horizon-scale are for --task wipe": ["--task", "pick-place"],
+    }
+    for message, extra in usage.items():
+        with pytest.raises(SystemExit) as exit_info:
+            evaluate([*args, *extra])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err, message
     assert rollout_steps(595, 1.5) == 893 and rollout_steps(595, 1.0) == 595
     with pytest.raises(ValueError, match="horizon scale nan"):
         rollout_steps(595, float("nan"))
 
 
-def test_heights_beyond_the_evaluation_extend_its_seed_grid(tmp_path, capsys):
+def test_bilateral_eval_task_wipe_gives_the_recorded_rows(tmp_path):
+    """The committed checkpoint, rolled out through bilateral-eval --task wipe, gives the rows
+    results/wipe_contact/eval/bilateral-s1 recorded with the research tool before the task
+    seam: rollout for rollout (two rollouts in one worker: the policy loaded once)."""
     import json
 
-    from tools.wipe import VALIDATION_SEED_BASE, height_index, trial_seed
-    from tools.wipe import main as wipe
+    from learning.evaluate import main as evaluate
 
-    assert [height_index(h) for h in EVAL_HEIGHTS] == list(range(11))  # their seeds unchanged
-    assert height_index(-0.01) == -1 and height_index(0.05) == 11
-    assert trial_seed(height_index(0.05), 2) == 51_102
-    (tmp_path / "eval" / "rollouts").mkdir(parents=True)
-    row = {"height_m": -0.01, "seed": 49_900, "success": False, "horizon_scale": 1.0,
-           "pad_stiffness_n_per_m": 1000.0}  # fmt: skip
-    (tmp_path / "eval" / "rollouts" / "hm01_t0.json").write_text(json.dumps(row))
-    args = ["evaluate", "--policy", "p.pt", "--out", str(tmp_path / "eval"), "--trials", "1",
-            "--heights", "-1"]  # fmt: skip
-    assert wipe([*args, "--stiffness", "500"]) == 2
-    assert "run with --stiffness 1000.0, not 500.0" in capsys.readouterr().err
-    # The closed-loop validation's seeds are another grid: a cache of the evaluation's is refused.
-    assert trial_seed(height_index(-0.01), 0, VALIDATION_SEED_BASE) == 69_900
-    assert wipe([*args, "--validation"]) == 2
-    assert "run with --validation seeds 49900, not 69900" in capsys.readouterr().err
-    refused = {
-        "--heights 5.5: expected -1..5 cm": ["--heights", "5.5"],
-        "--stiffness 50.0: expected 100..10000 N/m": ["--stiffness", "50"],
-    }
-    for message, bad in refused.items():
-        with pytest.raises(SystemExit) as exit_info:
-            wipe([*args[:-2], *bad])
-        assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    root = Path(__file__).parents[1] / "results/wipe_contact"
+    recorded = json.loads((root / "eval/bilateral-s1/success.json").read_text())["rollouts"]
+    args = ["--task", "wipe", "--policy", str(root / "models/bilateral-s1.pt"), "--out",
+            str(tmp_path / "eval"), "--trials", "1", "--heights", "0", "4.5",
+            "--horizon-scale", "1.5", "--no-progress"]  # fmt: skip
+    assert evaluate(args) == 0
+    rows = json.loads((tmp_path / "eval" / "success.json").read_text())["rollouts"]
+    assert [r["seed"] for r in rows] == [50_100, 51_000]
+    for row in rows:
+        assert row == next(r for r in recorded if r["seed"] == row["seed"])
+    assert "| bilateral-s1.pt (eval) |" in (tmp_path / "eval" / "success.md").read_text()
 
 
 def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
@@ -352,7 +374,7 @@ def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
     3 F* (9 N) and one that never touched (< 0.5 N) are counted once each."""
     import json
 
-    from tools.wipe import _summary
+    from learning.wipe_eval import summarise
     from tools.wipe import main as wipe
 
     monkeypatch.setenv("MPLBACKEND", "Agg")
@@ -363,7 +385,7 @@ def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
                      "peak_force_n": peak, "rms_force_error_n": 2.0, "no_contact_fraction": 0.25,
                      "mean_stroke_force_n": 3.0 + 0.1 * i})  # 0.1 N a 0.5 cm step  # fmt: skip
     (tmp_path / "eval").mkdir()
-    summary = {"policy": "p.pt", **_summary(rows, 1), "rollouts": rows}
+    summary = {"policy": "p.pt", **summarise(rows, 1), "rollouts": rows}
     (tmp_path / "eval" / "success.json").write_text(json.dumps(summary))
     (tmp_path / "eval" / "rollouts").mkdir()
     assert wipe(["report", "--eval", f"b={tmp_path / 'eval'}", "--out", str(tmp_path / "r")]) == 0
@@ -403,3 +425,26 @@ def test_a_checkpoint_is_chosen_on_validation_seeds_only(tmp_path, capsys):
     (dirs["e12"] / "success.json").write_text(json.dumps(summary([1, 1], 0.5, "evaluation")))
     assert wipe(["choose", "--eval", *(f"{n}={d}" for n, d in dirs.items())]) == 2
     assert "was not run with --validation" in capsys.readouterr().err
+
+
+def test_bilateral_collect_task_wipe_refuses_what_the_task_does_not_take(tmp_path, capsys):
+    """Options of pick-and-place or of the arms are usage errors under --task wipe (exit 2,
+    nothing written), as are heights off the pad's range and --heights without --task wipe."""
+    from bilateral.collect import main as collect
+
+    out = tmp_path / "data"
+    usage = {
+        "--positions, --detour-probability: not for --task wipe": [
+            "--positions", "1", "--detour-probability", "0.5"],
+        "--heights: pad height 0.06 m: expected -0.01..0.05 m": ["--heights", "6"],
+        "--val-per-position must be between 0 and --per-position": [
+            "--per-height", "1", "--val-per-height", "2"],
+    }  # fmt: skip
+    for message, extra in usage.items():
+        with pytest.raises(SystemExit) as exit_info:
+            collect(["--task", "wipe", "--out", str(out), *extra])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err, message
+    with pytest.raises(SystemExit) as exit_info:
+        collect(["--out", str(out), "--heights", "1"])
+    assert exit_info.value.code == 2 and "--heights is for --task wipe" in capsys.readouterr().err
+    assert not out.exists()

@@ -65,9 +65,9 @@ def _measured(signals: str) -> str:
 
 def run(out: Path, demo: WipeDemo, progress: bool = True) -> str:
     """Collect, train, evaluate; returns the side-by-side table (also ``out/report.md``)."""
-    from bilateral.collect_wipe import collect_wipe
+    from bilateral.tasks.wipe.collect import collect_wipe
+    from learning.evaluate import main as evaluate
     from learning.train import main as train
-    from tools.wipe import main as wipe
 
     started = time.monotonic()
     stamp = []
@@ -95,11 +95,14 @@ def run(out: Path, demo: WipeDemo, progress: bool = True) -> str:
             raise RuntimeError(f"training the {signals} policy failed (see above)")
         stage(f"trained {signals}")
         evaluation = out / "eval" / signals
-        argv = ["evaluate", "--policy", str(run_dir / "best.pt"), "--out", str(evaluation)]
+        argv = ["--task", "wipe", "--policy", str(run_dir / "best.pt"), "--out", str(evaluation)]
         argv += ["--trials", str(demo.trials), "--horizon-scale", str(demo.horizon_scale)]
+        argv += ["--workers", "2"]
         if demo.eval_heights_cm is not None:
             argv += ["--heights", *map(str, demo.eval_heights_cm)]
-        code = wipe(argv)
+        if not progress:
+            argv.append("--no-progress")
+        code = evaluate(argv)
         if code != 0:
             raise RuntimeError(f"evaluating the {signals} policy failed (see above)")
         stage(f"evaluated {signals}")
@@ -158,5 +161,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(ROOT))  # run from a checkout: tools.wipe
     sys.exit(main())

@@ -17,6 +17,6 @@ for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0 posit
     touch $run/done
   fi
   [ -f results/wipe_contact/eval/$s/success.json ] && continue
-  .venv/bin/python tools/wipe.py evaluate --policy $run/best.pt --horizon-scale 1.5 \
+  .venv/bin/bilateral-eval --task wipe --resume --no-progress --policy $run/best.pt --horizon-scale 1.5 \
     --out results/wipe_contact/eval/$s --trials 5 --workers 2
 done

@@ -18,15 +18,15 @@ train_eval() {  # NAME EPOCHS EVAL_DIR
     touch $run/done
   fi
   [ -f results/wipe_contact/$evals/$s/success.json ] && return 0
-  .venv/bin/python tools/wipe.py evaluate --policy $run/best.pt --horizon-scale 1.5 \
+  .venv/bin/bilateral-eval --task wipe --resume --no-progress --policy $run/best.pt --horizon-scale 1.5 \
     --out results/wipe_contact/$evals/$s --trials 5 --workers 2
 }
 general() {  # NAME
   local s=$1 policy=runs/wipe_contact/$1/best.pt out=results/wipe_contact/general
-  [ -f $out/heights/$s/success.json ] || .venv/bin/python tools/wipe.py evaluate \
+  [ -f $out/heights/$s/success.json ] || .venv/bin/bilateral-eval --task wipe --resume --no-progress \
     --policy $policy --horizon-scale 1.5 --heights -1 5 --trials 5 --out $out/heights/$s
   for k in 500 2000; do
-    [ -f $out/k$k/$s/success.json ] || .venv/bin/python tools/wipe.py evaluate \
+    [ -f $out/k$k/$s/success.json ] || .venv/bin/bilateral-eval --task wipe --resume --no-progress \
       --policy $policy --horizon-scale 1.5 --stiffness $k --trials 2 --out $out/k$k/$s
   done
 }

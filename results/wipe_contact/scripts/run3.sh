@@ -9,9 +9,10 @@ RUNS=${RUNS:-runs/wipe_contact}
 OUT=${OUT:-results/wipe_contact}
 DATA=$RUNS/data11
 WIPE=(.venv/bin/python tools/wipe.py)
+EVAL=(.venv/bin/bilateral-eval --task wipe --resume --no-progress --workers 2 --horizon-scale 1.5)
 if [ ! -f $DATA/done ]; then
   rm -rf $DATA
-  "${WIPE[@]}" collect --out $DATA --heights -0.5 0 0.5 1 1.5 2 2.5 3 3.5 4 4.5 \
+  .venv/bin/bilateral-collect --task wipe --out $DATA --heights -0.5 0 0.5 1 1.5 2 2.5 3 3.5 4 4.5 \
     --per-height 5 --val-per-height 1 --seed 0 --no-progress
   touch $DATA/done
 fi
@@ -25,18 +26,18 @@ round3() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, e
       --seed $seed --no-progress "${resume[@]}"
     touch $run/done
   fi
-  [ -f $OUT/eval3/$s/success.json ] || "${WIPE[@]}" evaluate --policy $run/best.pt \
-    --horizon-scale 1.5 --out $OUT/eval3/$s --trials 5 --workers 2
+  [ -f $OUT/eval3/$s/success.json ] || "${EVAL[@]}" --policy $run/best.pt --out $OUT/eval3/$s \
+    --trials 5
   local evals=()
   for e in 0012 0014 0016 0018 0020; do
-    [ -f $OUT/val3/$s/e$e/success.json ] || "${WIPE[@]}" evaluate --validation \
-      --policy $run/epoch_$e.pt --horizon-scale 1.5 --out $OUT/val3/$s/e$e --trials 2 --workers 2
+    [ -f $OUT/val3/$s/e$e/success.json ] || "${EVAL[@]}" --seed 1 --policy $run/epoch_$e.pt \
+      --out $OUT/val3/$s/e$e --trials 2
     evals+=("e$e=$OUT/val3/$s/e$e")
   done
   "${WIPE[@]}" choose --eval "${evals[@]}" --json $OUT/val3/$s/chosen.json
   local chosen; chosen=$(.venv/bin/python -c "import json,sys; print(json.load(open(sys.argv[1]))['policy'])" $OUT/val3/$s/chosen.json)
-  [ -f $OUT/eval3c/$s/success.json ] || "${WIPE[@]}" evaluate --policy $chosen \
-    --horizon-scale 1.5 --out $OUT/eval3c/$s --trials 5 --workers 2
+  [ -f $OUT/eval3c/$s/success.json ] || "${EVAL[@]}" --policy $chosen --out $OUT/eval3c/$s \
+    --trials 5
 }
 for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0 position-s1 \
          force-input-s1 position-s2 force-input-s2; do

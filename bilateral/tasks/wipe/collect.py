@@ -1,6 +1,6 @@
 """Demonstrations of the force task: the operator wipes the pad at each height, through the
 leader, while the logger records both arms at 500 Hz and the camera at 50 Hz
-(``python tools/wipe.py collect``). One HDF5 file per episode, the format of every other
+(``bilateral-collect --task wipe``). One HDF5 file per episode, the format of every other
 collection (bilateral.storage); the attrs name the task, the pad's height and placement, F*
 and the wipe's figures."""
 
@@ -12,7 +12,7 @@ from bilateral.collection_dir import collector_lock, episode_metrics
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
 from bilateral.storage import next_index, write_episode, write_json_atomic
-from bilateral.wipe_task import demo_force, run_wipe
+from bilateral.tasks.wipe.operator import demo_force, run_wipe
 from robot_model import seeds
 from robot_model.timing import ticks
 
@@ -25,9 +25,11 @@ def collect_wipe(
     seed: int = 0,
     progress: bool = True,
     pad=None,
+    stop=None,
 ) -> dict:
     """Append ``per_height`` demonstrations at each of ``heights`` [m] to ``out`` (the last
-    ``val_per_height`` of each are validation); summary.json: the operator's figures."""
+    ``val_per_height`` of each are validation); summary.json: the operator's figures.
+    ``stop()`` true ends it after the episode in progress (every written one is whole)."""
     from tqdm import tqdm
 
     from sim.render import AsyncCamera
@@ -47,6 +49,8 @@ def collect_wipe(
                 for h in heights for k in range(per_height)]  # fmt: skip
         rows = []
         for i, (height, split) in enumerate(tqdm(jobs, desc="wipe demos", disable=not progress)):
+            if stop is not None and stop():
+                break
             episode_seed = seeds.episode_seed(seed, first + i)
             force = demo_force(episode_seed)
             result = run_wipe(session, pad, height, force, episode_seed, recorder, camera=camera)
@@ -80,3 +84,13 @@ def collect_wipe(
         summary = {"task": "wipe", "episodes": rows, "by_height": by_height}
         write_json_atomic(out / "summary.json", summary)
     return summary
+
+
+def collect_heights_cm(
+    out: Path, heights_cm, per_height: int, val_per_height: int, seed: int = 0,
+    progress: bool = True, stop=None,
+) -> dict:  # fmt: skip
+    """:func:`collect_wipe` with the heights in cm (the ``--task wipe`` grid of the command
+    lines)."""
+    heights = tuple(round(h / 100.0, 6) for h in heights_cm)
+    return collect_wipe(out, heights, per_height, val_per_height, seed, progress, stop=stop)

@@ -1,0 +1,97 @@
+"""Tasks: what a demonstration and an evaluation are about, one place per task.
+
+A :class:`Task` names its grid (pick-and-place: the object's 11 positions; wipe: the pad's 11
+heights), the grid's default collection and evaluation points, how an evaluation seeds trial
+``t`` at a grid point, and the two functions the command lines call: the collection of
+demonstrations (``bilateral-collect --task NAME``) and the policy's evaluation
+(``bilateral-eval --task NAME``). Those two are named as ``"module:function"`` and imported
+when used, as entry points are: a task's policy rollout lives in ``learning`` (above this
+layer), its operator and scene additions here and in ``sim``.
+
+Adding a task: a module (or folder) that builds one :class:`Task` and one
+:func:`register_task` call in it, imported from :data:`BUILTIN`'s list or by the user before
+the command runs (docs/tasks.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+class TaskError(ValueError):
+    """An unknown task, a grid point off the task's grid, or a malformed task definition."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task as the command lines see it."""
+
+    #: The ``--task`` name.
+    name: str
+    #: One line for ``--help``.
+    summary: str
+    #: The grid flag of the command lines (``--positions``, ``--heights``) and its unit.
+    grid_flag: str
+    grid_unit: str
+    #: Default grid points of a collection and of an evaluation, in ``grid_unit``.
+    collect_grid: tuple[float, ...]
+    eval_grid: tuple[float, ...]
+    #: Raises TaskError naming the point and the task's range when ``point`` is off its grid.
+    check_point: Callable[[float], None]
+    #: The seed of trial ``trial`` at grid ``point`` of an evaluation run with ``seed``.
+    rollout_seed: Callable[[int, float, int], int]
+    #: ``"module:function"``: collect(out, points, per_point, val_per_point, seed, progress,
+    #: stop) -> summary dict (points in grid_unit).
+    collect: str
+    #: ``"module:function"``: the policy's evaluation (see learning.task_eval).
+    evaluate: str
+
+    def resolve(self, which: str) -> Callable:
+        """The function ``collect`` or ``evaluate`` names, imported now."""
+        reference = getattr(self, which)
+        module, _, function = reference.partition(":")
+        try:
+            return getattr(importlib.import_module(module), function)
+        except (ImportError, AttributeError) as exc:
+            raise TaskError(f"task {self.name!r}: {which} = {reference!r}: {exc}") from exc
+
+
+_TASKS: dict[str, Task] = {}
+#: The tasks this package defines (imported on first lookup).
+BUILTIN = ("bilateral.tasks.pick_place", "bilateral.tasks.wipe")
+
+
+def register_task(task: Task) -> Task:
+    """Make ``task`` known by its name; a second task of the same name is refused."""
+    if not task.name or task.name != task.name.strip().lower():
+        raise TaskError(f"task name {task.name!r}: expected a lower-case word")
+    known = _TASKS.get(task.name)
+    if known is not None and known != task:
+        raise TaskError(f"task {task.name!r} is already registered")
+    for reference in (task.collect, task.evaluate):
+        if ":" not in reference:
+            raise TaskError(f"task {task.name!r}: {reference!r}: expected 'module:function'")
+    _TASKS[task.name] = task
+    return task
+
+
+def _load_builtin() -> None:
+    for module in BUILTIN:
+        importlib.import_module(module)
+
+
+def task_names() -> tuple[str, ...]:
+    _load_builtin()
+    return tuple(sorted(_TASKS))
+
+
+def get_task(name: str) -> Task:
+    """The task registered as ``name``; TaskError listing the known ones otherwise."""
+    _load_builtin()
+    try:
+        return _TASKS[name]
+    except KeyError:
+        known = ", ".join(task_names())
+        raise TaskError(f"unknown task {name!r}: expected one of {known}") from None
