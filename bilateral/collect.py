@@ -333,6 +333,17 @@ def main(argv: list[str] | None = None) -> int:
         help="--task wipe: the pad's heights [cm], each -1..5 (default 0 1 2 3 4)",
     )
     parser.add_argument(
+        "--rest-s",
+        type=float,
+        help="--task wipe: how long the operator holds still after its retreat [s] (default 0.4)",
+    )
+    parser.add_argument(
+        "--park-rise-cm",
+        type=float,
+        help="--task wipe: the retreat ends this far above the start point [cm] (default 0: "
+        "at the start; a pose apart tells a memoryless policy that the wipe is done)",
+    )
+    parser.add_argument(
         "--per-position",
         "--per-height",
         type=int,
@@ -384,8 +395,8 @@ def main(argv: list[str] | None = None) -> int:
     check_link_arguments(args, parser)
     if args.task != "pick-place":
         return _main_task(args, parser)
-    if args.heights is not None:
-        parser.error("--heights is for --task wipe")
+    if args.heights is not None or args.rest_s is not None or args.park_rise_cm is not None:
+        parser.error("--heights, --rest-s and --park-rise-cm are for --task wipe")
     if args.positions is None:
         args.positions = [0.0, 1.0, 2.0, 3.0, 4.0]
     try:
@@ -480,12 +491,14 @@ def _main_task(args, parser) -> int:
         parser.error(f"--seed {args.seed}: expected >= 0")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} exists and is not a directory")
+    options = {k: v for k, v in (("rest_s", args.rest_s), ("park_rise_cm", args.park_rise_cm))
+               if v is not None}  # fmt: skip
     collect_task = task.resolve("collect")
     try:
         with graceful_stop() as stop:
             summary = collect_task(args.out, points, args.per_position, args.val_per_position,
-                                   args.seed, not args.no_progress, stop)  # fmt: skip
-    except (CollectorBusy, OSError) as exc:
+                                   args.seed, not args.no_progress, stop, **options)  # fmt: skip
+    except (CollectorBusy, OSError, ValueError) as exc:
         print(f"bilateral-collect: error: {exc}", file=sys.stderr)
         return 2
     done = sum(cell["success"] for cell in summary["by_height"].values())

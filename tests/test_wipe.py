@@ -124,6 +124,30 @@ def test_the_operator_feels_contact_at_the_pad_and_not_before(session):
         assert log[first_press][1] == pytest.approx(contact_tool_z, abs=0.006)
 
 
+def test_the_operator_parks_above_its_start_when_told(session):
+    """WipeTiming.park_rise_m: the retreat ends that far above the start point and rests there
+    for rest_s; the wipe itself is the same wipe (its stroke's forces, tick for tick)."""
+    from dataclasses import replace
+
+    from bilateral.tasks.wipe.operator import WipeTiming
+
+    force = demo_force(1000)
+    base = run_wipe(session, PAD, 0.02, force, seed=1000)
+    parked = run_wipe(session, PAD, 0.02, force, seed=1000,
+                      timing=replace(WipeTiming(), rest_s=1.0, park_rise_m=0.04))  # fmt: skip
+    assert parked.success(force)
+    np.testing.assert_array_equal(_stroke_forces(parked), _stroke_forces(base))
+    rest = np.array(parked.phases) == "rest"
+    assert rest.sum() == pytest.approx(500, abs=2) and np.array(base.phases).tolist().count(
+        "rest"
+    ) == pytest.approx(200, abs=2)
+    z_start, z_end = parked.tool_xz[0, 1], parked.tool_xz[-1, 1]
+    assert z_end - z_start == pytest.approx(0.04, abs=0.004)
+    assert abs(base.tool_xz[-1, 1] - z_start) < 0.004
+    with pytest.raises(ValueError, match="park_rise_m = 0.2: expected 0..0.08 m"):
+        run_wipe(session, PAD, 0.02, force, timing=replace(WipeTiming(), park_rise_m=0.2))
+
+
 def _stroke_forces(result) -> np.ndarray:
     return result.forces[np.array(result.phases) == "stroke"]
 
@@ -446,5 +470,6 @@ def test_bilateral_collect_task_wipe_refuses_what_the_task_does_not_take(tmp_pat
         assert exit_info.value.code == 2 and message in capsys.readouterr().err, message
     with pytest.raises(SystemExit) as exit_info:
         collect(["--out", str(out), "--heights", "1"])
-    assert exit_info.value.code == 2 and "--heights is for --task wipe" in capsys.readouterr().err
+    message = "--heights, --rest-s and --park-rise-cm are for --task wipe"
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
     assert not out.exists()

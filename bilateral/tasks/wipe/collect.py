@@ -26,17 +26,24 @@ def collect_wipe(
     progress: bool = True,
     pad=None,
     stop=None,
+    timing=None,
 ) -> dict:
     """Append ``per_height`` demonstrations at each of ``heights`` [m] to ``out`` (the last
     ``val_per_height`` of each are validation); summary.json: the operator's figures.
-    ``stop()`` true ends it after the episode in progress (every written one is whole)."""
+    ``stop()`` true ends it after the episode in progress (every written one is whole);
+    ``timing`` is the operator's (bilateral.tasks.wipe.operator.WipeTiming, default its own)."""
+    from dataclasses import asdict
+
     from tqdm import tqdm
 
+    from bilateral.tasks.wipe.operator import WipeTiming
     from sim.render import AsyncCamera
     from sim.scene import Scene, SceneConfig
     from sim.wipe import WipePad, check_height, pad_offset
 
     pad = pad or WipePad()
+    timing = timing or WipeTiming()
+    timing.validate()
     for h in heights:
         check_height(h)
     with collector_lock(out):
@@ -53,7 +60,8 @@ def collect_wipe(
                 break
             episode_seed = seeds.episode_seed(seed, first + i)
             force = demo_force(episode_seed)
-            result = run_wipe(session, pad, height, force, episode_seed, recorder, camera=camera)
+            result = run_wipe(session, pad, height, force, episode_seed, recorder, camera=camera,
+                              timing=timing)  # fmt: skip
             attrs = {
                 "task": "wipe",
                 "pad_height_m": float(height),
@@ -70,6 +78,7 @@ def collect_wipe(
                     "events": [e.as_dict() for e in session.controller.safety.events],
                 },
                 "wipe": result.as_dict(force),
+                "wipe_timing": asdict(timing),
                 **episode_metrics(recorder, False, False),
             }
             path = write_episode(episode_dir, recorder.episode(attrs))
@@ -88,9 +97,20 @@ def collect_wipe(
 
 def collect_heights_cm(
     out: Path, heights_cm, per_height: int, val_per_height: int, seed: int = 0,
-    progress: bool = True, stop=None,
+    progress: bool = True, stop=None, rest_s: float | None = None,
+    park_rise_cm: float | None = None,
 ) -> dict:  # fmt: skip
     """:func:`collect_wipe` with the heights in cm (the ``--task wipe`` grid of the command
-    lines)."""
+    lines); ``rest_s`` and ``park_rise_cm`` replace the operator's (WipeTiming) when given."""
+    from dataclasses import replace
+
+    from bilateral.tasks.wipe.operator import WipeTiming
+
+    timing = WipeTiming()
+    if rest_s is not None:
+        timing = replace(timing, rest_s=float(rest_s))
+    if park_rise_cm is not None:
+        timing = replace(timing, park_rise_m=round(float(park_rise_cm) / 100.0, 6))
     heights = tuple(round(h / 100.0, 6) for h in heights_cm)
-    return collect_wipe(out, heights, per_height, val_per_height, seed, progress, stop=stop)
+    return collect_wipe(out, heights, per_height, val_per_height, seed, progress, stop=stop,
+                        timing=timing)  # fmt: skip

@@ -46,6 +46,18 @@ class WipeTiming:
     lift_s: float = 0.8
     retreat_s: float = 1.2
     rest_s: float = 0.4
+    #: The retreat ends this far above the start point [m]: a pose the wipe never passes
+    #: before its stroke, so a policy that sees only the present (the chunked family) can tell
+    #: a finished wipe from one not begun. 0: back to the start point.
+    park_rise_m: float = 0.0
+
+    def validate(self) -> None:
+        durations = {k: v for k, v in vars(self).items() if k.endswith("_s")}
+        for name, value in durations.items():
+            if not (np.isfinite(value) and 0.0 <= value <= 30.0):
+                raise ValueError(f"WipeTiming.{name} = {value}: expected 0..30 s")
+        if not (np.isfinite(self.park_rise_m) and 0.0 <= self.park_rise_m <= 0.08):
+            raise ValueError(f"WipeTiming.park_rise_m = {self.park_rise_m}: expected 0..0.08 m")
 
 
 @dataclass
@@ -67,6 +79,7 @@ class WipeOperator:
     timing: WipeTiming = field(default_factory=WipeTiming)
 
     def __post_init__(self) -> None:
+        self.timing.validate()
         self.rotation = top_down_rotation(0.0)
         x0, y0 = self.stroke_start
         self.stroke_start = (x0 - self.overshoot_m, y0)
@@ -155,11 +168,12 @@ class WipeOperator:
             if u >= tm.lift_s:
                 self._enter("retreat", t)
             return end + (lifted - end) * _min_jerk(u / tm.lift_s)
+        park = self.start_p + np.array([0.0, 0.0, tm.park_rise_m])
         if self.phase == "retreat":
             if u >= tm.retreat_s:
                 self._enter("rest", t)
-            return lifted + (self.start_p - lifted) * _min_jerk(u / tm.retreat_s)
-        return self.start_p
+            return lifted + (park - lifted) * _min_jerk(u / tm.retreat_s)
+        return park
 
     def torque(self, t: float, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
         self._felt(theta)
@@ -241,10 +255,12 @@ def run_wipe(
     recorder=None,
     stop=None,
     camera=None,
+    timing: WipeTiming | None = None,
 ) -> WipeResult:
     """One teleoperated wipe of the pad at ``height`` [m] with target force ``force_n`` [N] on
     a session whose scene has ``pad`` (sim.wipe.WipePad); ``seed`` perturbs the pad's place.
-    ``recorder`` logs it, with the 50 Hz frames of ``camera`` (sim.render.AsyncCamera)."""
+    ``recorder`` logs it, with the 50 Hz frames of ``camera`` (sim.render.AsyncCamera);
+    ``timing`` sets the operator's phases (default WipeTiming())."""
     import mujoco
 
     from bilateral.task import START_POSE
@@ -265,6 +281,7 @@ def run_wipe(
         (pad.stroke_start_x + offset[0], pad.center_xy[1] + offset[1]),
         pad.stroke_length_m,
         force_n=force_n,
+        timing=timing or WipeTiming(),
     )
     ink = InkTracker(scene, pad, 0.5 * force_n, offset)
     phases, tool = [], []

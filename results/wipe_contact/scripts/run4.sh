@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# results/wipe_contact (README.md), round 4: parked demonstrations at the 11 evaluated heights,
+# the closed-loop choice of checkpoint for the bilateral policies. `run4.sh data` stops after
+# the data. Resumable as run.sh. RUNS and OUT may point the
+# scratch runs and the results elsewhere (a second checkout running this one's code).
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+export MUJOCO_GL=egl
+RUNS=${RUNS:-runs/wipe_contact}
+OUT=${OUT:-results/wipe_contact}
+DATA=$RUNS/data11p
+WIPE=(.venv/bin/python tools/wipe.py)
+EVAL=(.venv/bin/bilateral-eval --task wipe --resume --no-progress --workers 2 --horizon-scale 1.5)
+if [ ! -f $DATA/done ]; then
+  rm -rf $DATA
+  .venv/bin/bilateral-collect --task wipe --out $DATA --heights -0.5 0 0.5 1 1.5 2 2.5 3 3.5 4 4.5 \
+    --per-height 5 --val-per-height 1 --seed 0 --rest-s 3 --park-rise-cm 4 --no-progress
+  touch $DATA/done
+fi
+[ "${1:-}" = data ] && exit 0
+round4() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, evaluate the choice
+  local s=$1; local signals=${s%-s*} seed=${s##*-s}; local run=$RUNS/r4-$s
+  if [ ! -f $run/done ]; then
+    local resume=(); [ -f $run/last.pt ] && resume=(--resume)
+    [ -f $run/last.pt ] || rm -rf $run
+    .venv/bin/bilateral-train --family chunked --encoder mlp --preset table \
+      --config results/wipe_contact/configs/$signals.toml --data $DATA --out $run \
+      --seed $seed --no-progress "${resume[@]}"
+    touch $run/done
+  fi
+  [ -f $OUT/eval4/$s/success.json ] || "${EVAL[@]}" --policy $run/best.pt --out $OUT/eval4/$s \
+    --trials 5
+  [ "$signals" = bilateral ] || return 0  # reading A only
+  local evals=()
+  for e in 0012 0014 0016 0018 0020; do
+    [ -f $OUT/val4/$s/e$e/success.json ] || "${EVAL[@]}" --seed 1 --policy $run/epoch_$e.pt \
+      --out $OUT/val4/$s/e$e --trials 2
+    evals+=("e$e=$OUT/val4/$s/e$e")
+  done
+  "${WIPE[@]}" choose --eval "${evals[@]}" --json $OUT/val4/$s/chosen.json
+  local chosen; chosen=$(.venv/bin/python -c "import json,sys; print(json.load(open(sys.argv[1]))['policy'])" $OUT/val4/$s/chosen.json)
+  [ -f $OUT/eval4c/$s/success.json ] || "${EVAL[@]}" --policy $chosen --out $OUT/eval4c/$s \
+    --trials 5
+}
+for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0 position-s1 \
+         force-input-s1 position-s2 force-input-s2; do
+  round4 $s
+done
