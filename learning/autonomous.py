@@ -195,7 +195,28 @@ def main(argv: list[str] | None = None) -> int:
         required=True,
         help="checkpoint (RUN/best.pt) or ensemble file (*.toml, learning/ensemble.py)",
     )
-    parser.add_argument("--position", type=float, required=True, help="object grid position")
+    from bilateral.tasks import task_names
+
+    parser.add_argument(
+        "--task",
+        choices=task_names(),
+        default="pick-place",
+        help="what the policy does (bilateral.tasks; default pick-place)",
+    )
+    parser.add_argument(
+        "--position", type=float, help="object grid position (--task pick-place; required)"
+    )
+    parser.add_argument("--height", type=float, help="--task wipe: the pad's height [cm], -1..5")
+    parser.add_argument(
+        "--stiffness", type=float, help="--task wipe: the pad's stiffness [N/m] (default 1000)"
+    )
+    parser.add_argument(
+        "--horizon-scale",
+        type=float,
+        default=1.0,
+        help="--task wipe: the rollout's length as a multiple of the demonstrations' padded "
+        "length (default 1)",
+    )
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the object and initial-pose perturbation"
     )
@@ -221,6 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     add_backend_arguments(parser)
     args = parser.parse_args(argv)
     check_link_arguments(args, parser)
+    if args.task == "wipe":
+        return _main_wipe(args, parser)
+    if args.height is not None or args.stiffness is not None or args.horizon_scale != 1.0:
+        parser.error("--height, --stiffness and --horizon-scale are for --task wipe")
+    if args.position is None:
+        parser.error("--position is required (the object's grid position)")
     if args.backend == "dynamixel":
         return _main_hardware(args, parser)
     try:
@@ -273,6 +300,58 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"guard events: {rep['guard_events'] or 'none'}")
     return 130 if stop() else 0
+
+
+def _main_wipe(args, parser) -> int:
+    """``--task wipe``: one rollout of the force task at ``--height`` in simulation."""
+    import math
+
+    from bilateral.tasks import TaskError, get_task
+    from learning.checkpoint import CheckpointError
+    from learning.runner import load_policy
+    from learning.wipe_rollout import run_wipe_policy
+    from sim.wipe import WipePad
+
+    given = [flag for flag, on in (("--position", args.position is not None),
+                                   ("--video", args.video is not None),
+                                   ("--interpolate", args.interpolate),
+                                   ("--link", args.link != "local"),
+                                   ("--backend", args.backend != "sim")) if on]  # fmt: skip
+    if given:
+        parser.error(f"{', '.join(given)}: not for --task wipe (simulated, at --height)")
+    if args.height is None:
+        parser.error("--task wipe needs --height CM (the pad's height)")
+    try:
+        get_task("wipe").check_point(args.height)
+    except TaskError as exc:
+        parser.error(f"--height: {exc}")
+    if args.stiffness is not None and not (
+        math.isfinite(args.stiffness) and 100 <= args.stiffness <= 10_000
+    ):
+        parser.error(f"--stiffness {args.stiffness}: expected 100..10000 N/m")
+    if not (math.isfinite(args.horizon_scale) and 0.1 <= args.horizon_scale <= 10.0):
+        parser.error(f"--horizon-scale {args.horizon_scale}: expected 0.1..10")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: expected >= 0")
+    if args.json is not None and args.json.exists() and not args.force:
+        parser.exit(2, f"bilateral-run: error: {args.json} exists; pass --force to overwrite\n")
+    torch.set_num_threads(1)  # as each evaluation worker: the same rollout, bit for bit
+    try:
+        policy, state = load_policy(args.policy)
+    except CheckpointError as exc:
+        print(f"bilateral-run: error: {exc}", file=sys.stderr)
+        return 2
+    pad = WipePad() if args.stiffness is None else WipePad(stiffness_n_per_m=args.stiffness)
+    row = run_wipe_policy(policy, state, args.height / 100.0, args.seed, pad=pad,
+                          horizon_scale=args.horizon_scale)  # fmt: skip
+    if args.json is not None:
+        write_json_atomic(args.json, row)
+    print(
+        f"height {args.height:+.1f} cm: {'success' if row['success'] else 'failure'} (ink "
+        f"erased {row['erased_fraction']:.2f}, peak {row['peak_force_n']:.1f} N, stroke "
+        f"without contact {row['no_contact_fraction']:.2f}, {row['policy_steps']} policy steps)"
+    )
+    return 0
 
 
 def _main_hardware(args, parser) -> int:

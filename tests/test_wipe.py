@@ -375,7 +375,9 @@ def test_the_wipe_evaluation_refuses_to_resume_with_other_settings(tmp_path, cap
 def test_bilateral_eval_task_wipe_gives_the_recorded_rows(tmp_path):
     """The committed checkpoint, rolled out through bilateral-eval --task wipe, gives the rows
     results/wipe_contact/eval/bilateral-s1 recorded with the research tool before the task
-    seam: rollout for rollout (two rollouts in one worker: the policy loaded once)."""
+    seam: rollout for rollout (two rollouts in one worker: the policy loaded once). Both are
+    rollouts the later rated-speed command bound (safety, 9ed9b823) left as they were; it
+    moves the third decimal of some others, e.g. at 2 cm."""
     import json
 
     from learning.evaluate import main as evaluate
@@ -473,3 +475,37 @@ def test_bilateral_collect_task_wipe_refuses_what_the_task_does_not_take(tmp_pat
     message = "--heights, --rest-s and --park-rise-cm are for --task wipe"
     assert exit_info.value.code == 2 and message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_bilateral_run_task_wipe_is_one_rollout_of_the_evaluation(tmp_path, capsys):
+    """bilateral-run --task wipe at a height and seed of the evaluation writes that
+    evaluation's recorded row; options of pick-and-place or of the arms are usage errors."""
+    import json
+
+    from learning.autonomous import main as run
+
+    root = Path(__file__).parents[1] / "results/wipe_contact"
+    recorded = json.loads((root / "eval/bilateral-s1/success.json").read_text())["rollouts"]
+    args = ["--task", "wipe", "--policy", str(root / "models/bilateral-s1.pt")]
+    report = tmp_path / "run.json"
+    assert run([*args, "--height", "4.5", "--seed", "51000", "--horizon-scale", "1.5",
+                "--json", str(report)]) == 0  # fmt: skip
+    row = json.loads(report.read_text())
+    expected = next(r for r in recorded if r["seed"] == 51_000)
+    assert {k: row[k] for k in expected} == expected and expected["height_m"] == 0.045
+    assert "height +4.5 cm: success" in capsys.readouterr().out
+    usage = {
+        "--task wipe needs --height CM": [],
+        "--position, --video: not for --task wipe": ["--height", "1", "--position", "2",
+                                                      "--video", str(tmp_path / "v.mp4")],
+        "--height: pad height 0.07 m": ["--height", "7"],
+    }  # fmt: skip
+    for message, extra in usage.items():
+        with pytest.raises(SystemExit) as exit_info:
+            run([*args, *extra])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err, message
+    with pytest.raises(SystemExit) as exit_info:
+        run(["--policy", "p.pt", "--height", "1"])
+    assert "--height, --stiffness and --horizon-scale are for --task wipe" in (
+        capsys.readouterr().err
+    )
