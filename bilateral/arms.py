@@ -12,8 +12,6 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from robot_model import spec
-
 
 @runtime_checkable
 class ArmPair(Protocol):
@@ -74,11 +72,3 @@ class SimArms:
 
     def close(self) -> None:
         return None
-
-
-def check_torque_shape(torque: np.ndarray) -> np.ndarray:
-    """``torque`` as a (2, 8) float array, or ValueError naming what was given."""
-    out = np.asarray(torque, dtype=float)
-    if out.shape != (2, spec.N_JOINTS):
-        raise ValueError(f"joint torques must be (2, {spec.N_JOINTS}) [Nm], got {out.shape}")
-    return out

@@ -34,7 +34,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from learning.config import DEFAULT_FAMILY, Config, ConfigError, read_toml
+from learning.config import DEFAULT_FAMILY, Config, ConfigError
 
 
 class PolicyStepper(Protocol):
@@ -179,11 +179,6 @@ def resolve_config(
         config = Config(config.model, replace(config.train, **overrides))
         config.validate()
     return config
-
-
-def load_config(path: str | Path) -> Config:
-    """A configuration of any family from TOML alone (missing fields keep the defaults)."""
-    return config_from_dict(read_toml(path), str(path))
 
 
 # ----------------------------------------------------------------------------- built-ins

@@ -15,7 +15,6 @@ choice never depends on the order the candidates were given in.
 
 from __future__ import annotations
 
-import itertools
 import math
 from pathlib import Path
 
@@ -75,33 +74,6 @@ def rank_candidates(report: dict, seeds: dict[str, int | None] | None = None) ->
     for rank, row in enumerate(rows, start=1):
         row["rank"] = rank
     return rows
-
-
-def procedure_expectation(
-    validation: dict[str, tuple[int, int, int]], reported: dict[str, float], k: int
-) -> dict:
-    """What "train ``k`` seeds, keep the one that validates best" gives, over every k-subset.
-
-    ``validation`` maps a candidate to (lifted, placed, seed) of its validation rollouts,
-    ``reported`` the same candidates to a success measured elsewhere (e.g. Table I's 11 x 5).
-    Returns the mean, lowest and highest reported success of the selected candidate over all
-    ``C(n, k)`` subsets, and how many subsets there were. ``k = 1`` is the plain mean."""
-    names = sorted(validation)
-    if set(names) != set(reported):
-        raise ValueError("validation and reported must name the same candidates")
-    if not 1 <= k <= len(names):
-        raise ValueError(f"k must be in 1..{len(names)}, got {k}")
-    picked = []
-    for subset in itertools.combinations(names, k):
-        best = min(subset, key=lambda n: rule_key(*validation[n], n))
-        picked.append(reported[best])
-    return {
-        "k": k,
-        "subsets": len(picked),
-        "mean": sum(picked) / len(picked),
-        "min": min(picked),
-        "max": max(picked),
-    }
 
 
 def selection_markdown(rows: list[dict], positions: list[float], trials: int, seed: int) -> str:

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from bilateral.arms import ArmPair, SimArms, check_torque_shape
+from bilateral.arms import ArmPair, SimArms
 from bilateral.collect import run_demonstration
 from bilateral.recorder import EpisodeRecorder
 from bilateral.session import BilateralSession
@@ -32,9 +32,3 @@ def test_a_session_takes_a_scene_or_a_backend_not_both():
         BilateralSession(scene=scene, arms=SimArms(scene))
     session = BilateralSession(arms=SimArms(scene))
     assert session.scene is scene
-
-
-def test_torques_of_the_wrong_shape_are_refused_with_the_shape():
-    assert check_torque_shape(np.zeros((2, 8))).shape == (2, 8)
-    with pytest.raises(ValueError, match=r"\(2, 8\).*\(8,\)"):
-        check_torque_shape(np.zeros(8))

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from learning.config import Config, ConfigError, preset
-from learning.families import config_from_dict, family_names, get_family, load_config
+from learning.families import config_from_dict, family_names, get_family
 from learning.runner import PolicyRunner, policy_from_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,6 @@ def test_config_round_trips_per_family_and_the_lstm_writes_no_family_key(tmp_pat
         Config.from_dict(data)  # the lstm's classes refuse another family's configuration
     toml = tmp_path / "c.toml"
     toml.write_text('family = "chunked"\n[model]\nchunk = 7\n')
-    assert load_config(toml).model.chunk == 7
     assert chunked.overridden(toml).model.chunk == 7
     with pytest.raises(ConfigError, match="pass --family chunked"):
         lstm.overridden(toml)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from learning.selection import procedure_expectation, rank_candidates, rollout_names
+from learning.selection import rank_candidates, rollout_names
 from tests.fixtures import LSTM_CHECKPOINT, rollout
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,23 +52,6 @@ def test_ranking_refuses_unequal_or_empty_validation():
         rank_candidates(_report({"a.pt": [(True, True)], "b.pt": [(True, True), (False, False)]}))
     with pytest.raises(ValueError, match="b.pt: no validation rollouts"):
         rank_candidates(_report({"a.pt": [(True, True)], "b.pt": []}))
-
-
-def test_procedure_expectation_over_subsets():
-    # Validation (lifted, placed, seed) and a success measured elsewhere.
-    validation = {"s0": (24, 20, 0), "s1": (10, 5, 1), "s2": (12, 3, 2), "s3": (22, 15, 3)}
-    reported = {"s0": 0.9, "s1": 0.4, "s2": 0.3, "s3": 0.8}
-    one = procedure_expectation(validation, reported, 1)
-    assert one["subsets"] == 4 and one["mean"] == pytest.approx(0.6)  # the plain mean
-    two = procedure_expectation(validation, reported, 2)
-    # Pairs: s0 wins its 3, s3 beats s1 and s2, s2 (12 lifted) beats s1: 0.9*3 + 0.8*2 + 0.3.
-    assert two["subsets"] == 6 and two["mean"] == pytest.approx((2.7 + 1.6 + 0.3) / 6)
-    assert (two["min"], two["max"]) == (0.3, 0.9)
-    assert procedure_expectation(validation, reported, 4)["mean"] == pytest.approx(0.9)
-    with pytest.raises(ValueError, match="k must be in 1..4"):
-        procedure_expectation(validation, reported, 5)
-    with pytest.raises(ValueError, match="same candidates"):
-        procedure_expectation(validation, {"s0": 0.9}, 1)
 
 
 def test_rollout_folder_names_are_distinct():

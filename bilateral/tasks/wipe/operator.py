@@ -26,6 +26,7 @@ from robot_model.dynamics import ArmDynamics
 from robot_model.kinematics import solve_ik, top_down_rotation
 from robot_model.timing import CONTROL_PERIOD_S, ticks
 
+#: The operator's phases, in order (WipeOperator.phase; WipeResult.phases per tick).
 PHASES = ("approach", "settle", "descend", "press", "stroke", "lift", "retreat", "rest")
 #: How far the tool point must have gone down before a felt push counts as contact [m].
 MIN_TRAVEL_M = 0.01
@@ -110,6 +111,8 @@ class WipeOperator:
         return self.felt_n
 
     def _enter(self, phase: str, t: float) -> None:
+        if PHASES.index(phase) < PHASES.index(self.phase):  # ValueError for an unknown one
+            raise RuntimeError(f"wipe operator: {self.phase} -> {phase} goes back")
         self.phase, self.phase_start = phase, t
 
     def _target(self, t: float) -> np.ndarray:
