@@ -198,7 +198,7 @@ class BilateralSession:
         safety = self.controller.safety
         if safety.only_link_trips(side):
             self.rearm(side)
-        elif safety.safe[side]:
+        elif safety.tripped[side]:
             self.link_events.append(
                 {
                     "tick": self.tick_index,
@@ -243,7 +243,7 @@ class BilateralSession:
         if k % self.link_period == 0:
             for side in (LEADER, FOLLOWER):
                 out = r.vector(side, self._out)
-                safe = bool(ctl.safety.safe[side])
+                safe = bool(ctl.safety.tripped[side])
                 if safe:  # a side in its safe state commands no velocity or force (hybrid)
                     out[spec.N_JOINTS :] = 0.0
                 try:

@@ -247,7 +247,7 @@ class HybridController:
         tau = self.tau_ref
         np.multiply(self._law_rows, self._weights, out=self._terms)
         np.add.reduce(self._terms, axis=0, out=tau)
-        if self.safety.any_safe:
+        if self.safety.any_tripped:
             self._safe_hold(tau)
         if ramping is not None:  # the torque moves from the hold's to the law's
             for arm, s in zip(ramping, share, strict=True):
@@ -269,7 +269,7 @@ class HybridController:
 
     def _safe_hold(self, tau: np.ndarray) -> None:
         """Damped position hold at the trip angle with model gravity; no force term."""
-        for arm in np.flatnonzero(self.safety.safe):
+        for arm in np.flatnonzero(self.safety.tripped):
             if not self._hold_set[arm]:
                 self._hold[arm] = self.theta[arm]
                 self._hold_set[arm] = True
@@ -291,7 +291,7 @@ class HybridController:
     def reseed_hold(self, arm: int) -> None:
         """Hold ``arm`` where it is now, not where it tripped (a servo rebooted after it lost
         torque: the arm may have sagged, and the old pose would be pulled back to at once)."""
-        if self.safety.safe[arm]:
+        if self.safety.tripped[arm]:
             self._hold[arm] = self.theta[arm]
             self._hold_set[arm] = True
 
@@ -299,7 +299,7 @@ class HybridController:
         """Leave the safe state, bumplessly: the command ramps from the held pose to the live
         one over ``rearm_ramp_s`` (the observers have kept running)."""
         for a in range(self.n_arms) if arm is None else (arm,):
-            if self.safety.safe[a]:
+            if self.safety.tripped[a]:
                 self._ramp_from[a] = self._hold[a] if self._hold_set[a] else self.theta[a]
                 self._ramp_left[a] = self.ramp_ticks
             self._hold_set[a] = False
@@ -310,8 +310,8 @@ class HybridController:
         other's (theta, omega, tau^res), with omega and tau^res zero from a side in its safe
         state (module docstring: safe-state coupling)."""
         out[0], out[1], out[2] = r.theta[::-1], r.omega[::-1], r.tau_res[::-1]
-        if self.safety.any_safe:
-            for arm in np.flatnonzero(self.safety.safe):
+        if self.safety.any_tripped:
+            for arm in np.flatnonzero(self.safety.tripped):
                 out[1:, 1 - arm] = 0.0
         return out
 

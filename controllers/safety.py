@@ -118,8 +118,9 @@ class SafetyLayer:
         self._budget = np.zeros((n_arms, n))  # rated motion not yet used [rad]
         self._budget_full = True
         self.torque_clip = np.asarray(torque_clip, dtype=float)
-        self.safe = np.zeros(n_arms, dtype=bool)
-        self.any_safe = False  # mirrors safe.any(), read every tick
+        #: Per arm: in its safe state (tripped, holding) until re-armed.
+        self.tripped = np.zeros(n_arms, dtype=bool)
+        self.any_tripped = False  # mirrors tripped.any(), read every tick
         #: Every reason each arm tripped for since it was last re-armed.
         self.reasons: list[set[str]] = [set() for _ in range(n_arms)]
         self.events: list[SafetyEvent] = []
@@ -142,8 +143,8 @@ class SafetyLayer:
     def reset(self, theta: np.ndarray | None = None) -> None:
         """Clear faults and counts; ``theta`` (n_arms, 8) is the reference of the first
         command-step check (the arms' start angles)."""
-        self.safe[:] = False
-        self.any_safe = False
+        self.tripped[:] = False
+        self.any_tripped = False
         for reasons in self.reasons:
             reasons.clear()
         if theta is not None:
@@ -159,25 +160,25 @@ class SafetyLayer:
         """Put ``arm`` into its safe state (once per fault; repeated trips are not re-recorded)."""
         self.counts[reason] = self.counts.get(reason, 0) + 1
         self.reasons[arm].add(reason)
-        if not self.safe[arm]:
-            self.safe[arm] = True
-            self.any_safe = True
+        if not self.tripped[arm]:
+            self.tripped[arm] = True
+            self.any_tripped = True
             self.events.append(SafetyEvent(tick, arm, reason, tuple(int(j) for j in joints)))
 
     def rearm(self, arm: int | None = None) -> None:
         """Leave the safe state (all arms when ``arm`` is None)."""
-        for a in range(self.safe.size) if arm is None else (arm,):
-            self.safe[a] = False
+        for a in range(self.tripped.size) if arm is None else (arm,):
+            self.tripped[a] = False
             self.reasons[a].clear()
-        self.any_safe = bool(self.safe.any())
+        self.any_tripped = bool(self.tripped.any())
 
     def only_link_trips(self, arm: int) -> bool:
         """True when every reason ``arm`` is in its safe state for is a link trip (an
         unattended re-arm may clear it)."""
-        return bool(self.safe[arm]) and self.reasons[arm] <= LINK_TRIPS
+        return bool(self.tripped[arm]) and self.reasons[arm] <= LINK_TRIPS
 
     def emergency_stop(self, tick: int) -> None:
-        for arm in range(self.safe.size):
+        for arm in range(self.tripped.size):
             self.trip(arm, EMERGENCY_STOP, tick)
 
     def check_finite(self, values: np.ndarray, tick: int, reason: str) -> np.ndarray | None:

@@ -63,7 +63,7 @@ def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None
                     leader.trip(reason, k, joints)
             r = follower.observe(measured[1:])
             runner.observe(r.theta[0], r.omega[0], r.tau_res[0])  # filtered every tick
-            if k % TICKS_PER_FRAME == 0 and not follower.safety.safe[0]:
+            if k % TICKS_PER_FRAME == 0 and not follower.safety.tripped[0]:
                 try:
                     camera.read(frame)
                 except FrameError as exc:

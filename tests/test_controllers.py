@@ -151,7 +151,7 @@ def test_nonfinite_measurement_gives_finite_torque_and_safe_state(bad):
         assert np.all(np.isfinite(tau))
         assert np.all(np.abs(tau) <= ctl.controller.params.torque_clip + 1e-12)
     safety = ctl.controller.safety
-    assert safety.safe[1] and not safety.safe[0]
+    assert safety.tripped[1] and not safety.tripped[0]
     assert safety.events[0].reason == NONFINITE_MEASUREMENT and safety.events[0].joints == (3,)
     # Safe state: a hold at the last good angles, gravity from the model, no force term.
     hold = ctl.controller.dynamics[1].gravity(q[1])
@@ -166,7 +166,7 @@ def test_nonfinite_command_never_reaches_the_motors():
     cmd = q.copy()
     cmd[0, 5] = np.nan
     tau = ctl.control(cmd, np.zeros((1, 8)), np.zeros((1, 8)))
-    assert np.all(np.isfinite(tau)) and ctl.safety.safe[0]
+    assert np.all(np.isfinite(tau)) and ctl.safety.tripped[0]
     assert ctl.safety.events[0].reason == NONFINITE_COMMAND
 
 
@@ -177,12 +177,12 @@ def test_velocity_guard_trips_and_rearms():
     for _ in range(10):  # 0.025 rad/tick on joint 4 of the leader: 12.5 rad/s, a fast arm
         moving[0, 4] += 0.025
         ctl.step(moving)
-    assert ctl.controller.safety.safe[0]
+    assert ctl.controller.safety.tripped[0]
     assert ctl.controller.safety.events[0].reason == VELOCITY_LIMIT
     assert ctl.controller.safety.events[0].joints == (4,)
     assert np.abs(ctl.controller.omega[0, 4]) > limit[4]
     ctl.controller.rearm()
-    assert not ctl.controller.safety.safe.any()
+    assert not ctl.controller.safety.tripped.any()
 
 
 def test_torque_is_clipped_at_the_servo_limit():
@@ -200,7 +200,7 @@ def test_torque_is_clipped_at_the_servo_limit():
     tau = ctl.control(q + 0.09, omega, force)
     np.testing.assert_allclose(np.abs(tau[0, joints]), spec.TORQUE_CLIP[joints])
     assert ctl.safety.counts["torque clipped"] == 1
-    assert not ctl.safety.safe.any()
+    assert not ctl.safety.tripped.any()
 
 
 def test_locked_joint_ignores_its_command():
@@ -248,7 +248,7 @@ def test_commands_are_kept_inside_soft_limits_and_rate_limited():
         spec.UPPER_LIMIT[3] - params.soft_limit_margin
     )
     assert ctl.safety.counts["command clamped to soft limits"] == 200
-    assert not ctl.safety.safe.any()  # limiting is not a fault
+    assert not ctl.safety.tripped.any()  # limiting is not a fault
 
 
 def test_a_ramp_commanded_faster_than_rated_is_held_at_the_rated_speed():
@@ -268,7 +268,7 @@ def test_a_ramp_commanded_faster_than_rated_is_held_at_the_rated_speed():
         applied.append(ctl.signals[ctl.THETA_CMD, 0, 0])
     speed = (applied[-1] - applied[49]) / (200 * params.Ts)
     assert speed == pytest.approx(params.velocity_limit[0], rel=1e-9)
-    assert not ctl.safety.safe.any()
+    assert not ctl.safety.tripped.any()
 
 
 def test_emergency_stop_holds_both_arms():
@@ -279,7 +279,7 @@ def test_emergency_stop_holds_both_arms():
     moved = q.copy()
     moved[:, 0] += 0.02  # within a tick's reach of the servo (a larger jump is refused)
     tau = ctl.step(moved)
-    assert ctl.controller.safety.safe.all()
+    assert ctl.controller.safety.tripped.all()
     assert {e.reason for e in ctl.controller.safety.events} == {"emergency stop"}
     # Damped hold back to the stop pose: the torque opposes the displacement, no force term.
     assert np.all(tau[:, 0] < ctl.controller.dynamics[0].gravity(q[0])[0])

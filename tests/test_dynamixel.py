@@ -162,7 +162,7 @@ def test_each_injected_fault_gives_its_documented_reaction(kind, ticks, reason, 
         follower = [(k, r) for k, arm, r in trips if arm == 1]
         if reason is None:
             assert follower == []
-            assert not session.controller.safety.safe.any()
+            assert not session.controller.safety.tripped.any()
         else:
             assert follower and follower[0][1] == reason, follower
             assert 0 <= follower[0][0] - FAULT_AT <= max_ticks_to_trip, follower
@@ -244,7 +244,7 @@ def test_after_a_reboot_the_hold_is_where_the_arm_sagged_to_not_where_it_tripped
             assert abs(tau - gravity) < 0.3, (tau, gravity)
         else:
             assert abs(tau) == pytest.approx(spec.TORQUE_CLIP[3])
-        assert session.controller.safety.safe[1]  # still held until a person re-arms
+        assert session.controller.safety.tripped[1]  # still held until a person re-arms
         shutdown(session)
 
 

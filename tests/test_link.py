@@ -145,7 +145,7 @@ def test_outage_puts_the_follower_in_its_safe_state_within_22_ms():
         tau = session.tick(hold)
         worst = max(worst, float(np.max(np.abs(session.scene.applied_torque()) / clip)))
         assert np.all(np.abs(tau) <= clip + 1e-12)
-        if safe_at is None and session.controller.safety.safe[FOLLOWER]:
+        if safe_at is None and session.controller.safety.tripped[FOLLOWER]:
             safe_at = k
     last_good = 499  # frames sent at ticks >= 500 (t >= 1.0 s) are lost
     assert safe_at is not None and (safe_at - last_good) * 2.0 <= 22.0
@@ -153,9 +153,9 @@ def test_outage_puts_the_follower_in_its_safe_state_within_22_ms():
     assert {e["side"] for e in events} == {LEADER, FOLLOWER}
     assert worst <= 1.0
     # It stays safe after the outage until re-armed...
-    assert session.controller.safety.safe[FOLLOWER]
+    assert session.controller.safety.tripped[FOLLOWER]
     session.rearm()
-    assert not session.controller.safety.safe.any()
+    assert not session.controller.safety.tripped.any()
 
 
 def test_unattended_rearm_after_good_frames():
@@ -169,8 +169,8 @@ def test_unattended_rearm_after_good_frames():
     tripped = False
     for _ in range(300):
         session.tick()
-        tripped = tripped or bool(session.controller.safety.safe[FOLLOWER])
-    assert tripped and not session.controller.safety.safe.any()
+        tripped = tripped or bool(session.controller.safety.tripped[FOLLOWER])
+    assert tripped and not session.controller.safety.tripped.any()
     assert any(e["event"] == "rearmed" for e in session.link_events)
 
 

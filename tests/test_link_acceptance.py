@@ -82,7 +82,7 @@ def test_classic_can_carries_the_send_tick_and_a_200_ms_delay_trips_both_sides()
     stale = [e for e in session.link_events if e["event"] == STALE_COMMAND]
     assert {e["side"] for e in stale} == {LEADER, FOLLOWER}
     assert not [e for e in session.link_events if e["event"] == "rearmed"]
-    assert session.controller.safety.safe.all()
+    assert session.controller.safety.tripped.all()
     assert inner.stats[FOLLOWER].max_age_ticks == 100  # every accepted frame was 200 ms old
     link.close()
 
@@ -142,7 +142,7 @@ def test_until_the_clock_is_known_a_two_host_command_is_not_applied():
     np.testing.assert_array_equal(receiver.values, start)
     for _ in range(3):  # the exchange gives an offset after one round trip
         session.tick()
-    assert receiver.last_rx > 0 and not session.controller.safety.safe.any()
+    assert receiver.last_rx > 0 and not session.controller.safety.tripped.any()
 
 
 def test_in_teleoperation_the_follower_takes_commands_from_the_leader_only():
@@ -227,11 +227,11 @@ def test_a_bus_error_puts_both_sides_into_the_safe_state_and_is_recorded():
     session.reset(2.0, START_POSE, START_POSE)
     for _ in range(20):
         session.tick()
-    assert not session.controller.safety.safe.any()
+    assert not session.controller.safety.tripped.any()
     link._bus[FOLLOWER].shutdown()  # the driver fails: every send and receive raises
     for _ in range(20):
         session.tick()  # no exception leaves the tick
-    assert session.controller.safety.safe.all()
+    assert session.controller.safety.tripped.all()
     errors = [e for e in session.link_events if e["event"] == BUS_ERROR]
     assert len(errors) == 1 and "closed bus" in errors[0]["error"]
     assert {e.reason for e in session.controller.safety.events} == {BUS_ERROR}

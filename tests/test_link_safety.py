@@ -54,7 +54,7 @@ def test_a_late_but_arriving_command_trips_the_stale_command_guard():
     events = [e for e in session.link_events if e["event"] == STALE_COMMAND]
     assert {e["side"] for e in events} == {LEADER, FOLLOWER}
     assert all(e["command_age_ticks"] == 26 and e["tick"] == 26 for e in events)
-    assert session.controller.safety.safe.all()
+    assert session.controller.safety.tripped.all()
     assert session.link_report()["applied_command_age_ticks"]["1"] >= 40
 
 
@@ -73,12 +73,12 @@ def test_unattended_rearm_clears_link_trips_only(reason):
             session.controller.safety.trip(FOLLOWER, reason, k)
         session.tick()
     safety = session.controller.safety
-    assert safety.safe[FOLLOWER] and safety.reasons[FOLLOWER] == {reason, LINK_TIMEOUT}
-    assert not safety.safe[LEADER]  # the leader tripped for the link only: re-armed
+    assert safety.tripped[FOLLOWER] and safety.reasons[FOLLOWER] == {reason, LINK_TIMEOUT}
+    assert not safety.tripped[LEADER]  # the leader tripped for the link only: re-armed
     refused = [e for e in session.link_events if e["event"] == "rearm refused"]
     assert refused and refused[0]["side"] == FOLLOWER and reason in refused[0]["reasons"]
     session.rearm()  # the explicit re-arm clears everything
-    assert not safety.safe.any() and not any(safety.reasons)
+    assert not safety.tripped.any() and not any(safety.reasons)
 
 
 def _rearm_run(ramp_s: float):
@@ -140,7 +140,7 @@ def test_a_tripped_side_does_not_command_force_to_the_other(over_link):
     q, v = session.scene.true_angles(), session.scene.true_velocities()
     assert abs(q[LEADER, 1] - q[FOLLOWER, 1]) < 0.002  # ...and the leader is not driven by it
     assert np.abs(v[LEADER]).max() < 0.01  # it rests against the held pose (a stiff spring)
-    assert ctl.safety.safe.tolist() == [False, True]
+    assert ctl.safety.tripped.tolist() == [False, True]
 
 
 def test_reset_drops_frames_in_flight():

@@ -50,13 +50,13 @@ def test_a_velocity_command_over_the_limit_trips_instead_of_saturating():
     omega = np.zeros((1, 8))
     omega[0, 1] = 30.0
     tau = ctl.control(READY[None], omega, np.zeros((1, 8)))
-    assert ctl.safety.safe[0]
+    assert ctl.safety.tripped[0]
     assert [(e.reason, e.joints) for e in ctl.safety.events] == [(VELOCITY_COMMAND, (1,))]
     assert abs(tau[0, 1]) < 0.5 * spec.TORQUE_CLIP[1]  # the hold, not the clip
     within = _controller()
     omega[0, 1] = 0.99 * within.params.velocity_limit[1]
     within.control(READY[None], omega, np.zeros((1, 8)))
-    assert not within.safety.safe.any()
+    assert not within.safety.tripped.any()
 
 
 def test_a_force_command_over_twice_the_clip_trips():
@@ -68,7 +68,7 @@ def test_a_force_command_over_twice_the_clip_trips():
     below = _controller()
     force[0, 0] = -1.9 * spec.TORQUE_CLIP[0]
     below.control(READY[None], np.zeros((1, 8)), force)
-    assert not below.safety.safe.any()
+    assert not below.safety.tripped.any()
 
 
 def test_the_command_guard_stays_under_the_rated_speed_and_the_trip_limits():
@@ -264,7 +264,7 @@ def test_a_stop_signal_puts_both_arms_into_their_safe_state():
     session = BilateralSession()
     result = run_demonstration(session, None, EpisodeRecorder(100), 2.0, 0, stop=lambda: True)
     assert result is None
-    assert session.controller.safety.safe.all()
+    assert session.controller.safety.tripped.all()
     assert {e.reason for e in session.controller.safety.events} == {EMERGENCY_STOP}
 
 
