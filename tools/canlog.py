@@ -18,9 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-
-from bilateral.codec import (  # noqa: E402
+from bilateral.codec import (
     CLASSIC_HEAD,
     CLASSIC_PARTS,
     FOLLOWER,

@@ -14,12 +14,9 @@ little endian. Regenerate the files with ``python tools/make_dbc.py``.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
-
-from bilateral.codec import (  # noqa: E402
+from bilateral.codec import (
     BASE_ID,
     CLASSIC_DBC,
     CLASSIC_HEAD,

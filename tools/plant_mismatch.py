@@ -13,22 +13,19 @@ to every plant (1: the bus of the real arms, read at the tick's start and writte
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+import numpy as np
 
-from dataclasses import replace  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from bilateral.collect import run_demonstration  # noqa: E402
-from bilateral.operator import JointImpedanceOperator  # noqa: E402
-from bilateral.recorder import EpisodeRecorder  # noqa: E402
-from bilateral.session import BilateralSession  # noqa: E402
-from bilateral.task import START_POSE  # noqa: E402
-from controllers.params import ControllerParams  # noqa: E402
-from sim import GRID_POSITIONS  # noqa: E402
-from sim.scene import STATED_MISMATCH, PlantMismatch, Scene, SceneConfig  # noqa: E402
+from bilateral.collect import run_demonstration
+from bilateral.operator import JointImpedanceOperator
+from bilateral.recorder import EpisodeRecorder
+from bilateral.session import BilateralSession
+from bilateral.task import START_POSE
+from controllers.params import ControllerParams
+from sim import GRID_POSITIONS
+from sim.scene import STATED_MISMATCH, PlantMismatch, Scene, SceneConfig
 
 PLANTS = {
     "exact": PlantMismatch(),

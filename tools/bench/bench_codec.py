@@ -5,15 +5,11 @@ python tools/bench/bench_codec.py LABEL
 """
 
 import sys
-from pathlib import Path
+import time
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+import numpy as np
 
-import time  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from bilateral.codec import FrameCodec, LinkStats, Message  # noqa: E402
+from bilateral.codec import FrameCodec, LinkStats, Message
 
 res = {}
 for fd in (True, False):
