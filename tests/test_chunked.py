@@ -206,6 +206,24 @@ def test_training_lowers_the_chunk_loss_and_saves_a_chunked_checkpoint(trained):
         assert (out / name).exists()
 
 
+def test_best_pt_holds_the_epoch_of_the_lowest_validation_loss(data, tmp_path):
+    """The checkpoint rule: best.pt is the epoch whose validation loss is lowest, not the last
+    (validation losses scripted 0.5, 0.2, 0.4: epoch 1), its weights those kept at epoch 2."""
+    train = ChunkedTrainConfig(epochs=3, batch_size=8, samples_per_epoch=16, val_samples=16,
+                               keep_every=1)  # fmt: skip
+    trainer = ChunkTrainer(Config(_smoke().model, train), data, tmp_path, torch.device("cpu"))
+    scripted = iter([0.5, 0.2, 0.4])
+    trainer.validation_loss = lambda: next(scripted)
+    trainer.run(progress=False)
+    best = torch.load(tmp_path / "best.pt", weights_only=False)
+    kept = torch.load(tmp_path / "epoch_0002.pt", weights_only=False)
+    last = torch.load(tmp_path / "epoch_0003.pt", weights_only=False)
+    assert best["epoch"] == 1 and last["epoch"] == 2
+    for name, value in best["model"].items():
+        assert torch.equal(value, kept["model"][name]), name
+    assert any(not torch.equal(v, last["model"][k]) for k, v in best["model"].items())
+
+
 def test_checkpoint_round_trip_gives_the_same_module_and_config(trained):
     out, _, _, trainer = trained
     policy, state = policy_from_checkpoint(out / "last.pt")

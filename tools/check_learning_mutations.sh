@@ -2,8 +2,10 @@
 # Mutation check of the learning tests: each silent learning bug (outputs left in normalised
 # units, no live low-pass filter, input noise after normalisation, attribution without dx/dt;
 # for the chunked family a chunk shifted by one step, reversed ensembling weights, a chunk
-# left normalised, the mask dropped, the input noise dropped) is applied in turn, the test that guards it is run, and
-# the file restored.
+# left normalised, the mask dropped, the input noise dropped or moved to the other space,
+# the cosine schedule or its warm-up dropped, the configured chunk or ensembling decay
+# ignored; for both, best.pt kept by the last epoch instead of the lowest validation loss)
+# is applied in turn, the test that guards it is run, and the file restored.
 # Prints "caught" or "MUTATION SURVIVED" per mutation. Usage: tools/check_learning_mutations.sh
 set -u
 cd "$(dirname "$0")/.."
@@ -36,4 +38,10 @@ run learning/chunked_train.py "            x = x + noise
 " "noisy_inputs" tests/test_chunked.py
 run learning/chunked_train.py "self._predict(samples, self.input_noise(epoch, step, len(samples)))" "self._predict(samples, None)" "noisy_inputs" tests/test_chunked.py
 run learning/models.py "    return table.index_select(0, index.reshape(-1)).reshape(*index.shape, table.shape[-1])" "    return table[index]" "gather_rows" tests/test_families.py
+run learning/chunked_train.py '        if cfg.input_noise_space == "normalised":' '        if False:' "configured_variance" tests/test_chunked.py
+run learning/chunked_train.py "            scale = 0.5 * (1.0 + math.cos(math.pi * min(k, total) / max(total, 1)))" "            scale = 1.0" "cosine" tests/test_chunked.py
+run learning/chunked_train.py "            scale *= (k + 1) / cfg.warmup_steps" "            scale *= 1.0" "cosine" tests/test_chunked.py
+run learning/chunked_train.py "y, mask = chunk_targets(self.targets, self.lengths, rows, steps, self.config.model.chunk)" "y, mask = chunk_targets(self.targets, self.lengths, rows, steps, 20)" "lowers_the_chunk_loss" tests/test_chunked.py
+run learning/chunked.py "        self.decay = members[0].cfg.ensemble_decay" "        self.decay = 0.01" "blends" tests/test_chunked.py
+run learning/trainer.py "            improved = val_loss < self.best_val" "            improved = True" "best_pt_holds" tests/test_chunked.py
 git status --short learning bilateral
