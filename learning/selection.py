@@ -149,13 +149,36 @@ def main(argv: list[str] | None = None) -> int:
         "(Table I's is 0); the positions default to the paper's training positions, so the "
         "positions between them stay unseen by the choice.",
     )
+    from bilateral.tasks import task_names
+
+    parser.add_argument(
+        "--task",
+        choices=task_names(),
+        default="pick-place",
+        help="what the candidates do (bilateral.tasks; default pick-place)",
+    )
     add_rollout_arguments(
         parser,
         policy_help="candidate checkpoints (at least 2)",
-        positions=list(TRAINING_POSITIONS),
+        positions=None,
         positions_help="validation positions (default: the training positions 0 1 2 3 4)",
-        seed=VALIDATION_SEED,
-        seed_help=f"perturbation seed of the validation rollouts (default {VALIDATION_SEED})",
+        seed=None,
+        seed_help=f"seed of the validation rollouts (default {VALIDATION_SEED}; --task wipe: 1, "
+        "the validation seeds 70,000 + 100 i + t)",
+    )
+    wipe = parser.add_argument_group("--task wipe")
+    wipe.add_argument(
+        "--heights",
+        type=float,
+        nargs="+",
+        metavar="CM",
+        help="validation pad heights [cm] (default the 11 -0.5..4.5)",
+    )
+    wipe.add_argument(
+        "--horizon-scale",
+        type=float,
+        default=1.0,
+        help="rollout length as a multiple of the padded demonstration length (default 1)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing selection")
     args = parser.parse_args(argv)
@@ -164,6 +187,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--policy: a checkpoint is given twice")
     if len(args.policy) < 2:
         parser.error("--policy: give at least two candidates to choose from")
+    if args.task == "wipe":
+        from learning.wipe_select import WIPE_VALIDATION_SEED, main_wipe
+
+        args.seed = WIPE_VALIDATION_SEED if args.seed is None else args.seed
+        args_positions, args.positions = args.positions, []
+        check_rollout_arguments(parser, args, args.out / "selection.json")
+        args.positions = args_positions
+        return main_wipe(args, parser)
+    if args.heights is not None or args.horizon_scale != 1.0:
+        parser.error("--heights and --horizon-scale are for --task wipe")
+    if args.positions is None:
+        args.positions = list(TRAINING_POSITIONS)
+    if args.seed is None:
+        args.seed = VALIDATION_SEED
     check_rollout_arguments(parser, args, args.out / "selection.json")
     try:
         seeds = {str(p): training_seed(load_checkpoint(p)) for p in args.policy}

@@ -401,7 +401,7 @@ def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
     import json
 
     from learning.wipe_eval import summarise
-    from tools.wipe import main as wipe
+    from tools.research.wipe_report import main as report
 
     monkeypatch.setenv("MPLBACKEND", "Agg")
     rows = []
@@ -414,43 +414,60 @@ def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
     summary = {"policy": "p.pt", **summarise(rows, 1), "rollouts": rows}
     (tmp_path / "eval" / "success.json").write_text(json.dumps(summary))
     (tmp_path / "eval" / "rollouts").mkdir()
-    assert wipe(["report", "--eval", f"b={tmp_path / 'eval'}", "--out", str(tmp_path / "r")]) == 0
+    assert report(["--eval", f"b={tmp_path / 'eval'}", "--out", str(tmp_path / "r")]) == 0
     table = (tmp_path / "r" / "table.md").read_text().splitlines()
     assert table[2] == "| b (eval) | 0 | 0 | " + " | ".join(["100"] * 9) + " | 81.8 | +0.20 |"
     assert table[-1] == "| b (eval) | 0.50 | 1 | 1 | 2.0 | 0.25 |"
     assert (tmp_path / "r" / "force_by_height.png").stat().st_size > 0
 
 
-def test_a_checkpoint_is_chosen_on_validation_seeds_only(tmp_path, capsys):
-    """The closed-loop choice takes the most wipes, then the most ink, then the later
-    checkpoint; a directory rolled out at the evaluation's seeds is refused (exit 2)."""
+def test_the_wipe_selection_rule_ranks_wipes_ink_epoch_seed_and_not_the_order():
+    from learning.wipe_select import rank_wipe_candidates
+
+    def report(successes, erased):
+        return {"rollouts": [{"success": s, "erased_fraction": erased} for s in successes]}
+
+    def state(epoch, seed):
+        return {"epoch": epoch, "config": {"train": {"seed": seed}}}
+
+    reports = {"a.pt": report([1, 1, 0], 0.9), "b.pt": report([1, 0, 1], 0.95),
+               "c.pt": report([1, 1, 1], 0.5), "d.pt": report([1, 0, 1], 0.95),
+               "e.pt": report([0, 1, 1], 0.95)}  # fmt: skip
+    states = {"a.pt": state(19, 0), "b.pt": state(13, 0), "c.pt": state(11, 2),
+              "d.pt": state(17, 1), "e.pt": state(17, 0)}  # fmt: skip
+    ranked = [r["path"] for r in rank_wipe_candidates(reports, states)]
+    # c: most wipes; b, d, e tie on wipes and ink: the later epoch (17), then the lower seed
+    assert ranked == ["c.pt", "e.pt", "d.pt", "b.pt", "a.pt"]
+    backwards = dict(reversed(list(reports.items())))
+    assert [r["path"] for r in rank_wipe_candidates(backwards, states)] == ranked
+    with pytest.raises(ValueError, match="different numbers of rollouts"):
+        rank_wipe_candidates({"a.pt": report([1], 1.0), "b.pt": report([1, 1], 1.0)}, {})
+
+
+def test_bilateral_select_task_wipe_validates_at_the_validation_seeds(tmp_path, capsys):
+    """Each candidate wipes at seed 1 (70,000 + ...), never the evaluation's seed 0."""
     import json
+    import shutil
 
-    from tools.wipe import choose_checkpoint
-    from tools.wipe import main as wipe
+    from learning.selection import main as select
 
-    def summary(successes, erased, seeds="validation"):
-        rows = [{"success": s, "erased_fraction": erased} for s in successes]
-        return {"seeds": seeds, "policy": "p.pt", "rollouts": rows}
-
-    assert (
-        choose_checkpoint({"e10": summary([1, 1, 0], 0.9), "e12": summary([1, 0, 0], 1.0)}) == "e10"
-    )
-    assert choose_checkpoint({"e10": summary([1, 0], 0.8), "e12": summary([0, 1], 0.7)}) == "e10"
-    assert choose_checkpoint({"e10": summary([1, 0], 0.8), "e12": summary([0, 1], 0.8)}) == "e12"
-    dirs = {}
-    for name, s in {"e10": summary([1, 0], 0.5), "e12": summary([1, 1], 0.5)}.items():
-        dirs[name] = tmp_path / name
-        dirs[name].mkdir()
-        (dirs[name] / "success.json").write_text(json.dumps(s))
-    out = tmp_path / "chosen.json"
-    assert (
-        wipe(["choose", "--eval", *(f"{n}={d}" for n, d in dirs.items()), "--json", str(out)]) == 0
-    )
-    assert json.loads(out.read_text())["chosen"] == "e12"
-    (dirs["e12"] / "success.json").write_text(json.dumps(summary([1, 1], 0.5, "evaluation")))
-    assert wipe(["choose", "--eval", *(f"{n}={d}" for n, d in dirs.items())]) == 2
-    assert "was not run with --validation" in capsys.readouterr().err
+    committed = Path(__file__).parents[1] / "results/wipe_contact/models/bilateral-s1.pt"
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    shutil.copy(committed, a)
+    shutil.copy(committed, b)
+    args = ["--task", "wipe", "--policy", str(b), str(a), "--heights", "2", "--trials", "1",
+            "--horizon-scale", "0.2", "--out", str(tmp_path / "sel"), "--no-progress"]  # fmt: skip
+    assert select(args) == 0
+    chosen = json.loads((tmp_path / "sel" / "selection.json").read_text())
+    assert chosen["seed"] == 1 and [r["path"] for r in chosen["ranking"]] == [str(a), str(b)]
+    rows = json.loads((tmp_path / "sel" / "a" / "success.json").read_text())["rollouts"]
+    assert [r["seed"] for r in rows] == [70_500]
+    assert capsys.readouterr().out.strip().endswith(str(a))
+    for bad, message in ((["--seed", "0"], "--seed 0 is the evaluation's"),
+                         (["--positions", "1"], "--positions: not for --task wipe")):  # fmt: skip
+        with pytest.raises(SystemExit) as exit_info:
+            select([*args, "--force", *bad])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_bilateral_collect_task_wipe_refuses_what_the_task_does_not_take(tmp_path, capsys):

@@ -8,6 +8,6 @@ for s in bilateral-s0 bilateral-s1 reactive-bilateral-s0 reactive-bilateral-s1 \
          position-s0 position-s1 reactive-position-s0 reactive-position-s1 \
          force-input-s0 force-input-s1 reactive-force-input-s0 reactive-force-input-s1; do
   [ -f results/wipe/eval_long/$s/success.json ] && continue
-  .venv/bin/python tools/wipe.py evaluate --policy runs/wipe/$s/best.pt --horizon-scale 1.5 \
+  .venv/bin/bilateral-eval --task wipe --resume --no-progress --policy runs/wipe/$s/best.pt --horizon-scale 1.5 \
     --out results/wipe/eval_long/$s --trials 5 --workers 2
 done

@@ -9,7 +9,9 @@ export MUJOCO_GL=egl
 RUNS=${RUNS:-runs/wipe_contact}
 OUT=${OUT:-results/wipe_contact}
 DATA=$RUNS/data11p
-WIPE=(.venv/bin/python tools/wipe.py)
+# Run as registered with tools/wipe.py (validation in val4/*/eNNNN, the choice in chosen.json);
+# tools/wipe.py is now bilateral-eval / bilateral-select --task wipe (the same rule on epochs
+# given oldest first), which lay the validation out as val4/*/epoch_NNNN and selection.json.
 EVAL=(.venv/bin/bilateral-eval --task wipe --resume --no-progress --workers 2 --horizon-scale 1.5)
 if [ ! -f $DATA/done ]; then
   rm -rf $DATA
@@ -31,14 +33,10 @@ round4() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, e
   [ -f $OUT/eval4/$s/success.json ] || "${EVAL[@]}" --policy $run/best.pt --out $OUT/eval4/$s \
     --trials 5
   [ "$signals" = bilateral ] || return 0  # reading A only
-  local evals=()
-  for e in 0012 0014 0016 0018 0020; do
-    [ -f $OUT/val4/$s/e$e/success.json ] || "${EVAL[@]}" --seed 1 --policy $run/epoch_$e.pt \
-      --out $OUT/val4/$s/e$e --trials 2
-    evals+=("e$e=$OUT/val4/$s/e$e")
-  done
-  "${WIPE[@]}" choose --eval "${evals[@]}" --json $OUT/val4/$s/chosen.json
-  local chosen; chosen=$(.venv/bin/python -c "import json,sys; print(json.load(open(sys.argv[1]))['policy'])" $OUT/val4/$s/chosen.json)
+  local chosen
+  chosen=$(.venv/bin/bilateral-select --task wipe --resume --no-progress --workers 2 \
+    --horizon-scale 1.5 --trials 2 --out $OUT/val4/$s \
+    --policy $run/epoch_{0012,0014,0016,0018,0020}.pt | tail -1)
   [ -f $OUT/eval4c/$s/success.json ] || "${EVAL[@]}" --policy $chosen --out $OUT/eval4c/$s \
     --trials 5
 }
