@@ -125,6 +125,10 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
+    """Training of the LSTM family (``[train]``); the defaults are the paper's where it gives
+    one. Why each option exists and what it was measured to do: docs/training.md, the
+    training options."""
+
     epochs: int = 5000
     batch_size: int = 16
     lr: float = 1e-3
@@ -133,89 +137,37 @@ class TrainConfig:
     std_floor: float = 1e-3  # features with a smaller std are normalised by this
     max_minutes: float | None = None  # stop (and save) after this much training time
     checkpoint_every: int = 1  # epochs between last.pt saves
-    #: Also keep the weights after every N-th epoch as ``epoch_NNNN.pt`` (0 = off), so that
-    #: late checkpoints can be evaluated side by side: closed-loop success moved by 9-31 points
-    #: between a run's best and last checkpoints (results/README.md: flow). The final epoch
-    #: is kept as well, also when the wall budget ends the run; ``bilateral-average`` averages
-    #: the newest of them.
+    #: Also keep every N-th epoch's weights as ``epoch_NNNN.pt``, and the final one (0 = off).
     keep_every: int = 0
-    #: Sequences per batch drawn from one demonstration (see Trainer.epoch_order); 1 = the
-    #: paper's plain shuffle. The cpu preset groups 4 so a batch encodes 4x fewer frames.
+    #: Sequences per batch drawn from one demonstration; 1 = the paper's plain shuffle.
     offsets_per_batch: int = 1
-    #: Where the input noise is drawn: "raw" (the paper: variance ``input_noise_var`` in the
-    #: signals' own units, before normalisation) or "normalised" (the same variance after
-    #: normalisation, i.e. a std of sqrt(var) times each feature's own std). See README: with
-    #: "raw", features that barely move (joint 4, locked joint 2) get noise of ~100 std.
+    #: Input noise in the signals' own units ("raw", the paper) or after normalisation.
     input_noise_space: str = "raw"
-    #: Run the image encoder under bfloat16 autocast in training (the LSTM stays float32; the
-    #: policy runs float32 at inference). About 2x on CPUs with AMX/AVX512-BF16.
+    #: The image encoder under bfloat16 autocast in training (inference stays float32).
     encoder_bf16: bool = False
-    #: The numerics of ``encoder_bf16`` without its arithmetic: each encoder convolution's input,
-    #: weight, bias and output (and so their gradients) rounded to bfloat16, computed in float32.
-    #: For a CPU without native bfloat16 (AVX2), where ``encoder_bf16`` is emulated by oneDNN and
-    #: several times slower (results/README.md: bf16_rounding asks whether the rounding itself
-    #: changes what the model learns). Training only; exclusive with ``encoder_bf16``.
+    #: encoder_bf16's rounding without its arithmetic (float32 compute; for CPUs without bf16).
     encoder_bf16_emulated: bool = False
-    #: Encode a batch's frames in chunks of this many, each chunk's activations recomputed in
-    #: the backward pass, so its full-resolution maps stay in the CPU cache (0 = the whole
-    #: batch at once). Speed only: same function and gradients (Policy.set_training_encoder).
+    #: Encode a batch's frames in chunks of this many, recomputed in backward (0 = all at once).
     encoder_chunk_frames: int = 0
-    #: Run the encoder through torch.compile in training (speed only; needs a C++ compiler).
+    #: The encoder through torch.compile in training (speed only; needs a C++ compiler).
     encoder_compile: bool = False
-    #: Random temporal clipping (the paper's open question; 0 = off, the paper: whole padded
-    #: sequences). Each step draws one window length in [clip_min_steps, padded length] for the
-    #: batch and a start per sequence; the LSTM starts from zero at the window's start, so it
-    #: cannot count time from the start of the task.
+    #: Random temporal clipping: windows of at least this many steps (0 = whole sequences).
     clip_min_steps: int = 0
-    #: Image augmentation (0 = off): a random pad-and-crop shift of up to this many pixels
-    #: (edge pixels replicated), the same shift for every frame of a sequence; the sequences of
-    #: one demonstration in a batch share it, so each frame is still encoded once.
+    #: Random pad-and-crop image shift of up to this many pixels, per sequence (0 = off).
     image_shift_px: int = 0
-    #: Variance of Gaussian noise added to every image's pixel intensities (scaled to [0, 1],
-    #: the encoder's input) at each training step (0 = off, every committed run before
-    #: results/README.md: image_noise). The paper adds noise of variance 0.01 "to the input" before
-    #: normalisation (Training) without saying whether the image is part of that input; the
-    #: joint noise (``input_noise_var``) is one reading, this is the other half of it. Each
-    #: frame's noise is drawn from (seed, epoch, step, frame), so the phase offsets that share
-    #: a frame in a batch share its noise and N ranks equal one process.
+    #: Variance of noise on the pixel intensities in [0, 1] at each training step (0 = off).
     image_noise_var: float = 0.0
-    #: Variance of Gaussian noise added to the 32 image features (the LSTM's image input, not
-    #: normalised; spatial-softmax keypoints lie in [-1, 1]) at each time step of each
-    #: training sequence (0 = off). The third reading of the paper's input noise: the LSTM's
-    #: input has 56 dimensions, 24 joint + 32 image (Method). Drawn after the joint noise from
-    #: the same (seed, epoch, step) generator, so the joint noise is unchanged.
+    #: Variance of noise on the 32 image features at each training step (0 = off).
     image_feature_noise_var: float = 0.0
-    #: Weight of the reconstruction MSE (ModelConfig.reconstruction_size) against the next-step
-    #: MSE. 1: the mean image of the Table I frames already reconstructs them to an MSE of
-    #: 0.006 (32 x 32; 0.004 at 16 x 16; results/README.md: image_noise), the
-    #: order of the next-step MSE late in training (0.002-0.005), so neither term drowns the
-    #: other.
+    #: Weight of the reconstruction MSE (ModelConfig.reconstruction_size) against the next step's.
     reconstruction_loss_weight: float = 1.0
-    #: Weight of the future head's loss (the mean MSE over ModelConfig.future_steps) against
-    #: the next-step MSE. 0.1: on the Table I data a policy that copies the next step has a
-    #: future MSE of 0.07-0.18 at 0.2-2 s against a trained next-step MSE of ~0.005, so at 0.1
-    #: the two terms are of the same order once the head has learnt something.
+    #: Weight of the future head's MSE (ModelConfig.future_steps) against the next step's.
     future_loss_weight: float = 0.1
-    #: Clip the global gradient norm to this before each optimiser step (0 = off: the paper
-    #: states no clipping, and every committed run trained without it). An option because
-    #: 7 of the 37 trainings here had a loss spike (the train MSE x5-30 within one epoch, an
-    #: LSTM's exploding gradient); one, at epoch 298 of 300, left a broken ``last`` checkpoint
-    #: (results/README.md: flow).
+    #: Clip the global gradient norm to this before each step (0 = off, as the paper).
     grad_clip_norm: float = 0.0
-    #: Leave each detoured demonstration's way to its decoy (bilateral.task.Detour) out of the
-    #: next-step loss; its inputs stay, so the LSTM still carries the detour's history into the
-    #: crossing to the object, which is imitated. Not the paper's (its demonstrations do not
-    #: detour). Why: imitating the detour itself gave a policy that swings between the sides of the
-    #: row (results/README.md: table1_detour); DART (Laskey et al. 2017) likewise executes its
-    #: perturbations but labels only the supervisor's corrections. Needs detoured data.
+    #: Leave each detoured demonstration's way to its decoy out of the loss (inputs kept).
     skip_decoy_leg: bool = False
-    #: The optimised next-step (and future-head) loss on the command outputs: "mse" (the paper's) or
-    #: "l1" (mean absolute error, as ACT, Zhao et al. 2023). Why an option: for a sharp event whose
-    #: onset the inputs do not pin down to a step, such as the gripper closing, the MSE's optimum is
-    #: the mean over the demonstrated onsets (a partial close, then a partial re-opening), the L1's
-    #: their median (a whole close at one step); the weak seeds' failures are such half-closes
-    #: (results/README.md: ensemble). Measured: no gain, and the half-closes stay
-    #: (results/README.md: table1_l1). The validation loss stays the MSE in either case.
+    #: The loss on the command outputs: "mse" (the paper's) or "l1" (ACT's).
     command_loss: str = "mse"
 
     def validate(self) -> None:
