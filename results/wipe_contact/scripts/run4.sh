@@ -20,7 +20,7 @@ if [ ! -f $DATA/done ]; then
   touch $DATA/done
 fi
 [ "${1:-}" = data ] && exit 0
-round4() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, evaluate the choice
+reading_a() {  # NAME: train, evaluate best.pt
   local s=$1; local signals=${s%-s*} seed=${s##*-s}; local run=$RUNS/r4-$s
   if [ ! -f $run/done ]; then
     local resume=(); [ -f $run/last.pt ] && resume=(--resume)
@@ -32,7 +32,9 @@ round4() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, e
   fi
   [ -f $OUT/eval4/$s/success.json ] || "${EVAL[@]}" --policy $run/best.pt --out $OUT/eval4/$s \
     --trials 5
-  [ "$signals" = bilateral ] || return 0  # reading A only
+}
+reading_b() {  # NAME: validate the kept epochs, choose, evaluate the choice
+  local s=$1; local run=$RUNS/r4-$s
   local chosen
   chosen=$(.venv/bin/bilateral-select --task wipe --resume --no-progress --workers 2 \
     --horizon-scale 1.5 --trials 2 --out $OUT/val4/$s \
@@ -40,7 +42,8 @@ round4() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, e
   [ -f $OUT/eval4c/$s/success.json ] || "${EVAL[@]}" --policy $chosen --out $OUT/eval4c/$s \
     --trials 5
 }
-for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0 position-s1 \
-         force-input-s1 position-s2 force-input-s2; do
-  round4 $s
-done
+# Order (changed before any run of round 4, for the session's time): reading A of the three
+# bilateral seeds and of the seed-0 contrast first, then reading B, then the other seeds.
+for s in bilateral-s0 bilateral-s1 bilateral-s2 position-s0 force-input-s0; do reading_a $s; done
+for s in bilateral-s0 bilateral-s1 bilateral-s2; do reading_b $s; done
+for s in position-s1 force-input-s1 position-s2 force-input-s2; do reading_a $s; done
