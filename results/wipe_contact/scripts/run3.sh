@@ -30,6 +30,7 @@ round3() {  # NAME: train, evaluate best.pt, validate the kept epochs, choose, e
   fi
   [ -f $OUT/eval3/$s/success.json ] || "${EVAL[@]}" --policy $run/best.pt --out $OUT/eval3/$s \
     --trials 5
+  [ -f $OUT/eval3c/$s/success.json ] && return 0
   local chosen
   chosen=$(.venv/bin/bilateral-select --task wipe --resume --no-progress --workers 2 \
     --horizon-scale 1.5 --trials 2 --out $OUT/val3/$s \

@@ -35,6 +35,7 @@ reading_a() {  # NAME: train, evaluate best.pt
 }
 reading_b() {  # NAME: validate the kept epochs, choose, evaluate the choice
   local s=$1; local run=$RUNS/r4-$s
+  [ -f $OUT/eval4c/$s/success.json ] && return 0
   local chosen
   chosen=$(.venv/bin/bilateral-select --task wipe --resume --no-progress --workers 2 \
     --horizon-scale 1.5 --trials 2 --out $OUT/val4/$s \
