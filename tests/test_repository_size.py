@@ -1,5 +1,5 @@
 """The repository stays small enough to clone: no tracked file over 5 MB outside an allow list,
-results/ at most 50 MB, and the checkpoints of the headline cells tracked."""
+results/ at most 60 MB, and the checkpoints of the headline cells tracked."""
 
 import subprocess
 from pathlib import Path
@@ -8,7 +8,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_FILE_BYTES = 5 * 1024 * 1024
-MAX_RESULTS_BYTES = 50 * 1000 * 1000
+#: 50 MB, and 10 more for the checkpoints of the force task's recipe (three training seeds).
+MAX_RESULTS_BYTES = 60 * 1000 * 1000
 #: Tracked files allowed over MAX_FILE_BYTES, each with the claim it backs (none today).
 ALLOWED_LARGE: dict[str, str] = {}
 #: The checkpoints of the headline cells (results/README.md): never listed for removal.
@@ -22,8 +23,12 @@ HEADLINE = {
     "results/ss800/models/ss-w-s4-e800.pt",
     "results/ss800_fresh/models/ss-w-s5-e800.pt",
     "results/ss800_fresh/models/ss-w-s6-e800.pt",
-    # the force task's best seed (results/wipe_contact; seeds 0 and 2 are whole at cf2c6997)
+    # the force task: round 1's best seed (seeds 0 and 2 whole at cf2c6997; the tests' recorded
+    # rows) and the recipe's three training seeds (results/wipe_contact, round 3)
     "results/wipe_contact/models/bilateral-s1.pt",
+    "results/wipe_contact/models/r3-bilateral-s0.pt",
+    "results/wipe_contact/models/r3-bilateral-s1.pt",
+    "results/wipe_contact/models/r3-bilateral-s2.pt",
 }
 
 
@@ -44,10 +49,10 @@ def test_no_tracked_file_is_over_5_mb_unless_allowed():
     assert big == [], f"tracked files over 5 MB (allow one in ALLOWED_LARGE with its claim): {big}"
 
 
-def test_results_stays_at_most_50_mb():
+def test_results_stays_at_most_60_mb():
     files = [p for p in tracked_files() if p.startswith("results/")]
     total = sum((ROOT / p).stat().st_size for p in files)
-    assert total <= MAX_RESULTS_BYTES, f"results/ tracks {total / 1e6:.1f} MB (at most 50)"
+    assert total <= MAX_RESULTS_BYTES, f"results/ tracks {total / 1e6:.1f} MB (at most 60)"
 
 
 def test_only_headline_checkpoints_are_tracked_under_results():

@@ -1,7 +1,7 @@
 """``make demo-wipe``: the force task end to end, into a new ``runs/demo-wipe-<UTC time>/``.
 
-The operator wipes a pad of unknown height through the leader (45 demonstrations at 0-4 cm
-every 0.5 cm), the chunked policy is trained twice on them, commanding force (``bilateral``:
+The operator wipes a pad of unknown height through the leader (55 demonstrations at the 11
+heights -0.5..4.5 cm), the chunked policy is trained twice on them, commanding force (``bilateral``:
 the follower under the 4-channel law) and positions only (``position``: the follower under
 position control), and both wipe the 11 evaluation heights -0.5..4.5 cm. The two rows are
 printed side by side with the spread of the three training seeds measured beforehand
@@ -25,16 +25,20 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The recipe's policy configurations (the ``table`` preset of the chunked family).
 CONFIGS = ROOT / "results" / "wipe" / "configs"
 #: The three training seeds of the recipe, measured (the rows the demo prints beside its own).
-MEASURED = ROOT / "results" / "wipe_contact" / "eval"
+MEASURED = ROOT / "results" / "wipe_contact" / "eval3"
 
 
 @dataclass(frozen=True)
 class WipeDemo:
     """The stages' sizes (the recipe of results/wipe_contact by default)."""
 
-    heights_cm: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
+    heights_cm: tuple[float, ...] = (-0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
     per_height: int = 5
     val_per_height: int = 1
+    #: The operator's end (bilateral.tasks.wipe.operator.WipeTiming): the recipe's is back at
+    #: its start, resting 0.4 s (parking above it failed: results/wipe_contact, round 4).
+    park_rise_m: float = 0.0
+    rest_s: float = 0.4
     preset: str = "table"
     epochs: int | None = None  # the preset's
     trials: int = 2
@@ -66,6 +70,7 @@ def _measured(signals: str) -> str:
 def run(out: Path, demo: WipeDemo, progress: bool = True) -> str:
     """Collect, train, evaluate; returns the side-by-side table (also ``out/report.md``)."""
     from bilateral.tasks.wipe.collect import collect_wipe
+    from bilateral.tasks.wipe.operator import WipeTiming
     from learning.evaluate import main as evaluate
     from learning.train import main as train
 
@@ -78,7 +83,9 @@ def run(out: Path, demo: WipeDemo, progress: bool = True) -> str:
 
     data = out / "data"
     heights = tuple(h / 100.0 for h in demo.heights_cm)
-    summary = collect_wipe(data, heights, demo.per_height, demo.val_per_height, 0, progress)
+    timing = WipeTiming(rest_s=demo.rest_s, park_rise_m=demo.park_rise_m)
+    summary = collect_wipe(data, heights, demo.per_height, demo.val_per_height, 0, progress,
+                           timing=timing)  # fmt: skip
     done = sum(c["success"] for c in summary["by_height"].values())
     stage(f"collected {len(heights) * demo.per_height} demonstrations ({done} succeeded)")
     rows = []
