@@ -24,8 +24,12 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 #: The recipe's policy configurations (the ``table`` preset of the chunked family).
 CONFIGS = ROOT / "results" / "wipe" / "configs"
-#: The three training seeds of the recipe, measured (the rows the demo prints beside its own).
-MEASURED = ROOT / "results" / "wipe_contact" / "eval3"
+#: The three training seeds of the recipe, measured (the rows the demo prints beside its own):
+#: their best.pt (what the demo evaluates) and the checkpoint chosen in closed loop.
+MEASURED = {
+    "best.pt": ROOT / "results" / "wipe_contact" / "eval3",
+    "closed-loop choice": ROOT / "results" / "wipe_contact" / "eval3c",
+}
 
 
 @dataclass(frozen=True)
@@ -58,13 +62,17 @@ QUICK = WipeDemo(
 
 
 def _measured(signals: str) -> str:
-    """'a / b / c %' over the recipe's measured seeds, or a note that none is there."""
-    rates = []
-    for seed in range(3):
-        path = MEASURED / f"{signals}-s{seed}" / "success.json"
-        if path.exists():
-            rates.append(100 * json.loads(path.read_text())["success_rate"])
-    return " / ".join(f"{r:.1f}" for r in rates) + " %" if rates else "not measured"
+    """'best.pt a / b / c %; ...' over the recipe's measured seeds, or 'not measured'."""
+    parts = []
+    for reading, folder in MEASURED.items():
+        rates = []
+        for seed in range(3):
+            path = folder / f"{signals}-s{seed}" / "success.json"
+            if path.exists():
+                rates.append(100 * json.loads(path.read_text())["success_rate"])
+        if rates:
+            parts.append(f"{reading} " + " / ".join(f"{r:.1f}" for r in rates) + " %")
+    return "; ".join(parts) if parts else "not measured"
 
 
 def run(out: Path, demo: WipeDemo, progress: bool = True) -> str:
