@@ -86,3 +86,9 @@ def runner_settings(state: dict) -> dict:
         "lowpass_order": int(builder.get("lowpass_order", 2)),
         "image_frames": state.get("config", {}).get("model", {}).get("image_frames", "live"),
     }
+
+
+def training_seed(state: dict) -> int | None:
+    """The training seed recorded in a checkpoint's config, or None."""
+    seed = state.get("config", {}).get("train", {}).get("seed")
+    return None if seed is None else int(seed)

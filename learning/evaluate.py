@@ -55,6 +55,18 @@ def _ignore_sigint() -> None:
 MAX_WORKERS = 64
 
 
+def rollout_names(paths: list[Path]) -> list[str]:
+    """A distinct folder name under ``OUT/rollouts/`` per checkpoint: its stem, or
+    ``<parent>_<stem>`` where stems repeat (``runs/*/average.pt``), or an index prefix."""
+    stems = [p.stem for p in paths]
+    if len(set(stems)) == len(stems):
+        return stems
+    named = [f"{p.parent.name}_{p.stem}" for p in paths]
+    if len(set(named)) == len(named):
+        return named
+    return [f"{i}_{n}" for i, n in enumerate(named)]
+
+
 def model_label(state: dict, path: Path) -> dict:
     """Table I's row header: the encoder and whether the image enters each layer, as the
     policy's family words them (learning.families), and the family."""

@@ -19,6 +19,8 @@ import math
 from pathlib import Path
 
 from bilateral.storage import write_json_atomic
+from learning.checkpoint import training_seed
+from learning.evaluate import rollout_names
 
 #: The paper's training positions (Task design: demonstrations at 0-4, 4 + 1 per position).
 TRAINING_POSITIONS = (0.0, 1.0, 2.0, 3.0, 4.0)
@@ -26,12 +28,6 @@ TRAINING_POSITIONS = (0.0, 1.0, 2.0, 3.0, 4.0)
 #: (Table I's seed is 0; 1 and 3 served as checks), so validation and report never share a
 #: rollout.
 VALIDATION_SEED = 1000
-
-
-def training_seed(state: dict) -> int | None:
-    """The training seed recorded in a checkpoint's config, or None."""
-    seed = state.get("config", {}).get("train", {}).get("seed")
-    return None if seed is None else int(seed)
 
 
 RULE = "most lifted, then most placed, then the lower training seed"
@@ -113,18 +109,6 @@ def write_selection(
     write_json_atomic(out / "selection.json", selection)
     (out / "selection.md").write_text(selection_markdown(rows, positions, trials, seed))
     return selection
-
-
-def rollout_names(paths: list[Path]) -> list[str]:
-    """A distinct folder name under ``OUT/rollouts/`` per checkpoint: its stem, or
-    ``<parent>_<stem>`` where stems repeat (``runs/*/average.pt``), or an index prefix."""
-    stems = [p.stem for p in paths]
-    if len(set(stems)) == len(stems):
-        return stems
-    named = [f"{p.parent.name}_{p.stem}" for p in paths]
-    if len(set(named)) == len(named):
-        return named
-    return [f"{i}_{n}" for i, n in enumerate(named)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,7 @@ def wipe_rule_key(successes: int, erased: float, epoch, seed, name: str) -> tupl
 def rank_wipe_candidates(reports: dict[str, dict], states: dict[str, dict]) -> list[dict]:
     """``reports``: each candidate's path -> its validation ``success.json``; ``states``: its
     checkpoint (for the epoch and the training seed). Rows best first, with ``rank``."""
-    from learning.selection import training_seed
+    from learning.checkpoint import training_seed
 
     rows = []
     for path, report in reports.items():
@@ -96,8 +96,7 @@ def main_wipe(args, parser) -> int:
     from bilateral.signals import graceful_stop
     from bilateral.tasks import TaskError, get_task
     from learning.checkpoint import CheckpointError, load_checkpoint
-    from learning.evaluate import Interrupted
-    from learning.selection import rollout_names
+    from learning.evaluate import Interrupted, rollout_names
     from learning.wipe_eval import evaluate_wipe
 
     task = get_task("wipe")
