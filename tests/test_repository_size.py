@@ -23,9 +23,7 @@ HEADLINE = {
     "results/ss800/models/ss-w-s4-e800.pt",
     "results/ss800_fresh/models/ss-w-s5-e800.pt",
     "results/ss800_fresh/models/ss-w-s6-e800.pt",
-    # the force task: round 1's best seed (seeds 0 and 2 whole at cf2c6997; the tests' recorded
-    # rows) and the recipe's three training seeds (results/wipe_contact, round 3)
-    "results/wipe_contact/models/bilateral-s1.pt",
+    # the force task's recipe: its three training seeds' chosen checkpoints (results/wipe_contact)
     "results/wipe_contact/models/r3-bilateral-s0.pt",
     "results/wipe_contact/models/r3-bilateral-s1.pt",
     "results/wipe_contact/models/r3-bilateral-s2.pt",
