@@ -304,7 +304,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main_wipe(args, parser) -> int:
     """``--task wipe``: one rollout of the force task at ``--height`` in simulation."""
-    import math
 
     from bilateral.tasks import TaskError, get_task
     from learning.checkpoint import CheckpointError
@@ -325,12 +324,9 @@ def _main_wipe(args, parser) -> int:
         get_task("wipe").check_point(args.height)
     except TaskError as exc:
         parser.error(f"--height: {exc}")
-    if args.stiffness is not None and not (
-        math.isfinite(args.stiffness) and 100 <= args.stiffness <= 10_000
-    ):
-        parser.error(f"--stiffness {args.stiffness}: expected 100..10000 N/m")
-    if not (math.isfinite(args.horizon_scale) and 0.1 <= args.horizon_scale <= 10.0):
-        parser.error(f"--horizon-scale {args.horizon_scale}: expected 0.1..10")
+    from bilateral.tasks.wipe import check_wipe_options
+
+    check_wipe_options(parser, args.stiffness, args.horizon_scale)
     if args.seed < 0:
         parser.error(f"--seed {args.seed}: expected >= 0")
     if args.json is not None and args.json.exists() and not args.force:

@@ -478,7 +478,6 @@ def main(argv: list[str] | None = None) -> int:
 def _main_task(args, parser: argparse.ArgumentParser) -> int:
     """``bilateral-eval --task NAME`` for a task other than pick-and-place (bilateral.tasks):
     one policy over the task's grid, its own evaluation function."""
-    import math
 
     from bilateral.signals import graceful_stop
     from bilateral.tasks import TaskError, get_task
@@ -501,12 +500,9 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
             task.check_point(point)
     except TaskError as exc:
         parser.error(f"{task.grid_flag}: {exc}")
-    if args.stiffness is not None and not (
-        math.isfinite(args.stiffness) and 100 <= args.stiffness <= 10_000
-    ):
-        parser.error(f"--stiffness {args.stiffness}: expected 100..10000 N/m")
-    if not (math.isfinite(args.horizon_scale) and 0.1 <= args.horizon_scale <= 10.0):
-        parser.error(f"--horizon-scale {args.horizon_scale}: expected 0.1..10")
+    from bilateral.tasks.wipe import check_wipe_options
+
+    check_wipe_options(parser, args.stiffness, args.horizon_scale)
     args.positions = []
     check_rollout_arguments(parser, args, args.out / "success.json")
     evaluate_task = task.resolve("evaluate")

@@ -95,6 +95,7 @@ def main_wipe(args, parser) -> int:
 
     from bilateral.signals import graceful_stop
     from bilateral.tasks import TaskError, get_task
+    from bilateral.tasks.wipe import check_wipe_options
     from learning.checkpoint import CheckpointError, load_checkpoint
     from learning.evaluate import Interrupted, rollout_names
     from learning.wipe_eval import evaluate_wipe
@@ -111,8 +112,7 @@ def main_wipe(args, parser) -> int:
             task.check_point(h)
     except TaskError as exc:
         parser.error(f"--heights: {exc}")
-    if not (math.isfinite(args.horizon_scale) and 0.1 <= args.horizon_scale <= 10.0):
-        parser.error(f"--horizon-scale {args.horizon_scale}: expected 0.1..10")
+    check_wipe_options(parser, None, args.horizon_scale)
     try:
         states = {str(p): load_checkpoint(p) for p in args.policy}
     except CheckpointError as exc:

@@ -21,6 +21,17 @@ def _check_height_cm(point: float) -> None:
         raise TaskError(str(exc)) from None
 
 
+def check_wipe_options(parser, stiffness: float | None, horizon_scale: float) -> None:
+    """Exit 2 through ``parser`` on a ``--stiffness`` outside 100..10000 N/m or a
+    ``--horizon-scale`` outside 0.1..10 (the flags every ``--task wipe`` command shares)."""
+    import math
+
+    if stiffness is not None and not (math.isfinite(stiffness) and 100 <= stiffness <= 10_000):
+        parser.error(f"--stiffness {stiffness}: expected 100..10000 N/m")
+    if not (math.isfinite(horizon_scale) and 0.1 <= horizon_scale <= 10.0):
+        parser.error(f"--horizon-scale {horizon_scale}: expected 0.1..10")
+
+
 WIPE = register_task(
     Task(
         name="wipe",
