@@ -64,7 +64,8 @@ class ChunkedConfig:
     #: for slower tasks; this task's segments last 0.5-2 s).
     chunk: int = 20
     #: Temporal-ensembling coefficient m: weights exp(-m i), i = 0 the oldest chunk (ACT).
-    #: 0 = the plain mean of the covering chunks.
+    #: 0 = the plain mean of the covering chunks; m < 0 weighs the newest chunk most, so a
+    #: contact the policy sees reaches the command within fewer steps.
     ensemble_decay: float = 0.01
     d_model: int = 128
     heads: int = 4
@@ -112,8 +113,10 @@ class ChunkedConfig:
             raise ConfigError(
                 f"[model] d_model ({self.d_model}) must be a multiple of heads ({self.heads})"
             )
-        if not (math.isfinite(self.ensemble_decay) and self.ensemble_decay >= 0):
-            raise ConfigError(f"[model] ensemble_decay must be >= 0, got {self.ensemble_decay}")
+        if not (math.isfinite(self.ensemble_decay) and abs(self.ensemble_decay) <= 10):
+            raise ConfigError(
+                f"[model] ensemble_decay must be a number in -10..10, got {self.ensemble_decay}"
+            )
         if not 0 <= self.dropout < 1:
             raise ConfigError(f"[model] dropout must be in [0, 1), got {self.dropout}")
         if len(self.mlp_channels) != 3:
@@ -209,8 +212,10 @@ def chunked_preset(name: str, encoder: str = "mlp", each_layer_input: bool = Tru
 
 def ensembling_weights(n: int, decay: float) -> np.ndarray:
     """Temporal-ensembling weights of ``n`` chunks covering one step, oldest first:
-    exp(-decay i) normalised to sum 1 (ACT's order: the oldest chunk weighs most)."""
-    w = np.exp(-decay * np.arange(n))
+    exp(-decay i) normalised to sum 1 (ACT's order: with decay > 0 the oldest chunk weighs
+    most, with decay < 0 the newest)."""
+    i = np.arange(n)
+    w = np.exp(-decay * (i - (n - 1 if decay < 0 else 0)))  # largest weight 1: no overflow
     return w / w.sum()
 
 

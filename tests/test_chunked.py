@@ -101,6 +101,15 @@ def test_ensembling_weights_favour_the_oldest_chunk_by_exp_decay():
     assert ensembling_weights(1, 3.0).tolist() == [1.0]
 
 
+def test_a_negative_ensembling_decay_weighs_the_newest_chunk_most():
+    w = ensembling_weights(20, -0.5)
+    expected = np.exp(0.5 * np.arange(20))
+    np.testing.assert_allclose(w, expected / expected.sum())
+    assert w[-1] > 0.39 and w[0] < 1e-4  # the newest (last) dominates
+    assert np.isfinite(ensembling_weights(20, -10.0)).all()
+    ChunkedConfig(ensemble_decay=-0.5).validate()
+
+
 def _random_policy(seed: int, **model) -> ChunkedTransformer:
     torch.manual_seed(seed)
     policy = ChunkedTransformer(_smoke(**model).model)
@@ -175,6 +184,9 @@ def test_config_rejects_bad_fields_and_lstm_only_settings():
         ChunkedConfig(d_model=30, heads=4).validate()
     with pytest.raises(ConfigError, match="chunk"):
         ChunkedConfig(chunk=0).validate()
+    for decay in (float("nan"), 11.0, -11.0):
+        with pytest.raises(ConfigError, match="ensemble_decay"):
+            ChunkedConfig(ensemble_decay=decay).validate()
     with pytest.raises(ConfigError, match="offsets_per_batch"):
         ChunkedTrainConfig(offsets_per_batch=2).validate()
     with pytest.raises(ConfigError, match="unknown preset"):
