@@ -3,9 +3,10 @@ validation wipes summed over the three training seeds; a candidate replaces 0.01
 strictly more; between candidates a tie goes to more ink erased, then to -0.1."""
 
 import json
+import os
 from pathlib import Path
 
-OUT = Path(__file__).resolve().parents[1]
+OUT = Path(os.environ.get("OUT", Path(__file__).resolve().parents[1]))
 RECIPE = {  # round 3's chosen epochs, validated at the same seeds (val3/)
     0: OUT / "val3/bilateral-s0/e0014/success.json",
     1: OUT / "val3/bilateral-s1/e0020/success.json",
