@@ -10,13 +10,14 @@ whether the outcome (lifted, placed) was reproduced. No peer's replay makes this
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from bilateral.arms import SimArms
+from bilateral.drive import drive_follower, hold_then_release
 from bilateral.storage import Episode, EpisodeError, read_episode, write_json_atomic
 from controllers.hybrid import HybridController
 from controllers.params import ControllerParams, ParameterError
@@ -31,6 +32,17 @@ class ReplayResult:
     lifted: bool
     placed: bool
     report: dict
+
+
+class RecordedCommand:
+    """The recorded leader response as the follower's command source: tick ``k`` gets the
+    leader's (theta, omega, tau^res) of sample ``k``, as during teleoperation."""
+
+    def __init__(self, ep: Episode) -> None:
+        self.ep = ep
+
+    def command(self, k: int, _response) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.ep.theta[k, 0], self.ep.omega[k, 0], self.ep.tau_res[k, 0]
 
 
 def _params(ep: Episode, path) -> ControllerParams:
@@ -61,32 +73,34 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
     import mujoco
 
     mujoco.mj_forward(scene.model, scene.data)
+    arms = SimArms(scene)
     follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
-    follower.reset(scene.measured_angles()[1:])
+    follower.reset(arms.read()[1:])
     n = ep.n_samples
     theta = np.zeros((n, 8))
     tau_res = np.zeros((n, 8))
-    torque = np.zeros((2, 8))
     leader_qpos = scene.arms[0].qpos
     leader_mimic = scene.arms[0].mimic_qpos
     lifted = False
-    for k in range(n):
-        if stop is not None and stop():
-            return None
+
+    def tick(k, _measured, _torque):
         if video is not None and k % 20 == 0:
             video.add(scene.data)
-        follower.observe(scene.measured_angles()[1:])
-        theta[k] = follower.theta[0]
-        torque[1] = follower.control(
-            ep.theta[k, 0][None], ep.omega[k, 0][None], ep.tau_res[k, 0][None]
-        )[0]
-        tau_res[k] = follower.tau_res[0]
+        theta[k], tau_res[k] = follower.theta[0], follower.tau_res[0]
         scene.data.qpos[leader_qpos] = ep.theta[k, 0]  # kinematic playback of the leader
         scene.data.qpos[leader_mimic] = ep.theta[k, 0, spec.GRIPPER]
         scene.data.qvel[scene.arms[0].dof] = 0.0
-        scene.step(torque)
+
+    def after(k):
+        nonlocal lifted
         if k % 10 == 0:
             lifted = lifted or scene.lifted()
+
+    run = drive_follower(
+        arms, follower, RecordedCommand(ep), n, stop=stop, on_tick=tick, after_write=after
+    )
+    if run.stopped:
+        return None
     lifted = lifted or scene.lifted()
     return compare(ep, path, theta, tau_res, lifted, scene.placed(), follower.safety)
 
@@ -132,19 +146,16 @@ def compare(ep: Episode, path, theta, tau_res, lifted, placed, safety) -> Replay
 # follower starts within START_TOLERANCE_RAD of the recorded start on every joint: the
 # replay's first command must not be a leap.
 START_TOLERANCE_RAD = 0.1
-HOLD_S = 0.5
 
 
 def replay_on_arms(ep: Episode, arms, path="episode", stop=None) -> ReplayResult | None:
     """Replay ``ep`` on the follower of ``arms`` (opened and shut down here); None if
     ``stop()`` became true. The outcome is not observed (``lifted`` None)."""
     from bilateral.dynamixel.backend import DynamixelError
-    from robot_model.timing import CONTROL_PERIOD_S
 
     params = _params(ep, path)
     arms.open()
     follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
-    torque = np.zeros((2, spec.N_JOINTS))
     try:
         start = arms.read()[1]
         off = np.abs(start - ep.theta[0, 1])
@@ -158,29 +169,23 @@ def replay_on_arms(ep: Episode, arms, path="episode", stop=None) -> ReplayResult
         follower.reset(start[None])
         n = ep.n_samples
         theta, tau_res = np.zeros((n, 8)), np.zeros((n, 8))
-        stopped, last = False, n - 1
-        for k in range(n):
-            if stop is not None and stop():
-                stopped, last = True, max(k - 1, 0)
-                break
-            measured = arms.read() if k else start[None].repeat(2, 0)
-            for arm, reason, joints in arms.take_faults():
-                if arm == 1:
-                    follower.safety.trip(0, reason, k, joints)
-            follower.observe(measured[1:])
-            theta[k] = follower.theta[0]
-            torque[1] = follower.control(
-                ep.theta[k, 0][None], ep.omega[k, 0][None], ep.tau_res[k, 0][None]
-            )[0]
-            tau_res[k] = follower.tau_res[0]
-            arms.write(torque)
+
+        def tick(k, _measured, _torque):
+            theta[k], tau_res[k] = follower.theta[0], follower.tau_res[0]
+
+        run = drive_follower(
+            arms,
+            follower,
+            RecordedCommand(ep),
+            n,
+            stop=stop,
+            first_measured=start[None].repeat(2, 0),
+            on_tick=tick,
+        )
+        stopped = run.stopped
+        last = max(run.last_tick - 1, 0) if stopped else n - 1
         # The end, or a stop: hold the present pose for HOLD_S, then torque off.
-        follower.safety.emergency_stop(last + 1)
-        held = ep.theta[last, 0][None]
-        for _ in range(int(math.ceil(HOLD_S / CONTROL_PERIOD_S))):
-            follower.observe(arms.read()[1:])
-            torque[1] = follower.control(held, np.zeros((1, 8)), np.zeros((1, 8)))[0]
-            arms.write(torque)
+        hold_then_release(arms, follower, ep.theta[last, 0], last + 1)
     finally:
         arms.close()
     if stopped:

@@ -282,9 +282,8 @@ class BilateralSession:
         arms, scene = self.arms, self.scene
         t = arms.time
         theta = arms.read()
-        if not arms.simulated:  # the servos' own trips: communication, hardware error, health
-            for side, reason, joints in arms.take_faults():
-                self.controller.safety.trip(side, reason, self.tick_index, joints)
+        for side, reason, joints in arms.take_faults():  # communication, hardware error, health
+            self.controller.safety.trip(side, reason, self.tick_index, joints)
         self.tau = self.bilateral.step(theta) if self.link is None else self._exchange(theta)
         if operator is not None:
             if scene is None:

@@ -20,15 +20,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bilateral.link import FOLLOWER, POLICY, BusError
+from bilateral.drive import drive_follower
+from bilateral.link import FOLLOWER
 from bilateral.recorder import TICKS_PER_FRAME
-from bilateral.session import BUS_ERROR, LINK_TIMEOUT, STALE_COMMAND, Watchdog, WatchedReceiver
+from bilateral.session import Watchdog, WatchedReceiver
 from bilateral.storage import write_json_atomic
 from bilateral.task import START_POSE
-from controllers.hybrid import pack_response, unpack_response
+from controllers.hybrid import pack_response
 from controllers.params import ControllerParams
 from learning.dataset import joint_features
 from learning.follower_rig import follower_rig, perturbed_start
+from learning.policy_source import LinkedCommand, PolicyCommand, link_allows_policy
 from learning.runner import PolicyRunner
 
 
@@ -64,12 +66,13 @@ def run_policy(
     policy to the follower, with the watchdog ``(timeout_ticks, rearm_after, max_age_ticks)``;
     ``image_lowpass_hz`` > 0 low-passes the image features (:class:`PolicyRunner`).
     """
+    from bilateral.arms import SimArms
     from sim.render import Camera
     from sim.scene import Scene
 
     if interpolate and link is not None:
         raise ValueError("interpolate ramps the command in process; it cannot be used over a link")
-    if link is not None and POLICY not in link.allowed[FOLLOWER]:
+    if link is not None and not link_allows_policy(link):
         raise ValueError(
             "the link does not let the policy command the follower: build it for autonomous "
             "mode (bilateral.link_cli.make_link(..., mode='autonomous'))"
@@ -77,7 +80,8 @@ def run_policy(
     params = params or ControllerParams.preset("simulation")
     scene = Scene()
     scene.reset(position, START_POSE, perturbed_start(START_POSE, seed), perturbation_seed=seed)
-    rig = follower_rig(scene.measured_angles(), START_POSE, params)
+    arms = SimArms(scene)
+    rig = follower_rig(arms.read(), START_POSE, params)
     follower, guard = rig.follower, rig.guard
     camera = Camera(scene.model, "policy", 64)
     runner = PolicyRunner(policy, state, image_lowpass_hz=image_lowpass_hz)
@@ -88,64 +92,47 @@ def run_policy(
     raw_features = np.zeros((n_ticks, 24), np.float32)
     frames = np.zeros((steps, 64, 64, 3), np.uint8)
     predictions = np.zeros((steps, 24), np.float32)
-    torque = np.zeros((2, 8))
-    cmd = rig.hold_command()
-    start_theta = cmd[0].copy()
-    max_tau, lifted, step = 0.0, False, 0
-    link_events: list[dict] = []
-    receiver = None
+
+    def observed(k, r, _filtered):
+        raw_features[k] = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
+
+    def acted(step, frame, filtered, prediction):
+        frames[step], features[step], predictions[step] = frame, filtered, prediction
+
+    policy_command = PolicyCommand(
+        runner,
+        rig,
+        lambda out: camera.render(scene.data, out=out),
+        interpolate=interpolate,
+        prediction_hook=prediction_hook,
+        on_observe=observed,
+        on_act=acted,
+    )
+    source = policy_command
     if link is not None:
         receiver = WatchedReceiver(
-            link, FOLLOWER, Watchdog(*(watchdog or (10, None, 25))), pack_response(*cmd)
+            link,
+            FOLLOWER,
+            Watchdog(*(watchdog or (10, None, 25))),
+            pack_response(*policy_command.cmd),
         )
-    for k in range(n_ticks):
-        if stop is not None and stop():
-            follower.safety.emergency_stop(k)  # the follower holds; the run ends here
-            break
-        measured = scene.measured_angles()
-        r = follower.observe(measured[1:])
-        raw_features[k] = joint_features(r.theta[0], r.omega[0], r.tau_res[0])
-        filtered = runner.observe(r.theta[0], r.omega[0], r.tau_res[0])
+        source = LinkedCommand(policy_command, link, receiver, follower)
+    max_tau, lifted = 0.0, False
+
+    def tick_figures(k, _measured, torque):
+        nonlocal max_tau, lifted
         if k % TICKS_PER_FRAME == 0:
-            camera.render(scene.data, out=frames[step])
-            features[step] = filtered
-            pred = runner.act(frames[step])
-            if prediction_hook is not None:
-                pred = prediction_hook(step, pred)
-            predictions[step] = pred
-            start_theta = cmd[0]
-            cmd = guard(*unpack_response(pred))
-            step += 1
             lifted = lifted or scene.lifted()
-        if receiver is not None:  # the policy streams its current command every tick
-            try:
-                link.send(POLICY, k, pack_response(*cmd))  # finite: the guard holds NaN
-                event = receiver.poll(k)
-            except BusError as exc:
-                follower.safety.trip(0, BUS_ERROR, k)
-                receiver.tripped, receiver.good, event = True, 0, None
-                if not link_events or link_events[-1].get("error") != str(exc):
-                    link_events.append({"tick": k, "event": BUS_ERROR, "error": str(exc)})
-            if event in (LINK_TIMEOUT, STALE_COMMAND):
-                follower.safety.trip(0, event, k)
-                link_events.append({"tick": k, "event": event, "last_frame_tick": receiver.last_rx})
-            elif event == "rearm" and follower.safety.only_link_trips(0):
-                follower.rearm()
-                link_events.append({"tick": k, "event": "rearmed"})
-            applied = unpack_response(receiver.values)
-        else:
-            applied = cmd
-        theta_cmd = applied[0]
-        if interpolate:
-            u = (k % TICKS_PER_FRAME + 1) / TICKS_PER_FRAME
-            theta_cmd = start_theta + (cmd[0] - start_theta) * u
-        tau = follower.control(theta_cmd[None], applied[1][None], applied[2][None])
-        torque[1] = tau[0]
-        torque[0] = rig.leader.torque(measured[0])
-        max_tau = max(max_tau, float(np.max(np.abs(tau[0]) / params.torque_clip)))
+        max_tau = max(max_tau, float(np.max(np.abs(torque[1]) / params.torque_clip)))
         if video is not None and k % 20 == 0:
             video.add(scene.data)
-        scene.step(torque)
+
+    run = drive_follower(
+        arms, follower, source, n_ticks, rig.leader, stop=stop, on_tick=tick_figures
+    )
+    if run.stopped:
+        follower.safety.emergency_stop(run.last_tick)  # the follower holds; the run ends here
+    k, step = run.last_tick, policy_command.steps
     camera.close()
     lifted = lifted or scene.lifted()
     placed = scene.placed()
@@ -164,7 +151,7 @@ def run_policy(
         },
         "max_torque_over_clip": max_tau,
         "link": (
-            {"stats": link.report(), "events": link_events}
+            {"stats": link.report(), "events": source.events}
             if link is not None
             else {"kind": "in-process"}
         ),

@@ -1,6 +1,6 @@
 """Autonomous mode on the real arms (``bilateral-run --backend dynamixel --camera FILE``).
 
-The loop of :func:`learning.autonomous.run_policy` with the arms behind
+The one loop (:func:`bilateral.drive.drive_follower`) with the arms behind
 :class:`bilateral.dynamixel.backend.DynamixelArms` and the picture from a frame file
 (:mod:`bilateral.frames`): every tick the follower's (theta, omega, tau^res) are filtered;
 every 10 ticks the policy takes them and the newest frame, and its prediction, through the
@@ -15,23 +15,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from bilateral.drive import drive_follower, hold_then_release
 from bilateral.recorder import TICKS_PER_FRAME
-from controllers.hybrid import unpack_response
 from controllers.params import ControllerParams
-from controllers.safety import CAMERA_STALLED
 from learning.follower_rig import GuardedLeaderHold, follower_rig
+from learning.policy_source import PolicyCommand
 from learning.runner import PolicyRunner
-from robot_model import spec
 from robot_model.timing import CONTROL_PERIOD_S
-
-HOLD_S = 0.5
 
 
 def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None) -> dict:
     """One rollout of ``policy`` on ``arms`` (opened and shut down here) with frames from
     ``camera`` (:class:`bilateral.frames.SharedFrameCamera`); the report."""
-    from bilateral.frames import FrameError
-
     params = params or ControllerParams.preset("hardware")
     runner = PolicyRunner(policy, state)
     # The first inference allocates and compiles: seconds on some machines. Done before the
@@ -46,43 +41,18 @@ def run_policy_on_arms(policy, state: dict, arms, camera, stop=None, params=None
         follower, guard = rig.follower, rig.guard
         leader = GuardedLeaderHold(start[0], params)  # holds where it stands, guarded
         runner.reset()
-        frame = np.zeros((64, 64, 3), np.uint8)
-        torque = np.zeros((2, spec.N_JOINTS))
-        cmd = rig.hold_command()
-        step, k, camera_error = 0, 0, None
-        measured = start
-        for k in range(runner.steps * TICKS_PER_FRAME):
-            if stop is not None and stop():
-                break
-            if k:
-                measured = arms.read()
-            for arm, reason, joints in arms.take_faults():
-                if arm == 1:
-                    follower.safety.trip(0, reason, k, joints)
-                else:
-                    leader.trip(reason, k, joints)
-            r = follower.observe(measured[1:])
-            runner.observe(r.theta[0], r.omega[0], r.tau_res[0])  # filtered every tick
-            if k % TICKS_PER_FRAME == 0 and not follower.safety.tripped[0]:
-                try:
-                    camera.read(frame)
-                except FrameError as exc:
-                    camera_error = str(exc)
-                    follower.safety.trip(0, CAMERA_STALLED, k)
-                else:
-                    cmd = guard(*unpack_response(runner.act(frame)))
-                    step += 1
-            tau = follower.control(cmd[0][None], cmd[1][None], cmd[2][None])
-            torque[1] = tau[0]
-            torque[0] = leader.torque(measured[0])
-            arms.write(torque)
-        follower.safety.emergency_stop(k)
-        for _ in range(int(np.ceil(HOLD_S / CONTROL_PERIOD_S))):
-            measured = arms.read()
-            follower.observe(measured[1:])
-            torque[1] = follower.control(cmd[0][None], np.zeros((1, 8)), np.zeros((1, 8)))[0]
-            torque[0] = leader.torque(measured[0])
-            arms.write(torque)
+        source = PolicyCommand(runner, rig, camera.read, act_when_tripped=False)
+        run = drive_follower(
+            arms,
+            follower,
+            source,
+            runner.steps * TICKS_PER_FRAME,
+            leader,
+            stop=stop,
+            first_measured=start,
+        )
+        k, step, camera_error = run.last_tick, source.steps, source.camera_error
+        hold_then_release(arms, follower, source.cmd[0], k, leader)
     finally:
         arms.close()
     return {

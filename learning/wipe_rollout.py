@@ -1,6 +1,6 @@
 """A policy performing the force task: the pad at a height it is not told, 50 Hz policy steps
-on the follower's filtered (theta, omega, tau^res) and the 64 x 64 frame, the same loop as
-:func:`learning.autonomous.run_policy`.
+on the follower's filtered (theta, omega, tau^res) and the 64 x 64 frame, the one loop of
+:func:`bilateral.drive.drive_follower`.
 
 The follower's controller follows from the policy's ``signals`` (learning.chunked.SIGNALS):
 a policy that commands force (``bilateral``) drives the follower through the hybrid law with
@@ -16,11 +16,13 @@ import math
 
 import numpy as np
 
+from bilateral.arms import SimArms
+from bilateral.drive import drive_follower
 from bilateral.recorder import TICKS_PER_FRAME
 from bilateral.tasks.wipe.operator import PARKED_OBJECT_XY, TARGET_FORCE_N
-from controllers.hybrid import unpack_response
 from controllers.params import ControllerParams
 from learning.follower_rig import follower_rig, perturbed_start
+from learning.policy_source import PolicyCommand
 from learning.runner import PolicyRunner
 from robot_model import spec
 
@@ -81,33 +83,27 @@ def run_wipe_policy(
     scene.reset(2.0, start, q0)
     scene.object_qpos[:3] = (*PARKED_OBJECT_XY, scene.config.object_half_size[2])
     mujoco.mj_forward(scene.model, scene.data)
-    rig = follower_rig(scene.measured_angles(), start, params)
-    follower, guard = rig.follower, rig.guard
+    arms = SimArms(scene)
+    rig = follower_rig(arms.read(), start, params)
     camera = Camera(scene.model, "policy", 64)
     runner = PolicyRunner(policy, state)
     steps = rollout_steps(runner.steps, horizon_scale)
     runner.reset()
     ink = InkTracker(scene, pad, 0.5 * TARGET_FORCE_N, offset)
-    frame = np.zeros((64, 64, 3), np.uint8)
-    torque = np.zeros((2, 8))
-    cmd = rig.hold_command()
+    source = PolicyCommand(
+        runner, rig, lambda out: camera.render(scene.data, out=out), commands_force=commands_force
+    )
     tool = []
-    for k in range(steps * TICKS_PER_FRAME):
-        measured = scene.measured_angles()
-        r = follower.observe(measured[1:])
-        runner.observe(r.theta[0], r.omega[0], r.tau_res[0])
-        if k % TICKS_PER_FRAME == 0:
-            camera.render(scene.data, out=frame)
-            cmd = guard(*unpack_response(runner.act(frame)))
-            if not commands_force:
-                cmd = (cmd[0], cmd[1], np.zeros(8))
-        tau = follower.control(cmd[0][None], cmd[1][None], cmd[2][None])
-        torque[1] = tau[0]
-        torque[0] = rig.leader.torque(measured[0])
-        scene.step(torque)
+
+    def figures(_k):
         ink.update()
         tcp = scene.tcp_position(1)
         tool.append((tcp[0], tcp[2]))
+
+    drive_follower(
+        arms, rig.follower, source, steps * TICKS_PER_FRAME, rig.leader, after_write=figures
+    )
+    follower, guard = rig.follower, rig.guard
     camera.close()
     forces = np.array(ink.forces)
     metrics = stroke_metrics(

@@ -110,3 +110,36 @@ def test_a_committed_checkpoint_reproduces_its_committed_rollouts(rollout):
         assert result.report["max_torque_over_clip"] == pytest.approx(
             committed["max_torque_over_clip"], rel=0.2
         )
+
+
+#: Modules that drive the follower from something other than a leader: each goes through
+#: bilateral.drive.drive_follower, none advances the plant itself.
+DRIVEN_BY_THE_ONE_LOOP = [
+    "learning/autonomous.py",
+    "learning/autonomous_hardware.py",
+    "learning/wipe_rollout.py",
+    "bilateral/replay.py",
+]
+
+
+@pytest.mark.parametrize("path", DRIVEN_BY_THE_ONE_LOOP)
+def test_every_follower_rollout_goes_through_the_one_loop(path):
+    tree = ast.parse((ROOT / path).read_text())
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    names = {
+        c.func.attr if isinstance(c.func, ast.Attribute) else getattr(c.func, "id", "")
+        for c in calls
+    }
+    assert "drive_follower" in names
+    # no plant advanced here: neither the scene's step nor an ArmPair's write
+    assert not names & {"step", "write", "control"}, sorted(names & {"step", "write", "control"})
+
+
+def test_both_backends_declare_everything_an_arm_pair_has():
+    from bilateral.arms import ArmPair, SimArms
+    from bilateral.dynamixel.backend import DynamixelArms
+
+    members = {m for m in dir(ArmPair) if not m.startswith("_")} | {"simulated"}
+    for backend in (SimArms, DynamixelArms):
+        missing = sorted(m for m in members if not hasattr(backend, m))
+        assert not missing, f"{backend.__name__} lacks {missing}"

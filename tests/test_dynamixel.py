@@ -300,7 +300,8 @@ def test_a_serial_exception_in_a_tick_still_ends_with_torque_off_everywhere(emul
 
 @pytest.mark.parametrize("emulator", [{"operator": False}], indirect=True)
 def test_a_replay_stopped_midway_holds_for_half_a_second_before_torque_off(emulator, small_dataset):
-    from bilateral.replay import HOLD_S, replay_on_arms
+    from bilateral.drive import HOLD_S
+    from bilateral.replay import replay_on_arms
     from bilateral.storage import list_episodes, read_episode
 
     episode = read_episode(list_episodes(small_dataset / "episodes")[0], images=False)
