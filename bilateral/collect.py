@@ -332,6 +332,9 @@ def main(argv: list[str] | None = None) -> int:
         metavar="CM",
         help="--task wipe: the pad's heights [cm], each -1..5 (default 0 1 2 3 4)",
     )
+    from bilateral.tasks.cli import add_points_argument
+
+    add_points_argument(parser)
     parser.add_argument(
         "--rest-s",
         type=float,
@@ -397,6 +400,8 @@ def main(argv: list[str] | None = None) -> int:
         return _main_task(args, parser)
     if args.heights is not None or args.rest_s is not None or args.park_rise_cm is not None:
         parser.error("--heights, --rest-s and --park-rise-cm are for --task wipe")
+    if args.points is not None:
+        parser.error("--points: not for --task pick-place (its grid is --positions)")
     if args.positions is None:
         args.positions = [0.0, 1.0, 2.0, 3.0, 4.0]
     try:
@@ -464,25 +469,18 @@ def _main_task(args, parser) -> int:
     """``bilateral-collect --task NAME`` for a task other than pick-and-place
     (bilateral.tasks): the simulated operator at each point of the task's grid."""
     from bilateral.signals import graceful_stop
-    from bilateral.tasks import TaskError, get_task
+    from bilateral.tasks import get_task
+    from bilateral.tasks.cli import task_points_and_options
 
     task = get_task(args.task)
-    given = [flag for flag, on in (("--positions", args.positions is not None),
-                                   ("--videos", args.videos),
-                                   ("--flow-through", bool(args.flow_through)),
-                                   ("--detour-probability", args.detour_probability != 0.0),
-                                   ("--link", args.link != "local"),
-                                   ("--backend", args.backend != "sim")) if on]  # fmt: skip
-    if given:
-        parser.error(
-            f"{', '.join(given)}: not for --task {task.name} (its grid is {task.grid_flag})"
-        )
-    points = task.collect_grid if args.heights is None else tuple(args.heights)
-    try:
-        for point in points:
-            task.check_point(point)
-    except TaskError as exc:
-        parser.error(f"{task.grid_flag}: {exc}")
+    points, options = task_points_and_options(
+        parser, args, task, "collect",
+        refused=(("--videos", args.videos),
+                 ("--flow-through", bool(args.flow_through)),
+                 ("--detour-probability", args.detour_probability != 0.0),
+                 ("--link", args.link != "local"),
+                 ("--backend", args.backend != "sim")),
+    )  # fmt: skip
     if not 1 <= args.per_position <= MAX_PER_POSITION:
         parser.error(f"--per-position must be between 1 and {MAX_PER_POSITION}")
     if not 0 <= args.val_per_position <= args.per_position:
@@ -491,8 +489,6 @@ def _main_task(args, parser) -> int:
         parser.error(f"--seed {args.seed}: expected >= 0")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} exists and is not a directory")
-    options = {k: v for k, v in (("rest_s", args.rest_s), ("park_rise_cm", args.park_rise_cm))
-               if v is not None}  # fmt: skip
     collect_task = task.resolve("collect")
     try:
         with graceful_stop() as stop:
@@ -501,7 +497,7 @@ def _main_task(args, parser) -> int:
     except (CollectorBusy, OSError, ValueError) as exc:
         print(f"bilateral-collect: error: {exc}", file=sys.stderr)
         return 2
-    done = sum(cell["success"] for cell in summary["by_height"].values())
+    done = sum(bool(row.get("success")) for row in summary["episodes"])
     print(f"{len(summary['episodes'])} episodes ({done} succeeded) in {args.out / 'episodes'}")
     if stop():
         print(f"stopped by {stop.signal_name}: finished episodes are intact", file=sys.stderr)

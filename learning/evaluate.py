@@ -410,6 +410,9 @@ def main(argv: list[str] | None = None) -> int:
         help="rollout length as a multiple of the checkpoint's padded demonstration length, "
         "rounded up to a 50 Hz step (default 1, as Table I's evaluation; 0.1..10)",
     )
+    from bilateral.tasks.cli import add_points_argument
+
+    add_points_argument(parser)
     parser.add_argument("--force", action="store_true", help="overwrite an existing OUT table")
     parser.add_argument(
         "--interpolate",
@@ -431,6 +434,8 @@ def main(argv: list[str] | None = None) -> int:
         return _main_task(args, parser)
     if args.heights is not None or args.stiffness is not None or args.horizon_scale != 1.0:
         parser.error("--heights, --stiffness and --horizon-scale are for --task wipe")
+    if args.points is not None:
+        parser.error("--points: not for --task pick-place (its grid is --positions)")
     if args.positions is None:
         args.positions = list(GRID_POSITIONS)
     check_rollout_arguments(parser, args, args.out / "success.json")
@@ -480,29 +485,19 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
     one policy over the task's grid, its own evaluation function."""
 
     from bilateral.signals import graceful_stop
-    from bilateral.tasks import TaskError, get_task
+    from bilateral.tasks import get_task
+    from bilateral.tasks.cli import task_points_and_options
     from learning.checkpoint import CheckpointError
 
     task = get_task(args.task)
-    given = [flag for flag, on in (("--positions", args.positions is not None),
-                                   ("--interpolate", args.interpolate),
-                                   ("--image-lowpass-hz", args.image_lowpass_hz != 0.0),
-                                   ("--link", args.link != "local")) if on]  # fmt: skip
-    if given:
-        parser.error(
-            f"{', '.join(given)}: not for --task {task.name} (its grid is {task.grid_flag})"
-        )
     if len(args.policy) != 1:
         parser.error(f"--task {task.name}: one --policy per --out")
-    points = task.eval_grid if args.heights is None else tuple(args.heights)
-    try:
-        for point in points:
-            task.check_point(point)
-    except TaskError as exc:
-        parser.error(f"{task.grid_flag}: {exc}")
-    from bilateral.tasks.wipe import check_wipe_options
-
-    check_wipe_options(parser, args.stiffness, args.horizon_scale)
+    points, options = task_points_and_options(
+        parser, args, task, "eval",
+        refused=(("--interpolate", args.interpolate),
+                 ("--image-lowpass-hz", args.image_lowpass_hz != 0.0),
+                 ("--link", args.link != "local")),
+    )  # fmt: skip
     args.positions = []
     check_rollout_arguments(parser, args, args.out / "success.json")
     evaluate_task = task.resolve("evaluate")
@@ -510,7 +505,7 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
         with graceful_stop() as stop:
             report = evaluate_task(
                 args.policy[0],
-                tuple(round(p * 0.01, 6) for p in points),
+                points,
                 args.trials,
                 args.out,
                 args.workers,
@@ -518,8 +513,7 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
                 progress=not args.no_progress,
                 resume=args.resume,
                 stop=stop,
-                stiffness=args.stiffness,
-                horizon_scale=args.horizon_scale,
+                **options,
             )
     except (CheckpointError, OSError, ValueError) as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)

@@ -67,6 +67,12 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish a rollout
 
 
+def evaluate_heights_cm(policy: Path, heights_cm, *args, **kwargs) -> dict:
+    """:func:`evaluate_wipe` with the heights in cm (the ``--task wipe`` grid of the command
+    lines)."""
+    return evaluate_wipe(policy, tuple(round(h * 0.01, 6) for h in heights_cm), *args, **kwargs)
+
+
 def evaluate_wipe(
     policy: Path,
     heights_m=EVAL_HEIGHTS,

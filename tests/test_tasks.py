@@ -20,9 +20,9 @@ def test_the_built_in_tasks_and_their_grids():
     assert [wipe.rollout_seed(s, -0.5, 0) for s in (0, 1)] == [50_000, 70_000]
     assert wipe.rollout_seed(0, 4.5, 4) == 51_004 and wipe.rollout_seed(0, -1.0, 0) == 49_900
     from learning.evaluate import evaluate
-    from learning.wipe_eval import evaluate_wipe
+    from learning.wipe_eval import evaluate_heights_cm
 
-    assert pick.resolve("evaluate") is evaluate and wipe.resolve("evaluate") is evaluate_wipe
+    assert pick.resolve("evaluate") is evaluate and wipe.resolve("evaluate") is evaluate_heights_cm
     with pytest.raises(TaskError, match="pad height 0.06 m: expected -0.01..0.05 m"):
         wipe.check_point(6.0)
     with pytest.raises(TaskError, match="position"):

@@ -9,13 +9,15 @@ when used, as entry points are: a task's policy rollout lives in ``learning`` (a
 layer), its operator and scene additions here and in ``sim``.
 
 Adding a task: a module (or folder) that builds one :class:`Task` and one
-:func:`register_task` call in it, imported from :data:`BUILTIN`'s list or by the user before
-the command runs (docs/tasks.md).
+:func:`register_task` call in it, named in :data:`BUILTIN` or, outside this repository, in the
+environment variable ``BILATERAL_TASKS`` (docs/tasks.md; docs/examples/reach_task.py is a
+worked one).
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -45,8 +47,18 @@ class Task:
     #: ``"module:function"``: collect(out, points, per_point, val_per_point, seed, progress,
     #: stop) -> summary dict (points in grid_unit).
     collect: str
-    #: ``"module:function"``: the policy's evaluation (see learning.task_eval).
+    #: ``"module:function"``: evaluate(policy, points, trials, out, workers, seed, progress,
+    #: resume, stop, **options) -> report with ``success_rate``; writes out/success.json and
+    #: out/success.md (points in grid_unit).
     evaluate: str
+    #: The task-specific options of the command lines it takes, as argparse destinations
+    #: (the wipe's ``stiffness``, ``rest_s``, ...): passed to ``collect`` / ``evaluate`` as
+    #: keywords; another task's option on the command line is refused (exit code 2).
+    collect_options: tuple[str, ...] = ()
+    eval_options: tuple[str, ...] = ()
+    #: check_options(parser, args) validates the task's options (``parser.error`` on bad
+    #: ones); None: nothing to check.
+    check_options: Callable | None = None
 
     def resolve(self, which: str) -> Callable:
         """The function ``collect`` or ``evaluate`` names, imported now."""
@@ -61,6 +73,8 @@ class Task:
 _TASKS: dict[str, Task] = {}
 #: The tasks this package defines (imported on first lookup).
 BUILTIN = ("bilateral.tasks.pick_place", "bilateral.tasks.wipe")
+#: Environment variable naming more task modules, comma-separated (imported on first lookup).
+TASKS_ENV = "BILATERAL_TASKS"
 
 
 def register_task(task: Task) -> Task:
@@ -80,6 +94,11 @@ def register_task(task: Task) -> Task:
 def _load_builtin() -> None:
     for module in BUILTIN:
         importlib.import_module(module)
+    for module in filter(None, (m.strip() for m in os.environ.get(TASKS_ENV, "").split(","))):
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise TaskError(f"{TASKS_ENV}: cannot import task module {module!r} ({exc})") from exc
 
 
 def task_names() -> tuple[str, ...]:

@@ -45,6 +45,11 @@ WIPE = register_task(
             seed, height_index(cm / 100.0), trial
         ),
         collect="bilateral.tasks.wipe.collect:collect_heights_cm",
-        evaluate="learning.wipe_eval:evaluate_wipe",
+        evaluate="learning.wipe_eval:evaluate_heights_cm",
+        collect_options=("rest_s", "park_rise_cm"),
+        eval_options=("stiffness", "horizon_scale"),
+        check_options=lambda parser, args: check_wipe_options(
+            parser, getattr(args, "stiffness", None), getattr(args, "horizon_scale", 1.0)
+        ),
     )
 )
