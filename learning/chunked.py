@@ -47,7 +47,7 @@ IMAGE_ENTRIES = ("tokens", "first")
 #: in, theta and omega out: force seen but not commanded).
 SIGNALS = ("bilateral", "position", "force-input")
 FORCE = slice(16, 24)  # tau^res in the 24 features (controllers.hybrid.pack_response)
-CHUNKED_PRESETS = ("cpu", "table", "gpu", "smoke")
+CHUNKED_PRESETS = ("cpu", "table", "wipe", "gpu", "smoke")
 
 
 @dataclass(frozen=True)
@@ -181,6 +181,10 @@ def chunked_preset(name: str, encoder: str = "mlp", each_layer_input: bool = Tru
     - ``cpu``: the demo's, 10 epochs x 20,000 samples (about 2 min for CNN+MLP on 2 cores);
     - ``table``: Table I's scale, 20 epochs x 20,000 (about 4 min CNN+MLP, 8 min spatial
       softmax on 2 cores, the 10-minute goal's margin against the machine's +-40 %);
+    - ``wipe``: the force task's recipe (results/wipe_contact, rounds 3 and 6): ``table``
+      with every second epoch's weights kept (``keep_every = 2``, for the closed-loop choice
+      ``bilateral-select --task wipe`` among epochs 12-20) and temporal ensembling at
+      m = 0.1 (the blend of the covering chunks steadies the approach to the pad);
     - ``gpu``: wider and deeper, 40 epochs x 50,000 at batch 256;
     - ``smoke``: for tests.
 
@@ -188,10 +192,13 @@ def chunked_preset(name: str, encoder: str = "mlp", each_layer_input: bool = Tru
     not the convolutions, carries the model, and the narrower CNN is 1.3x the samples/s.
     ``each_layer_input`` False gives ``image_entry = "first"``."""
     entry = "tokens" if each_layer_input else "first"
-    if name in ("cpu", "table"):
+    if name in ("cpu", "table", "wipe"):
         model = ChunkedConfig(mlp_channels=(8, 16, 16), ss_channels=(8, 8, 8, 16))
         epochs = 10 if name == "cpu" else 20
         train = ChunkedTrainConfig(epochs=epochs, batch_size=64, samples_per_epoch=20000)
+        if name == "wipe":
+            model = replace(model, ensemble_decay=0.1)
+            train = replace(train, keep_every=2)
     elif name == "gpu":
         model = ChunkedConfig(d_model=256, encoder_layers=4, decoder_layers=2, feedforward=1024)
         train = ChunkedTrainConfig(epochs=40, batch_size=256, samples_per_epoch=50000)

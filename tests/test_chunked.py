@@ -441,3 +441,13 @@ def test_the_committed_chunked_checkpoint_reproduces_its_committed_rollouts(roll
     result = run_policy(policy, state, committed["position"], committed["seed"])
     assert result.lifted == committed["lifted"]
     assert result.placed == committed["placed"]
+
+
+def test_the_wipe_preset_is_the_table_preset_with_the_force_tasks_recipe():
+    from dataclasses import asdict
+
+    table, wipe = chunked_preset("table"), chunked_preset("wipe")
+    assert (wipe.model.ensemble_decay, wipe.train.keep_every) == (0.1, 2)
+    differ = {k for k, v in asdict(wipe.model).items() if asdict(table.model)[k] != v}
+    differ |= {k for k, v in asdict(wipe.train).items() if asdict(table.train)[k] != v}
+    assert differ == {"ensemble_decay", "keep_every"}

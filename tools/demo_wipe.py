@@ -22,13 +22,16 @@ from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The recipe's policy configurations (the ``table`` preset of the chunked family).
+#: The policies' signals (learning.chunked.SIGNALS), one configuration each; the sizes are
+#: the ``wipe`` preset's (the recipe of results/wipe_contact).
 CONFIGS = ROOT / "results" / "wipe" / "configs"
-#: The three training seeds of the recipe, measured (the rows the demo prints beside its own):
-#: their best.pt (what the demo evaluates) and the checkpoint chosen in closed loop.
+#: The recipe's three training seeds, measured (the rows the demo prints beside its own):
+#: best.pt at ACT's m = 0.01 (round 3, reading A), and the recipe, the closed-loop choice at
+#: m = 0.1 (round 6, reading C). The demo itself evaluates best.pt at m = 0.1, the closed-loop
+#: choice's validation rollouts left out for time.
 MEASURED = {
-    "best.pt": ROOT / "results" / "wipe_contact" / "eval3",
-    "closed-loop choice": ROOT / "results" / "wipe_contact" / "eval3c",
+    "best.pt, m 0.01": ROOT / "results" / "wipe_contact" / "eval3",
+    "the recipe": ROOT / "results" / "wipe_contact" / "eval6",
 }
 
 
@@ -43,7 +46,7 @@ class WipeDemo:
     #: its start, resting 0.4 s (parking above it failed: results/wipe_contact, round 4).
     park_rise_m: float = 0.0
     rest_s: float = 0.4
-    preset: str = "table"
+    preset: str = "wipe"
     epochs: int | None = None  # the preset's
     trials: int = 2
     eval_heights_cm: tuple[float, ...] | None = None  # the 11 evaluation heights
