@@ -23,10 +23,10 @@ HEADLINE = {
     "results/ss800/models/ss-w-s4-e800.pt",
     "results/ss800_fresh/models/ss-w-s5-e800.pt",
     "results/ss800_fresh/models/ss-w-s6-e800.pt",
-    # the force task's recipe: its three training seeds' chosen checkpoints (results/wipe_contact)
-    "results/wipe_contact/models/r3-bilateral-s0.pt",
-    "results/wipe_contact/models/r3-bilateral-s1.pt",
-    "results/wipe_contact/models/r3-bilateral-s2.pt",
+    # the force task's recipe: its three seeds' chosen epochs at m = 0.1 (results/wipe_contact)
+    "results/wipe_contact/models/recipe-bilateral-s0.pt",
+    "results/wipe_contact/models/recipe-bilateral-s1.pt",
+    "results/wipe_contact/models/recipe-bilateral-s2.pt",
 }
 
 

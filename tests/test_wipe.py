@@ -337,7 +337,7 @@ def test_the_wipe_evaluation_refuses_to_resume_with_other_settings(tmp_path, cap
     from robot_model.seeds import wipe_trial_seed
     from sim.wipe import height_index
 
-    policy = Path(__file__).parents[1] / "results/wipe_contact/models/r3-bilateral-s1.pt"
+    policy = Path(__file__).parents[1] / "results/wipe_contact/models/recipe-bilateral-s1.pt"
     assert height_index(-0.005) == 0 and height_index(-0.01) == -1 and height_index(0.05) == 11
     assert wipe_trial_seed(0, height_index(0.05), 2) == 51_102  # the records' evaluation seeds
     assert wipe_trial_seed(1, height_index(-0.01), 0) == 69_900  # the validation's
@@ -373,16 +373,17 @@ def test_the_wipe_evaluation_refuses_to_resume_with_other_settings(tmp_path, cap
 
 
 def test_bilateral_eval_task_wipe_gives_the_recorded_rows(tmp_path):
-    """The committed checkpoint, rolled out through bilateral-eval --task wipe, gives the rows
-    results/wipe_contact/eval3/bilateral-s1 recorded with the research tool before the task
-    seam: rollout for rollout (two rollouts in one worker: the policy loaded once)."""
+    """The committed recipe checkpoint, rolled out through bilateral-eval --task wipe, gives the
+    rows results/wipe_contact/eval6/bilateral-s1 recorded before the one follower loop
+    (bilateral.drive): rollout for rollout (two rollouts in one worker: the policy loaded
+    once)."""
     import json
 
     from learning.evaluate import main as evaluate
 
     root = Path(__file__).parents[1] / "results/wipe_contact"
-    recorded = json.loads((root / "eval3/bilateral-s1/success.json").read_text())["rollouts"]
-    args = ["--task", "wipe", "--policy", str(root / "models/r3-bilateral-s1.pt"), "--out",
+    recorded = json.loads((root / "eval6/bilateral-s1/success.json").read_text())["rollouts"]
+    args = ["--task", "wipe", "--policy", str(root / "models/recipe-bilateral-s1.pt"), "--out",
             str(tmp_path / "eval"), "--trials", "1", "--heights", "0", "4.5",
             "--horizon-scale", "1.5", "--no-progress"]  # fmt: skip
     assert evaluate(args) == 0
@@ -390,7 +391,7 @@ def test_bilateral_eval_task_wipe_gives_the_recorded_rows(tmp_path):
     assert [r["seed"] for r in rows] == [50_100, 51_000]
     for row in rows:
         assert row == next(r for r in recorded if r["seed"] == row["seed"])
-    assert "| r3-bilateral-s1.pt (eval) |" in (tmp_path / "eval" / "success.md").read_text()
+    assert "| recipe-bilateral-s1.pt (eval) |" in (tmp_path / "eval" / "success.md").read_text()
 
 
 def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
@@ -449,7 +450,7 @@ def test_bilateral_select_task_wipe_validates_at_the_validation_seeds(tmp_path, 
 
     from learning.selection import main as select
 
-    committed = Path(__file__).parents[1] / "results/wipe_contact/models/r3-bilateral-s1.pt"
+    committed = Path(__file__).parents[1] / "results/wipe_contact/models/recipe-bilateral-s1.pt"
     a, b = tmp_path / "a.pt", tmp_path / "b.pt"
     shutil.copy(committed, a)
     shutil.copy(committed, b)
@@ -500,8 +501,8 @@ def test_bilateral_run_task_wipe_is_one_rollout_of_the_evaluation(tmp_path, caps
     from learning.autonomous import main as run
 
     root = Path(__file__).parents[1] / "results/wipe_contact"
-    recorded = json.loads((root / "eval3/bilateral-s1/success.json").read_text())["rollouts"]
-    args = ["--task", "wipe", "--policy", str(root / "models/r3-bilateral-s1.pt")]
+    recorded = json.loads((root / "eval6/bilateral-s1/success.json").read_text())["rollouts"]
+    args = ["--task", "wipe", "--policy", str(root / "models/recipe-bilateral-s1.pt")]
     report = tmp_path / "run.json"
     assert run([*args, "--height", "4.5", "--seed", "51000", "--horizon-scale", "1.5",
                 "--json", str(report)]) == 0  # fmt: skip
