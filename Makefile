@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 # `make test TEST_WORKERS=0` runs the suite in this process alone.
 TEST_WORKERS ?= 2
 
-.PHONY: demo demo-wipe test lint format bench setup clean
+.PHONY: demo demo-wipe test test-research lint format bench setup clean
 
 setup:
 	@./tools/setup_env.sh
@@ -17,8 +17,13 @@ demo: setup
 demo-wipe: setup
 	$(PY) tools/demo_wipe.py --out runs
 
+# The product's tests; `make test-research` runs those of the research apparatus
+# (tools/research, tools/bench: marker `research`). CI (.ci/run) runs both.
 test: setup
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 -m "not research"
+
+test-research: setup
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 -m research
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -1,10 +1,13 @@
 """``bilateral-replay``: replay a recorded run and say whether the replay matched it.
 
-The object is placed as recorded; the recorded leader response (theta, omega, tau^res) commands
-the follower's controller tick by tick, exactly as the leader did during teleoperation; the
-leader itself is played back kinematically (it touches nothing). The replay is then compared
-with the recording: RMS difference of the follower's angles and of tau^res per joint, and
-whether the outcome (lifted, placed) was reproduced. No peer's replay makes this check.
+The episode's task (its ``task`` attribute; bilateral.tasks) sets the scene up as recorded:
+pick-and-place places the object at its recorded pose, the wipe puts the pad at its recorded
+height and place. The recorded leader response (theta, omega, tau^res) commands the
+follower's controller tick by tick through the one follower loop (bilateral.drive), exactly as
+the leader did during teleoperation; the leader itself is played back kinematically (it
+touches nothing). The replay is then compared with the recording: RMS difference of the
+follower's angles and of tau^res per joint, and whether the task's outcome (lifted and placed;
+wiped) was reproduced. No peer's replay makes this check.
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ from robot_model.dynamics import ArmDynamics
 class ReplayResult:
     theta: np.ndarray  # (N, 8) replayed follower angles
     tau_res: np.ndarray  # (N, 8)
-    lifted: bool
-    placed: bool
+    lifted: bool | None  # pick-and-place's outcome (None: not observed, or another task)
+    placed: bool | None
     report: dict
 
 
@@ -57,22 +60,32 @@ def _params(ep: Episode, path) -> ControllerParams:
         raise EpisodeError(path, "controller_params", str(exc)) from None
 
 
-def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult | None:
-    """Replay ``ep`` in a fresh scene (see module docstring); None if ``stop()`` became true."""
-    from sim.scene import PositionError, Scene
+def episode_task(ep: Episode, path="episode", expected: str | None = None):
+    """The task an episode was recorded for (its ``task`` attribute; pick-and-place without
+    one), as bilateral.tasks has it; EpisodeError if it is unknown, has no replay, or is not
+    ``expected``."""
+    from bilateral.tasks import TaskError, get_task
 
-    params = _params(ep, path)
-    scene = Scene()
+    name = str(ep.attrs.get("task", "pick-place"))
+    if expected is not None and name != expected:
+        raise EpisodeError(path, "task", f"recorded for --task {name}, not {expected}")
     try:
-        position = float(ep.attrs["object_position"])
-        scene.reset(position, ep.theta[0, 0], ep.theta[0, 1])
-    except PositionError as exc:
-        raise EpisodeError(path, "object_position", str(exc)) from None
-    # Place the object exactly as recorded (perturbation included).
-    scene.object_qpos[:] = ep.object_pose[0]
-    import mujoco
+        task = get_task(name)
+    except TaskError as exc:
+        raise EpisodeError(path, "task", str(exc)) from None
+    if task.replay is None:
+        raise EpisodeError(path, "task", f"task {name!r} has no replay (bilateral.tasks.Task)")
+    return task
 
-    mujoco.mj_forward(scene.model, scene.data)
+
+def replay(
+    ep: Episode, path="episode", video=None, stop=None, task: str | None = None
+) -> ReplayResult | None:
+    """Replay ``ep`` in a fresh scene of its task (see module docstring; ``task`` given: the
+    episode must be of that task); None if ``stop()`` became true."""
+    params = _params(ep, path)
+    world = episode_task(ep, path, task).resolve("replay")(ep, path)
+    scene = world.scene
     arms = SimArms(scene)
     follower = HybridController(params, n_arms=1, dynamics=[ArmDynamics()])
     follower.reset(arms.read()[1:])
@@ -81,7 +94,6 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
     tau_res = np.zeros((n, 8))
     leader_qpos = scene.arms[0].qpos
     leader_mimic = scene.arms[0].mimic_qpos
-    lifted = False
 
     def tick(k, _measured, _torque):
         if video is not None and k % 20 == 0:
@@ -91,33 +103,28 @@ def replay(ep: Episode, path="episode", video=None, stop=None) -> ReplayResult |
         scene.data.qpos[leader_mimic] = ep.theta[k, 0, spec.GRIPPER]
         scene.data.qvel[scene.arms[0].dof] = 0.0
 
-    def after(k):
-        nonlocal lifted
-        if k % 10 == 0:
-            lifted = lifted or scene.lifted()
-
-    run = drive_follower(
-        arms, follower, RecordedCommand(ep), n, stop=stop, on_tick=tick, after_write=after
-    )
+    run = drive_follower(arms, follower, RecordedCommand(ep), n, stop=stop, on_tick=tick,
+                         after_write=world.after_write)  # fmt: skip
     if run.stopped:
         return None
-    lifted = lifted or scene.lifted()
-    return compare(ep, path, theta, tau_res, lifted, scene.placed(), follower.safety)
+    return compare(ep, path, theta, tau_res, world.outcome(), follower.safety, world.recorded)
 
 
-def compare(ep: Episode, path, theta, tau_res, lifted, placed, safety) -> ReplayResult:
-    """The replay's figures against the recording (``lifted``/``placed`` None: not observed,
-    the real arms)."""
+def compare(ep: Episode, path, theta, tau_res, replayed, safety, recorded=None) -> ReplayResult:
+    """The replay's figures against the recording. ``replayed``: the replay's outcome (a dict
+    of its task's, e.g. lifted and placed), None when nothing observed it (the real arms);
+    ``recorded``: the recording's (default: pick-and-place's lifted and placed)."""
     n = ep.n_samples
     d_theta = np.sqrt(np.mean((theta - ep.theta[:, 1]) ** 2, axis=0))
     d_tau = np.sqrt(np.mean((tau_res - ep.tau_res[:, 1]) ** 2, axis=0))
     # An episode of the real arms (bilateral.collect_hardware) records no outcome: the
     # comparison is then of the signals alone.
     known = bool(ep.attrs.get("outcome_known", True))
-    recorded = {
-        "lifted": bool(ep.attrs.get("success_lifted")),
-        "placed": bool(ep.attrs.get("success_placed")),
-    }
+    if recorded is None:
+        recorded = {
+            "lifted": bool(ep.attrs.get("success_lifted")),
+            "placed": bool(ep.attrs.get("success_placed")),
+        }
     controlled = [j for j in range(8) if j != spec.LOCKED_JOINT]
     report = {
         "episode": str(path),
@@ -127,18 +134,15 @@ def compare(ep: Episode, path, theta, tau_res, lifted, placed, safety) -> Replay
         "max_rms_theta_diff_rad": float(d_theta[controlled].max()),
         "max_rms_tau_res_diff_Nm": float(d_tau[controlled].max()),
         "recorded": recorded if known else None,
-        "replayed": None if lifted is None else {"lifted": bool(lifted), "placed": bool(placed)},
-        "outcome_reproduced": (
-            recorded == {"lifted": bool(lifted), "placed": bool(placed)}
-            if known and lifted is not None
-            else None
-        ),
+        "replayed": replayed,
+        "outcome_reproduced": recorded == replayed if known and replayed is not None else None,
         "safety": {
             "counts": dict(safety.counts),
             "events": [e.as_dict() for e in safety.events],
         },
     }
-    return ReplayResult(theta, tau_res, lifted, placed, report)
+    replayed = replayed or {}
+    return ReplayResult(theta, tau_res, replayed.get("lifted"), replayed.get("placed"), report)
 
 
 # --- on the real arms (``--backend dynamixel``): the recorded leader response drives the real
@@ -192,7 +196,7 @@ def replay_on_arms(ep: Episode, arms, path="episode", stop=None) -> ReplayResult
         return None
     if not np.all(np.isfinite(theta)):
         raise EpisodeError(path, "theta", "the replay read non-finite angles")
-    return compare(ep, path, theta, tau_res, None, None, follower.safety)
+    return compare(ep, path, theta, tau_res, None, follower.safety)
 
 
 def plot_replay(ep: Episode, result: ReplayResult, path: Path) -> None:
@@ -244,6 +248,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", type=Path, help="PNG overlaying recorded and replayed signals")
     parser.add_argument("--json", type=Path, help="JSON with the comparison figures")
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from bilateral.tasks import task_names
+
+    parser.add_argument(
+        "--task",
+        choices=task_names(),
+        help="the task the episode must be of (default: the one it records; pick-and-place "
+        "for an episode without one)",
+    )
     from bilateral.dynamixel.options import add_backend_arguments
 
     add_backend_arguments(parser)
@@ -259,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         _check_output(parser, out, args.force)
     try:
         ep = read_episode(args.episode)
+        episode_task(ep, args.episode, args.task)
         video = None
         if args.video is not None:
             from bilateral.video import EpisodeVideo
@@ -268,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
 
         with graceful_stop() as stop:
             if config is None:
-                result = replay(ep, args.episode, video, stop)
+                result = replay(ep, args.episode, video, stop, args.task)
             else:
                 from bilateral.dynamixel.backend import DynamixelArms
 

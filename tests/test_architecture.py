@@ -143,3 +143,22 @@ def test_both_backends_declare_everything_an_arm_pair_has():
     for backend in (SimArms, DynamixelArms):
         missing = sorted(m for m in members if not hasattr(backend, m))
         assert not missing, f"{backend.__name__} lacks {missing}"
+
+
+def test_the_tests_of_the_research_apparatus_are_marked_so_make_test_leaves_them_to_ci():
+    """A test module importing tools.research or tools.bench at its top carries the marker
+    ``research`` (make test-research; .ci/run runs both)."""
+    unmarked = []
+    for path in sorted((ROOT / "tests").glob("test_*.py")):
+        text = path.read_text()
+        tree = ast.parse(text)
+        research = any(
+            isinstance(n, ast.ImportFrom)
+            and (n.module or "").startswith(("tools.research", "tools.bench"))
+            for n in tree.body
+        )
+        if research and "pytestmark = pytest.mark.research" not in text:
+            unmarked.append(path.name)
+    assert not unmarked
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "make test\n" in ci and "make test-research" in ci

@@ -10,6 +10,8 @@ import pytest
 
 from tools.bench.bench_output import write_result
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 # Each benchmark with the cheapest arguments it accepts; bench_train's data need not exist,
 # since the check comes before anything is loaded.
 BENCHMARKS = [

@@ -14,6 +14,8 @@ from learning.config import Config, preset
 from learning.dataset import build_training_set
 from learning.train import Trainer
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "research" / "checkpoint_study.py"
 
 

@@ -6,6 +6,8 @@ import pytest
 from tools.research.experiment import ExperimentError
 from tools.research.experiment.studies import STUDIES, load_study
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 
 def test_table1_is_the_papers_four_models():
     table = {v.name: (v.encoder, v.each) for v in STUDIES["table1"]}

@@ -8,6 +8,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
 
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "research" / "failure_classes.py"
 #: Shoulder and elbow [rad] with the tool point 0.70 m (upright) and 0.006 m above the table.

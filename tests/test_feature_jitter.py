@@ -11,6 +11,8 @@ from learning.config import preset
 from learning.models import Policy
 from tools.research.feature_jitter import main, step_jumps
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 
 def test_a_still_image_gives_no_jump_and_a_moving_spot_does():
     torch.manual_seed(0)  # an untrained encoder: unseeded, its softmax can be too flat to move

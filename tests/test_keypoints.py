@@ -15,6 +15,8 @@ from learning.models import Policy
 from learning.train import Trainer
 from tools.research.keypoints import KEYPOINTS, encode_keypoints, keypoint_table, main
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 
 def test_the_table_tells_an_object_keypoint_from_an_arm_keypoint():
     """Keypoint 0 sits on the object (its first-frame x moves 0.1 per grid unit, then it stays);

@@ -849,6 +849,7 @@ def test_image_frames_is_checked_and_old_checkpoints_resume(data, tmp_path):
         Trainer(first, data, tmp_path, torch.device("cpu"), resume=True)
 
 
+@pytest.mark.research
 def test_image_reliance_conditions(smoke_run, tmp_path):
     """tools/research/image_reliance.py on real demonstrations (validation at 0 and 4): the copy
     baseline is the follower's angle against the leader's next one; a live policy's loss moves
@@ -894,6 +895,7 @@ def test_image_reliance_conditions(smoke_run, tmp_path):
     assert out.read_text() == "{}"
 
 
+@pytest.mark.research
 def test_object_ratio_reads_the_objects_place(smoke_run, tmp_path):
     """The object ratio (theta_0's error with another position's first frame held over that
     with the own first frame held, 1-3 s) is 1 exactly for a policy whose image features are

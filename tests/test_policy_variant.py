@@ -2,11 +2,14 @@
 
 import hashlib
 
+import pytest
 import torch
 
 from learning.runner import PolicyRunner
 from tests.fixtures import CHUNKED_CHECKPOINT, LSTM_CHECKPOINT
 from tools.research.policy_variant import main
+
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
 
 
 def test_a_variant_keeps_the_weights_and_steps_with_the_new_decay(tmp_path, capsys):

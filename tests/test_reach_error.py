@@ -15,6 +15,8 @@ from robot_model.dynamics import ArmDynamics
 from sim.scene import GRID_CENTER, GRID_SPACING, Scene, object_xy
 from tools.research.reach_error import closing_step, main, rollout_reach
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 #: Shoulder and elbow [rad] with the tool point 0.006 m above the table (failure_classes test).
 LOW = {1: -0.9, 3: -1.5}
 OPEN, SHUT = 1.1, 0.2  # gripper [rad]

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 ROOT = Path(__file__).resolve().parents[1]
 TOOL = ROOT / "tools" / "research" / "reproduce_table1.py"
 SMALL = ["--preset", "smoke", "--positions", "0", "4", "--per-position", "2", "--seeds", "0"]

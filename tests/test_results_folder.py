@@ -15,6 +15,8 @@ from learning.config import preset
 from learning.models import Policy
 from tools.research.experiment.folder import Folder, main, restore, snapshot
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 ARGS = ["--folder", "results/wo_test", "--variant", "mlp-wo", "--seeds", "16", "17"]
 ARGS += ["--epochs", "600"]
 

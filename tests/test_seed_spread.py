@@ -12,6 +12,8 @@ import pytest
 
 from tools.research import seed_spread
 
+pytestmark = pytest.mark.research  # a research tool's test: make test-research
+
 ROOT = Path(__file__).resolve().parents[1]
 POSITIONS = [-0.5, 0.0, 0.5, 1.0]
 

@@ -394,6 +394,7 @@ def test_bilateral_eval_task_wipe_gives_the_recorded_rows(tmp_path):
     assert "| recipe-bilateral-s1.pt (eval) |" in (tmp_path / "eval" / "success.md").read_text()
 
 
+@pytest.mark.research
 def test_the_wipe_report_counts_what_each_policy_did(tmp_path, monkeypatch):
     """Success per height and the failure figures, from success.json's rows: a rollout over
     3 F* (9 N) and one that never touched (< 0.5 N) are counted once each."""

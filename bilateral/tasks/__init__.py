@@ -59,6 +59,9 @@ class Task:
     #: check_options(parser, args) validates the task's options (``parser.error`` on bad
     #: ones); None: nothing to check.
     check_options: Callable | None = None
+    #: ``"module:function"``: replay_world(episode, path) -> :class:`ReplayWorld`, the task's
+    #: simulated world for ``bilateral-replay`` of its episodes; None: not replayable.
+    replay: str | None = None
 
     def resolve(self, which: str) -> Callable:
         """The function ``collect`` or ``evaluate`` names, imported now."""
@@ -68,6 +71,21 @@ class Task:
             return getattr(importlib.import_module(module), function)
         except (ImportError, AttributeError) as exc:
             raise TaskError(f"task {self.name!r}: {which} = {reference!r}: {exc}") from exc
+
+
+@dataclass
+class ReplayWorld:
+    """A task's simulated world for a replay (bilateral.replay): the scene set up as the
+    episode was recorded, what the recording says came of it and how to tell what came of the
+    replay (dicts of the same keys, compared for equality)."""
+
+    scene: object
+    #: The recorded outcome, e.g. ``{"lifted": True, "placed": True}``.
+    recorded: dict
+    #: The replay's outcome, called once after the last tick.
+    outcome: Callable[[], dict]
+    #: Called after every tick's physics step (the task's own measurements).
+    after_write: Callable[[int], None] | None = None
 
 
 _TASKS: dict[str, Task] = {}
@@ -84,7 +102,7 @@ def register_task(task: Task) -> Task:
     known = _TASKS.get(task.name)
     if known is not None and known != task:
         raise TaskError(f"task {task.name!r} is already registered")
-    for reference in (task.collect, task.evaluate):
+    for reference in (task.collect, task.evaluate, task.replay or ":"):
         if ":" not in reference:
             raise TaskError(f"task {task.name!r}: {reference!r}: expected 'module:function'")
     _TASKS[task.name] = task

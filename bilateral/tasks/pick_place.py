@@ -4,7 +4,7 @@ its evaluation learning.evaluate (Table I's layout)."""
 
 from __future__ import annotations
 
-from bilateral.tasks import Task, TaskError, register_task
+from bilateral.tasks import ReplayWorld, Task, TaskError, register_task
 from robot_model import seeds
 
 
@@ -23,6 +23,39 @@ def _grid() -> tuple[float, ...]:
     return tuple(GRID_POSITIONS)
 
 
+def replay_world(ep, path) -> ReplayWorld:
+    """The object at its recorded grid position and pose (perturbation included); the outcome
+    is whether it was lifted (checked every 10 ticks) and placed."""
+    import mujoco
+
+    from bilateral.storage import EpisodeError
+    from sim.scene import PositionError, Scene
+
+    scene = Scene()
+    try:
+        position = float(ep.attrs["object_position"])
+        scene.reset(position, ep.theta[0, 0], ep.theta[0, 1])
+    except PositionError as exc:
+        raise EpisodeError(path, "object_position", str(exc)) from None
+    scene.object_qpos[:] = ep.object_pose[0]
+    mujoco.mj_forward(scene.model, scene.data)
+    lifted = False
+
+    def after_write(k: int) -> None:
+        nonlocal lifted
+        if k % 10 == 0:
+            lifted = lifted or scene.lifted()
+
+    def outcome() -> dict:
+        return {"lifted": bool(lifted or scene.lifted()), "placed": bool(scene.placed())}
+
+    recorded = {
+        "lifted": bool(ep.attrs.get("success_lifted")),
+        "placed": bool(ep.attrs.get("success_placed")),
+    }
+    return ReplayWorld(scene, recorded, outcome, after_write)
+
+
 PICK_PLACE = register_task(
     Task(
         name="pick-place",
@@ -35,5 +68,6 @@ PICK_PLACE = register_task(
         rollout_seed=lambda seed, point, trial: seeds.rollout_seed(seed, trial, point),
         collect="bilateral.collect:collect",
         evaluate="learning.evaluate:evaluate",
+        replay="bilateral.tasks.pick_place:replay_world",
     )
 )

@@ -48,6 +48,7 @@ WIPE = register_task(
         evaluate="learning.wipe_eval:evaluate_heights_cm",
         collect_options=("rest_s", "park_rise_cm"),
         eval_options=("stiffness", "horizon_scale"),
+        replay="bilateral.tasks.wipe.replay:replay_world",
         check_options=lambda parser, args: check_wipe_options(
             parser, getattr(args, "stiffness", None), getattr(args, "horizon_scale", 1.0)
         ),
