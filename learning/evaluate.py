@@ -12,13 +12,14 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from bilateral.storage import write_json_atomic
+from learning.executors import run_local, run_ray
 from robot_model import seeds
 
 #: The paper's Table I: success [%] at the 11 evaluation positions (-0.5, 0, ..., 4.5; 5 trials
@@ -43,12 +44,6 @@ _DEFAULT_OPTIONS = {"interpolate": False, "link": None, "image_lowpass_hz": 0.0}
 
 class Interrupted(RuntimeError):
     """SIGINT/SIGTERM stopped the evaluation; finished rollouts are kept for ``--resume``."""
-
-
-def _ignore_sigint() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish a rollout
 
 
 #: The most evaluation processes (each holds a scene, a renderer and a policy).
@@ -80,27 +75,33 @@ def model_label(state: dict, path: Path) -> dict:
     return {**label, "family": config.family, "path": str(path)}
 
 
-def _rollout(job: tuple) -> dict:
-    import torch
-
-    from learning.autonomous import run_policy
-    from learning.runner import load_policy
-
-    torch.set_num_threads(1)
+def _cached_row(job: tuple) -> dict | None:
+    """The rollout's row from an earlier run in ``OUT/rollouts/`` (``--resume``: same seed,
+    checkpoint bytes and run options, its .npz present), else None."""
     policy_path, position, trial, seed, rollout_dir, digest, options = job
     name = f"p{position:+.1f}_t{trial}.npz"
     cached = Path(rollout_dir) / f"{Path(name).stem}.json"
-    if digest is not None and cached.exists() and (Path(rollout_dir) / name).exists():
-        try:
-            done = json.loads(cached.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):  # torn by a crash: run it again
-            done = {}
-        same_options = {**_DEFAULT_OPTIONS, **done.get("options", {})} == options
-        if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
-            return done  # resumed evaluation: this rollout of this checkpoint finished before
-    if policy_path not in _POLICIES:
-        _POLICIES[policy_path] = load_policy(policy_path)
-    policy, state = _POLICIES[policy_path]
+    if digest is None or not cached.exists() or not (Path(rollout_dir) / name).exists():
+        return None
+    try:
+        done = json.loads(cached.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):  # torn by a crash: run it again
+        return None
+    same_options = {**_DEFAULT_OPTIONS, **done.get("options", {})} == options
+    if done.get("seed") == seed and done.get("checkpoint_sha256") == digest and same_options:
+        return done
+    return None
+
+
+def _run_rollout(job: tuple, loaded: tuple) -> tuple[dict, dict]:
+    """One rollout of the loaded ``(policy, state)``: its row and its arrays (not written)."""
+    import torch
+
+    from learning.autonomous import run_policy
+
+    torch.set_num_threads(1)
+    policy_path, position, trial, seed, rollout_dir, digest, options = job
+    policy, state = loaded
     link, watchdog = None, None
     if options["link"] is not None:
         from bilateral.link_cli import link_from_spec
@@ -120,22 +121,87 @@ def _rollout(job: tuple) -> dict:
     finally:
         if link is not None:
             link.close()
-    np.savez_compressed(
-        Path(rollout_dir) / name,
-        features=result.features,
-        frames=result.frames,
-        predictions=result.predictions,
-    )
+    arrays = {"features": result.features, "frames": result.frames,
+              "predictions": result.predictions}  # fmt: skip
     row = {
         **result.report,
         "trial": trial,
-        "rollout": name,
+        "rollout": f"p{position:+.1f}_t{trial}.npz",
         "checkpoint_sha256": digest,
         "options": options,
     }
+    return row, arrays
+
+
+def _store(job: tuple, row: dict, arrays: dict) -> dict:
+    rollout_dir = Path(job[4])
+    np.savez_compressed(rollout_dir / row["rollout"], **arrays)
     # Written last: its presence means the rollout (and its .npz) is complete.
-    write_json_atomic(cached, row, indent=None)
+    write_json_atomic(rollout_dir / f"{Path(row['rollout']).stem}.json", row, indent=None)
     return row
+
+
+def _rollout(job: tuple) -> dict:
+    """A local worker's rollout: read back (``--resume``) or run and written here."""
+    from learning.runner import load_policy
+
+    done = _cached_row(job)
+    if done is not None:
+        return done  # resumed evaluation: this rollout of this checkpoint finished before
+    policy_path = job[0]
+    if policy_path not in _POLICIES:
+        _POLICIES[policy_path] = load_policy(policy_path)
+    return _store(job, *_run_rollout(job, _POLICIES[policy_path]))
+
+
+def _remote_rollout(job: tuple, checkpoints: dict) -> tuple[dict, dict]:
+    """A Ray task's rollout: the policy from the bytes the driver put in the object store
+    (``checkpoints``: path -> bytes; an ensemble file is read from its path), its row and
+    arrays returned for the driver to write."""
+    from learning.runner import load_policy
+
+    path = worker_copy(job[0], checkpoints.get(job[0]))
+    if str(path) not in _POLICIES:
+        _POLICIES[str(path)] = load_policy(path)
+    return _run_rollout(job, _POLICIES[str(path)])
+
+
+def worker_copy(policy_path: str, data: bytes | None) -> Path:
+    """Where a worker reads a checkpoint: its own copy of ``data`` (the bytes from the object
+    store), named by their SHA-256 in the temporary directory, or ``policy_path`` itself (an
+    ensemble file, read from its shared path)."""
+    import hashlib
+    import tempfile
+
+    if data is None:
+        return Path(policy_path)
+    digest = hashlib.sha256(data).hexdigest()
+    path = Path(tempfile.gettempdir()) / f"bilateral-policy-{digest[:16]}{Path(policy_path).suffix}"
+    if not path.exists() or hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    return path
+
+
+def _run_on_ray(jobs, workers, bar, stop, interrupted, address) -> list:
+    """The rollouts not already in OUT/rollouts/ as Ray tasks, each checkpoint shipped once;
+    the driver writes each finished rollout's files, as a local worker does."""
+    rows: list = [_cached_row(job) for job in jobs]
+    todo = [i for i, row in enumerate(rows) if row is None]
+    bar.update(len(jobs) - len(todo))
+    if not todo:
+        return rows
+    paths = {jobs[i][0] for i in todo}
+    checkpoints = {p: Path(p).read_bytes() for p in sorted(paths) if Path(p).suffix == ".pt"}
+
+    def store(k: int, result: tuple) -> dict:  # written as it arrives: --resume continues
+        rows[todo[k]] = _store(jobs[todo[k]], *result)
+        return rows[todo[k]]
+
+    run_ray(_remote_rollout, [jobs[i] for i in todo], workers, bar, stop, interrupted, address,
+            shared=checkpoints, on_result=store)  # fmt: skip
+    return rows
 
 
 def evaluate(
@@ -152,8 +218,12 @@ def evaluate(
     link: dict | None = None,
     stop=None,
     image_lowpass_hz: float = 0.0,
+    executor: str = "local",
+    address: str | None = None,
 ) -> dict:
     """Every policy at every position x trial; writes success.{json,csv,md,png} into ``out``.
+    ``executor`` ``"ray"`` runs the rollouts as tasks on a Ray cluster at ``address``
+    (learning.executors; the same table, byte for byte).
 
     With ``resume``, a rollout whose result is already in ``out/rollouts/`` (same checkpoint
     bytes, same seed) is read back instead of run again, so a killed evaluation continues.
@@ -190,35 +260,21 @@ def evaluate(
                         },
                     )
                 )
-    results: dict[str, list] = {str(p): [] for p in policies}
-    if workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, wait
+    bar = tqdm(total=len(jobs), desc="eval", disable=not progress)
 
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
-            futures = {pool.submit(_rollout, job): job for job in jobs}
-            bar = tqdm(total=len(jobs), desc="eval", disable=not progress)
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                for future in done:
-                    results[futures[future][0]].append(future.result())
-                    bar.update()
-                if stop is not None and stop():
-                    for future in pending:
-                        future.cancel()
-                    bar.close()
-                    raise Interrupted(stop.signal_name)
-            bar.close()
-        for path in results:  # the table in job order, whatever order the workers finished in
-            order = {(job[1], job[2]): i for i, job in enumerate(jobs) if job[0] == path}
-            results[path].sort(key=lambda r: order[(r["position"], r["trial"])])
-    else:
-        for job in tqdm(jobs, desc="eval", disable=not progress):
-            if stop is not None and stop():
-                raise Interrupted(stop.signal_name)
-            results[job[0]].append(_rollout(job))
+    def interrupted() -> Interrupted:
+        return Interrupted(getattr(stop, "signal_name", "stop"))
+
+    try:
+        if executor == "ray":
+            rows = _run_on_ray(jobs, workers, bar, stop, interrupted, address)
+        else:
+            rows = run_local(_rollout, jobs, workers, bar, stop, interrupted)
+    finally:
+        bar.close()
+    results: dict[str, list] = {str(p): [] for p in policies}
+    for job, row in zip(jobs, rows, strict=True):  # the table in job order
+        results[job[0]].append(row)
     table = {}
     for path, rows in results.items():
         per_position = {}
@@ -429,7 +485,11 @@ def main(argv: list[str] | None = None) -> int:
     from bilateral.link_cli import add_link_arguments, link_spec
 
     add_link_arguments(parser)
+    from learning.executors import ExecutorError, add_executor_arguments, check_executor_arguments
+
+    add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    check_executor_arguments(parser, args)
     if args.task != "pick-place":
         return _main_task(args, parser)
     if args.heights is not None or args.stiffness is not None or args.horizon_scale != 1.0:
@@ -463,8 +523,10 @@ def main(argv: list[str] | None = None) -> int:
                 link=link,
                 stop=stop,
                 image_lowpass_hz=args.image_lowpass_hz,
+                executor=args.executor,
+                address=args.address,
             )
-    except CheckpointError as exc:
+    except (CheckpointError, ExecutorError) as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)
         return 2
     except Interrupted as exc:
@@ -488,6 +550,7 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
     from bilateral.tasks import get_task
     from bilateral.tasks.cli import task_points_and_options
     from learning.checkpoint import CheckpointError
+    from learning.executors import ExecutorError
 
     task = get_task(args.task)
     if len(args.policy) != 1:
@@ -501,6 +564,13 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
     args.positions = []
     check_rollout_arguments(parser, args, args.out / "success.json")
     evaluate_task = task.resolve("evaluate")
+    if args.executor != "local":
+        import inspect
+
+        params = inspect.signature(evaluate_task).parameters.values()
+        if not any(p.name == "executor" or p.kind is p.VAR_KEYWORD for p in params):
+            parser.error(f"--executor {args.executor}: task {task.name}'s evaluation runs locally")
+        options = {**options, "executor": args.executor, "address": args.address}
     try:
         with graceful_stop() as stop:
             report = evaluate_task(
@@ -515,7 +585,7 @@ def _main_task(args, parser: argparse.ArgumentParser) -> int:
                 stop=stop,
                 **options,
             )
-    except (CheckpointError, OSError, ValueError) as exc:
+    except (CheckpointError, ExecutorError, OSError, ValueError) as exc:
         print(f"bilateral-eval: error: {exc}", file=sys.stderr)
         return 2
     except Interrupted as exc:

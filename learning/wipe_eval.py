@@ -11,13 +11,13 @@ with its force trace (what the report's plot reads), ``OUT/success.md`` the tabl
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from bilateral.storage import write_json_atomic
 from bilateral.tasks.wipe.operator import TARGET_FORCE_N
+from learning.executors import run_local, run_ray
 from robot_model import seeds
 from sim.wipe import EVAL_HEIGHTS, force_height_slope, height_index
 
@@ -61,10 +61,14 @@ def _one(job) -> dict:
     )
 
 
-def _ignore_sigint() -> None:
-    import signal
+def _one_remote(job, checkpoints: dict) -> dict:
+    """A Ray task's rollout: the checkpoint from the object store's bytes (learning.evaluate's
+    ``_remote_rollout`` writes this worker's copy), the row returned for the driver to write."""
+    from learning.evaluate import worker_copy
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; workers finish a rollout
+    policy_path = job[0]
+    local = worker_copy(policy_path, checkpoints.get(policy_path))
+    return _one((str(local), *job[1:]))
 
 
 def evaluate_heights_cm(policy: Path, heights_cm, *args, **kwargs) -> dict:
@@ -85,6 +89,8 @@ def evaluate_wipe(
     stop=None,
     stiffness: float | None = None,
     horizon_scale: float = 1.0,
+    executor: str = "local",
+    address: str | None = None,
 ) -> dict:
     """``policy`` at each of ``heights_m`` [m] x ``trials``; writes ``out/success.json`` and
     ``out/success.md``. With ``resume`` a rollout already in ``out/rollouts/`` is read back
@@ -124,17 +130,27 @@ def evaluate_wipe(
             else:
                 jobs.append((path, (str(policy), height, trial_seed, horizon_scale, stiffness)))
     bar = tqdm(total=len(jobs), desc="wipe eval", disable=not progress)
-    with ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint) as pool:
-        for (path, _), row in zip(jobs, pool.map(_one, [j for _, j in jobs]), strict=True):
-            row = {**row, "checkpoint_sha256": digest}
-            write_json_atomic(path, row)
-            rows.append(row)
-            bar.update()
-            if stop is not None and stop():
-                pool.shutdown(wait=False, cancel_futures=True)
-                bar.close()
-                raise Interrupted(stop.signal_name)
-    bar.close()
+
+    def store(i: int, row: dict) -> dict:  # written as it arrives: --resume continues
+        row = {**row, "checkpoint_sha256": digest}
+        write_json_atomic(jobs[i][0], row)
+        return row
+
+    def interrupted() -> Interrupted:
+        return Interrupted(getattr(stop, "signal_name", "stop"))
+
+    specs = [job for _, job in jobs]
+    try:
+        if executor == "ray":
+            checkpoints = (
+                {str(policy): Path(policy).read_bytes()} if Path(policy).suffix == ".pt" else {}
+            )
+            rows += run_ray(_one_remote, specs, workers, bar, stop, interrupted, address,
+                            shared=checkpoints, on_result=store)  # fmt: skip
+        else:
+            rows += run_local(_one, specs, workers, bar, stop, interrupted, on_result=store)
+    finally:
+        bar.close()
     summary = summarise(rows, trials, heights_m)
     table = sorted(
         ({k: v for k, v in r.items() if k not in _CACHE_ONLY} for r in rows),

@@ -23,6 +23,7 @@ BENCHMARKS = [
     ("tools.bench.bench_train", ["--data", "no-such-dataset", "--no-baseline"]),
     ("tools.bench.bench_lstm_shape", ["--shapes", "2x3", "--hidden", "96", "--repeats", "1"]),
     ("tools.bench.bench_dynamixel", ["--ticks", "100"]),
+    ("tools.bench.bench_executors", ["--rollouts", "2"]),
 ]
 
 
