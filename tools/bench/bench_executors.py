@@ -1,7 +1,7 @@
 """Benchmark where the rollouts run: the local process pool against a local Ray cluster, with
 1 and 2 workers, on the same rollouts in one run (learning.executors).
 
-    python tools/bench/bench_executors.py --json FILE [--force] [--rollouts 8]
+    python -m tools.bench.bench_executors --json FILE [--force] [--rollouts 8]
 
 Each setting evaluates the committed chunked checkpoint (tests/data) at grid position 4.5,
 ``--rollouts`` trials at evaluation seed 1 (every rollout the paper's full episode), from a
