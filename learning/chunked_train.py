@@ -89,8 +89,6 @@ class ChunkTrainer(Trainer):
     ) -> None:
         from learning.chunked import ChunkedTransformer
 
-        if dist is not None and dist.world > 1:
-            raise ConfigError("the chunked family trains in one process (no torchrun)")
         self._setup(
             config, data, out, device, dist, resume, lambda: ChunkedTransformer(config.model)
         )
@@ -109,20 +107,26 @@ class ChunkTrainer(Trainer):
         self.lengths = torch.as_tensor(data.lengths, device=device)
         self.train_samples = valid_samples(data, "train")
         val = valid_samples(data, "val")
-        if len(self.train_samples) < cfg.batch_size:
+        if len(self.train_samples) < self.global_batch:
             raise ConfigError(
-                f"{len(self.train_samples)} training samples are fewer than one batch "
-                f"({cfg.batch_size}); collect more demonstrations or lower the batch size"
+                f"{len(self.train_samples)} training samples are fewer than one global batch "
+                f"({cfg.batch_size} x {self.dist.world} ranks); collect more demonstrations or "
+                "lower the batch size"
             )
         val = val if len(val) else self.train_samples
         pick = seeds.stream(cfg.seed, 1 << 20).permutation(len(val))[: cfg.val_samples]
         self.val_samples = val[np.sort(pick)]
 
     # ------------------------------------------------------------------------------ steps
+    @property
+    def global_batch(self) -> int:
+        """Samples per optimiser step over every rank (``batch_size`` per rank)."""
+        return self.config.train.batch_size * self.dist.world
+
     def steps_per_epoch(self) -> int:
         cfg = self.config.train
         n = cfg.samples_per_epoch or len(self.train_samples)
-        return max(1, n // cfg.batch_size)
+        return max(1, n // self.global_batch)
 
     def learning_rate(self, epoch: int, step: int) -> float:
         """Linear warm-up over ``warmup_steps``, then cosine to 0 at the run's last step
@@ -143,7 +147,7 @@ class ChunkTrainer(Trainer):
         replacement within an epoch (``samples_per_epoch`` larger than the set repeats it)."""
         cfg = self.config.train
         gen = seeds.stream(cfg.seed, epoch)
-        n = self.steps_per_epoch() * cfg.batch_size
+        n = self.steps_per_epoch() * self.global_batch
         reps = -(-n // len(self.train_samples))
         order = np.concatenate([gen.permutation(len(self.train_samples)) for _ in range(reps)])
         return self.train_samples[order[:n]]
@@ -177,21 +181,47 @@ class ChunkTrainer(Trainer):
         return noise.to(self.device)
 
     def train_step(self, epoch: int, step: int, order: np.ndarray | None = None) -> float:
-        """One optimiser step on the epoch's ``step``-th batch; returns its loss."""
+        """One optimiser step on the epoch's ``step``-th global batch; returns its loss.
+
+        Under ``torchrun`` every rank draws the same global batch and its noise and takes its
+        own slice; the loss is the slice's masked sum over the global batch's mask count, and
+        the gradients are summed over the ranks before clipping, so N ranks take the step of
+        one process with an N-times batch."""
         cfg = self.config.train
         order = self.epoch_order(epoch) if order is None else order
-        samples = order[step * cfg.batch_size : (step + 1) * cfg.batch_size]
+        batch = order[step * self.global_batch : (step + 1) * self.global_batch]
+        noise = self.input_noise(epoch, step, len(batch))
+        mine = slice(self.dist.rank * cfg.batch_size, (self.dist.rank + 1) * cfg.batch_size)
         self.policy.train()
-        pred, target, mask = self._predict(samples, self.input_noise(epoch, step, len(samples)))
-        loss = masked_chunk_loss(pred, target, mask, cfg.command_loss)
+        pred, target, mask = self._predict(batch[mine], noise[mine])
+        if self.dist.world == 1:
+            loss = masked_chunk_loss(pred, target, mask, cfg.command_loss)
+        else:
+            count = self._sum_across_ranks(mask.sum().detach()).clamp(min=1.0)
+            loss = masked_chunk_loss(pred, target, mask, cfg.command_loss) * (
+                mask.sum().clamp(min=1.0) / count
+            )
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate(epoch, step)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if self.dist.world > 1:
+            for p in self.policy.parameters():
+                if p.grad is not None:
+                    p.grad = self._sum_across_ranks(p.grad)
+            loss = self._sum_across_ranks(loss.detach())
         limit = cfg.grad_clip_norm if cfg.grad_clip_norm > 0 else math.inf
         self.last_grad_norm = float(torch.nn.utils.clip_grad_norm_(self.policy.parameters(), limit))
         self.optimizer.step()
         return float(loss.detach())
+
+    @staticmethod
+    def _sum_across_ranks(value: torch.Tensor) -> torch.Tensor:
+        import torch.distributed as dist
+
+        value = value.clone()
+        dist.all_reduce(value)
+        return value
 
     def train_epoch(self, epoch: int) -> float:
         order = self.epoch_order(epoch)

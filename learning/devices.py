@@ -34,6 +34,10 @@ def setup_distributed(device: torch.device) -> Distributed:
 
 
 def pick_device(name: str | None = None) -> torch.device:
+    """``name`` (``cuda`` under torchrun: the GPU of this rank's LOCAL_RANK), else CUDA when
+    present (the same), else the CPU."""
+    if name == "cuda" and "LOCAL_RANK" in os.environ:
+        return torch.device(f"cuda:{int(os.environ['LOCAL_RANK'])}")
     if name:
         return torch.device(name)
     if torch.cuda.is_available():

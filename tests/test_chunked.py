@@ -451,3 +451,82 @@ def test_the_wipe_preset_is_the_table_preset_with_the_force_tasks_recipe():
     differ = {k for k, v in asdict(wipe.model).items() if asdict(table.model)[k] != v}
     differ |= {k for k, v in asdict(wipe.train).items() if asdict(table.train)[k] != v}
     assert differ == {"ensemble_decay", "keep_every"}
+
+
+def _flat(tensors) -> np.ndarray:
+    return torch.cat([t.detach().reshape(-1) for t in tensors]).numpy()
+
+
+def _chunked_ddp_worker(rank, world, port, data_dir, out, queue):
+    import os
+
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world)
+    )
+    from dataclasses import replace
+
+    import torch.distributed as dist
+
+    from learning.train import Distributed
+
+    torch.set_num_threads(1)
+    dist.init_process_group("gloo", rank=rank, world_size=world)
+    config = _smoke()
+    config = Config(config.model, replace(config.train, batch_size=4))
+    trainer = ChunkTrainer(
+        config, build_training_set(data_dir), out, torch.device("cpu"), Distributed(rank, world)
+    )
+    loss = trainer.train_step(0, 1)
+    params = list(trainer.policy.parameters())
+    queue.put((rank, loss, trainer.steps_per_epoch(), _flat(p.grad for p in params),
+               _flat(params)))  # fmt: skip
+    dist.destroy_process_group()
+
+
+def test_the_chunked_family_on_two_ranks_equals_one_process_with_twice_the_batch(
+    small_dataset, data, tmp_path
+):
+    """torchrun's guarantee for the chunked family: 2 gloo ranks of batch 4 take the step of
+    one process of batch 8: the same global batch and noise, the loss and the gradient of all
+    of it (the masked mean over the whole batch), the same weights after the step."""
+    import socket
+    from dataclasses import replace
+
+    import torch.multiprocessing as mp
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    procs = [ctx.Process(target=_chunked_ddp_worker,
+                         args=(r, 2, port, small_dataset, tmp_path / f"r{r}", queue))
+             for r in range(2)]  # fmt: skip
+    for p in procs:
+        p.start()
+    results = sorted((queue.get(timeout=300) for _ in procs), key=lambda r: r[0])
+    for p in procs:
+        p.join(timeout=60)
+    config = _smoke()
+    torch.set_num_threads(1)
+    config = Config(config.model, replace(config.train, batch_size=8))
+    single = ChunkTrainer(config, data, tmp_path / "one", torch.device("cpu"))
+    loss = single.train_step(0, 1)
+    params = list(single.policy.parameters())
+    grad, weights = _flat(p.grad for p in params), _flat(params)
+    assert np.abs(grad).max() > 1e-3  # a real gradient
+    for rank, rank_loss, steps, rank_grad, rank_weights in results:
+        assert steps == single.steps_per_epoch()
+        assert rank_loss == pytest.approx(loss, rel=1e-5), rank
+        np.testing.assert_allclose(rank_grad, grad, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(rank_weights, weights, atol=5e-6)  # Adam: ~1e-6 rounding
+
+
+def test_under_torchrun_cuda_means_the_gpu_of_the_rank(monkeypatch):
+    from learning.devices import pick_device
+
+    monkeypatch.setenv("LOCAL_RANK", "1")
+    assert pick_device("cuda") == torch.device("cuda:1")
+    assert pick_device("cuda:0") == torch.device("cuda:0") and pick_device("cpu").type == "cpu"
+    monkeypatch.delenv("LOCAL_RANK")
+    assert pick_device("cuda") == torch.device("cuda")
