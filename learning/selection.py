@@ -165,7 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         help="rollout length as a multiple of the padded demonstration length (default 1)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing selection")
+    from learning.executors import ExecutorError, add_executor_arguments, check_executor_arguments
+
+    add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    check_executor_arguments(parser, args)
     resolved = [p.resolve() for p in args.policy]
     if len(set(resolved)) != len(resolved):
         parser.error("--policy: a checkpoint is given twice")
@@ -206,7 +210,12 @@ def main(argv: list[str] | None = None) -> int:
                 resume=args.resume,
                 rollout_names=rollout_names(args.policy),
                 stop=stop,
+                executor=args.executor,
+                address=args.address,
             )
+    except ExecutorError as exc:
+        print(f"bilateral-select: error: {exc}", file=sys.stderr)
+        return 2
     except Interrupted as exc:
         print(
             f"bilateral-select: stopped by {exc}; finished rollouts are in {args.out}/rollouts/ "

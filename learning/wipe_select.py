@@ -98,6 +98,7 @@ def main_wipe(args, parser) -> int:
     from bilateral.tasks.wipe import check_wipe_options
     from learning.checkpoint import CheckpointError, load_checkpoint
     from learning.evaluate import Interrupted, rollout_names
+    from learning.executors import ExecutorError
     from learning.wipe_eval import evaluate_wipe
 
     task = get_task("wipe")
@@ -126,11 +127,12 @@ def main_wipe(args, parser) -> int:
                     path, tuple(round(h / 100.0, 6) for h in heights), args.trials,
                     args.out / name, args.workers, seed, progress=not args.no_progress,
                     resume=args.resume, stop=stop, horizon_scale=args.horizon_scale,
+                    executor=args.executor, address=args.address,
                 )  # fmt: skip
     except Interrupted as exc:
         print(f"bilateral-select: stopped by {exc}; run again with --resume", file=sys.stderr)
         return 130
-    except ValueError as exc:
+    except (ValueError, ExecutorError) as exc:
         print(f"bilateral-select: error: {exc}", file=sys.stderr)
         return 2
     rows = rank_wipe_candidates(reports, states)

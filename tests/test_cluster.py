@@ -80,3 +80,21 @@ def test_executor_options_fail_clearly(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "'cluster' extra" in err and "make setup" in err
     assert not (tmp_path / "e").exists()
+
+
+def test_bilateral_select_chooses_on_ray_as_it_does_locally(tmp_path):
+    import shutil
+
+    from learning.selection import main as select_main
+
+    committed = ROOT / "results/wipe_contact/models/recipe-bilateral-s1.pt"
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    shutil.copy(committed, a)
+    shutil.copy(committed, b)
+    base = ["--task", "wipe", "--policy", str(a), str(b), "--heights", "2", "--trials", "1",
+            "--horizon-scale", "0.2", "--no-progress"]  # fmt: skip
+    assert select_main([*base, "--out", str(tmp_path / "local")]) == 0
+    assert select_main([*base, "--out", str(tmp_path / "ray"), "--executor", "ray"]) == 0
+    local, ray_ = (json.loads((tmp_path / d / "selection.json").read_text())
+                   for d in ("local", "ray"))  # fmt: skip
+    assert local == ray_ and local["ranking"][0]["path"] == str(a)
