@@ -1,5 +1,5 @@
 """The repository stays small enough to clone: no tracked file over 5 MB outside an allow list,
-results/ at most 60 MB, and the checkpoints of the headline cells tracked."""
+results/ at most 50 MB, and the checkpoints of the headline cells tracked."""
 
 import subprocess
 from pathlib import Path
@@ -8,8 +8,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_FILE_BYTES = 5 * 1024 * 1024
-#: 50 MB, and 10 more for the checkpoints of the force task's recipe (three training seeds).
-MAX_RESULTS_BYTES = 60 * 1000 * 1000
+MAX_RESULTS_BYTES = 50 * 1000 * 1000
 #: Tracked files allowed over MAX_FILE_BYTES, each with the claim it backs (none today).
 ALLOWED_LARGE: dict[str, str] = {}
 #: The checkpoints of the headline cells (results/README.md): never listed for removal.
@@ -23,10 +22,9 @@ HEADLINE = {
     "results/ss800/models/ss-w-s4-e800.pt",
     "results/ss800_fresh/models/ss-w-s5-e800.pt",
     "results/ss800_fresh/models/ss-w-s6-e800.pt",
-    # the force task's recipe: its three seeds' chosen epochs at m = 0.1 (results/wipe_contact)
-    "results/wipe_contact/models/recipe-bilateral-s0.pt",
+    # the force task's recipe, seed 1 (the tests reproduce its rows; seeds 0 and 2 are whole
+    # at c0d31fee, results/wipe_contact/README.md)
     "results/wipe_contact/models/recipe-bilateral-s1.pt",
-    "results/wipe_contact/models/recipe-bilateral-s2.pt",
 }
 
 
@@ -50,7 +48,7 @@ def test_no_tracked_file_is_over_5_mb_unless_allowed():
 def test_results_stays_at_most_60_mb():
     files = [p for p in tracked_files() if p.startswith("results/")]
     total = sum((ROOT / p).stat().st_size for p in files)
-    assert total <= MAX_RESULTS_BYTES, f"results/ tracks {total / 1e6:.1f} MB (at most 60)"
+    assert total <= MAX_RESULTS_BYTES, f"results/ tracks {total / 1e6:.1f} MB (at most 50)"
 
 
 def test_only_headline_checkpoints_are_tracked_under_results():

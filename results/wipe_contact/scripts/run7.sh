@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # results/wipe_contact (README.md), round 7: position-only and force-input-only seed 0 under
 # the recipe (m = 0.1, closed-loop choice), and the recipe's generalisation. Resumable.
+# Seeds 0 and 2 of models/ are whole at c0d31fee (git restore --source c0d31fee -- results/wipe_contact/models).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 export MUJOCO_GL=egl
